@@ -1,0 +1,51 @@
+cmake_minimum_required(VERSION 3.25)
+project(sphfx VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Each machine builds its own binary (scripts/run, scripts/test), so tuning for
+# the build host is on by default; turn it off for binaries shipped elsewhere.
+option(SPHFX_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
+option(SPHFX_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(SPHFX_BUILD_BENCH "Build the benchmark binaries" ON)
+
+# Warnings live on an INTERFACE target that every project target links.
+add_library(sphfx_warnings INTERFACE)
+target_compile_options(sphfx_warnings INTERFACE -Wall -Wextra)
+add_library(sphfx_opt INTERFACE)
+# -fopenmp-simd lets `#pragma omp simd reduction` vectorise the neighbour sums
+# without -ffast-math; no OpenMP runtime is linked.
+target_compile_options(sphfx_opt INTERFACE -fopenmp-simd $<$<BOOL:${SPHFX_NATIVE}>:-march=native>)
+
+find_program(MOLD_LINKER mold)
+if(MOLD_LINKER)
+  add_link_options(-fuse-ld=mold)
+endif()
+
+find_package(TBB CONFIG REQUIRED)            # before OpenVDB (see BUILD-NOTES)
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
+find_package(OpenVDB REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(fmt REQUIRED)
+find_library(XXHASH_LIB xxhash REQUIRED)
+
+add_subdirectory(sim)
+add_subdirectory(io)
+add_subdirectory(pipeline)
+
+if(SPHFX_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(SPHFX_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

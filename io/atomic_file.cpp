@@ -1,0 +1,61 @@
+#include "atomic_file.h"
+
+#include "errors.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fmt/format.h>
+#include <fstream>
+
+namespace sphfx {
+
+namespace fs = std::filesystem;
+
+fs::path temporaryPathFor(const fs::path& target) {
+    return target.parent_path() / fmt::format(".{}.tmp.{}", target.filename().string(), ::getpid());
+}
+
+namespace {
+void syncPath(const fs::path& p, bool directory) {
+    const int fd = ::open(p.c_str(), directory ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
+    if (fd < 0) throw IoError(fmt::format("{}: cannot open to flush ({})", p.string(), std::strerror(errno)));
+    const int rc = ::fsync(fd);
+    const int err = errno;
+    ::close(fd);
+    if (rc != 0 && !directory) throw IoError(fmt::format("{}: flush to disk failed ({})", p.string(), std::strerror(err)));
+}
+} // namespace
+
+void writeFileAtomically(const fs::path& target, const std::function<void(const fs::path&)>& write) {
+    std::error_code ec;
+    fs::create_directories(target.parent_path(), ec);
+    if (ec) throw IoError(fmt::format("{}: cannot create folder ({})", target.parent_path().string(), ec.message()));
+    const fs::path tmp = temporaryPathFor(target);
+    try {
+        write(tmp);
+        syncPath(tmp, false);
+        fs::rename(tmp, target);
+    } catch (const IoError&) {
+        fs::remove(tmp, ec);
+        throw;
+    } catch (const std::exception& e) {
+        fs::remove(tmp, ec);
+        throw IoError(fmt::format("{}: write failed ({})", target.string(), e.what()));
+    }
+    syncPath(target.parent_path(), true);
+}
+
+void writeTextAtomically(const fs::path& target, const std::string& text) {
+    writeFileAtomically(target, [&](const fs::path& tmp) {
+        std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+        if (!out) throw IoError(fmt::format("{}: cannot create ({})", tmp.string(), std::strerror(errno)));
+        out.write(text.data(), std::streamsize(text.size()));
+        out.flush();
+        if (!out) throw IoError(fmt::format("{}: write failed ({})", tmp.string(), std::strerror(errno)));
+    });
+}
+
+} // namespace sphfx

@@ -1,0 +1,147 @@
+#include "particle_cache.h"
+
+#include "atomic_file.h"
+#include "errors.h"
+
+#include <openvdb/openvdb.h>
+#include <openvdb/points/PointAttribute.h>
+#include <openvdb/points/PointConversion.h>
+#include <openvdb/points/PointCount.h>
+#include <openvdb/tools/PointIndexGrid.h>
+
+#include <fmt/format.h>
+#include <mutex>
+
+namespace sphfx {
+
+namespace fs = std::filesystem;
+namespace vp = openvdb::points;
+
+namespace {
+void initOpenVdb() {
+    static std::once_flag once;
+    std::call_once(once, [] { openvdb::initialize(); });
+}
+
+template <class T>
+struct ScalarWrap {  // adapter for populateAttribute over a plain array
+    using value_type = T;
+    const std::vector<T>& v;
+    std::size_t size() const { return v.size(); }
+    void get(T& out, std::size_t i) const { out = v[i]; }
+    void get(T& out, std::size_t i, openvdb::Index) const { out = v[i]; }
+};
+struct Vec3Wrap {
+    using PosType = openvdb::Vec3f;
+    using value_type = openvdb::Vec3f;
+    const std::vector<float>&x, &y, &z;
+    std::size_t size() const { return x.size(); }
+    void getPos(std::size_t i, openvdb::Vec3f& out) const { out = {x[i], y[i], z[i]}; }
+    void get(openvdb::Vec3f& out, std::size_t i) const { out = {x[i], y[i], z[i]}; }
+    void get(openvdb::Vec3f& out, std::size_t i, openvdb::Index) const { out = {x[i], y[i], z[i]}; }
+};
+struct IntFromU32 {
+    using value_type = int32_t;
+    const std::vector<uint32_t>& v;
+    std::size_t size() const { return v.size(); }
+    void get(int32_t& out, std::size_t i) const { out = int32_t(v[i]); }
+    void get(int32_t& out, std::size_t i, openvdb::Index) const { out = int32_t(v[i]); }
+};
+struct IntFromU8 {
+    using value_type = int32_t;
+    const std::vector<uint8_t>& v;
+    std::size_t size() const { return v.size(); }
+    void get(int32_t& out, std::size_t i) const { out = int32_t(v[i]); }
+    void get(int32_t& out, std::size_t i, openvdb::Index) const { out = int32_t(v[i]); }
+};
+
+template <class Attr, class Wrap>
+void addAttribute(vp::PointDataGrid& grid, const openvdb::tools::PointIndexGrid& index, const char* name,
+                  const Wrap& w) {
+    vp::appendAttribute<Attr>(grid.tree(), name);
+    vp::populateAttribute<vp::PointDataTree, openvdb::tools::PointIndexTree, Wrap>(grid.tree(), index.tree(), name, w);
+}
+} // namespace
+
+void writeParticleCache(const fs::path& path, const ParticleFrame& p, float voxelSize, const CacheMetadata& meta) {
+    initOpenVdb();
+    auto xform = openvdb::math::Transform::createLinearTransform(voxelSize);
+    Vec3Wrap pos{p.px, p.py, p.pz};
+    auto index = openvdb::tools::createPointIndexGrid<openvdb::tools::PointIndexGrid>(pos, *xform);
+    auto grid = vp::createPointDataGrid<vp::NullCodec, vp::PointDataGrid>(*index, pos, *xform);
+    addAttribute<openvdb::Vec3f>(*grid, *index, "v", Vec3Wrap{p.vx, p.vy, p.vz});
+    addAttribute<float>(*grid, *index, "density", ScalarWrap<float>{p.density});
+    if (!p.pressure.empty()) addAttribute<float>(*grid, *index, "pressure", ScalarWrap<float>{p.pressure});
+    addAttribute<int32_t>(*grid, *index, "id", IntFromU32{p.id});
+    if (!p.fluid.empty()) addAttribute<int32_t>(*grid, *index, "fluid", IntFromU8{p.fluid});
+    grid->setName("points");
+    grid->insertMeta("frame", openvdb::Int32Metadata(meta.frame));
+    grid->insertMeta("time", openvdb::DoubleMetadata(meta.timeSeconds));
+    grid->insertMeta("particle_count", openvdb::Int64Metadata(int64_t(p.size())));
+    for (const auto& [k, v] : meta.strings) grid->insertMeta(k, openvdb::StringMetadata(v));
+    for (const auto& [k, v] : meta.numbers) grid->insertMeta(k, openvdb::DoubleMetadata(v));
+    writeFileAtomically(path, [&](const fs::path& tmp) {
+        openvdb::io::File file(tmp.string());
+        openvdb::GridPtrVec grids{grid};
+        file.write(grids);
+        file.close();
+    });
+}
+
+ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
+    initOpenVdb();
+    if (!fs::exists(path)) throw IoError(fmt::format("{}: particle cache does not exist", path.string()));
+    vp::PointDataGrid::Ptr grid;
+    try {
+        openvdb::io::File file(path.string());
+        file.open();
+        openvdb::GridBase::Ptr base = file.readGrid("points");
+        file.close();
+        grid = openvdb::gridPtrCast<vp::PointDataGrid>(base);
+    } catch (const std::exception& e) {
+        throw IoError(fmt::format("{}: cannot read particle cache ({})", path.string(), e.what()));
+    }
+    if (!grid) throw IoError(fmt::format("{}: grid 'points' is not a PointDataGrid", path.string()));
+    ParticleFrame out;
+    const openvdb::Index64 n = vp::pointCount(grid->tree());
+    out.reserve(n);
+    auto leaf0 = grid->tree().cbeginLeaf();
+    const bool hasPressure = leaf0 && leaf0->hasAttribute("pressure");
+    const bool hasFluid = leaf0 && leaf0->hasAttribute("fluid");
+    for (auto leaf = grid->tree().cbeginLeaf(); leaf; ++leaf) {
+        vp::AttributeHandle<openvdb::Vec3f> P(leaf->constAttributeArray("P"));
+        vp::AttributeHandle<openvdb::Vec3f> V(leaf->constAttributeArray("v"));
+        vp::AttributeHandle<float> D(leaf->constAttributeArray("density"));
+        vp::AttributeHandle<int32_t> I(leaf->constAttributeArray("id"));
+        std::unique_ptr<vp::AttributeHandle<float>> Pr;
+        std::unique_ptr<vp::AttributeHandle<int32_t>> F;
+        if (hasPressure) Pr = std::make_unique<vp::AttributeHandle<float>>(leaf->constAttributeArray("pressure"));
+        if (hasFluid) F = std::make_unique<vp::AttributeHandle<int32_t>>(leaf->constAttributeArray("fluid"));
+        for (auto it = leaf->beginIndexOn(); it; ++it) {
+            const openvdb::Vec3d w = grid->transform().indexToWorld(P.get(*it) + it.getCoord().asVec3d());
+            const openvdb::Vec3f v = V.get(*it);
+            out.px.push_back(float(w[0]));
+            out.py.push_back(float(w[1]));
+            out.pz.push_back(float(w[2]));
+            out.vx.push_back(v[0]);
+            out.vy.push_back(v[1]);
+            out.vz.push_back(v[2]);
+            out.density.push_back(D.get(*it));
+            out.id.push_back(uint32_t(I.get(*it)));
+            if (Pr) out.pressure.push_back(Pr->get(*it));
+            if (F) out.fluid.push_back(uint8_t(F->get(*it)));
+        }
+    }
+    if (meta) {
+        meta->frame = grid->metaValue<int32_t>("frame");
+        meta->timeSeconds = grid->metaValue<double>("time");
+        for (auto it = grid->beginMeta(); it != grid->endMeta(); ++it)
+            if (it->second->typeName() == openvdb::StringMetadata::staticTypeName())
+                meta->strings[it->first] = it->second->str();
+    }
+    out.frame = grid->metaValue<int32_t>("frame");
+    out.timeSeconds = grid->metaValue<double>("time");
+    return out;
+}
+
+} // namespace sphfx

@@ -1,0 +1,50 @@
+/// @file shot.h
+/// @brief A shot file (YAML) parsed and validated into plain parameters.
+///
+/// Every key is checked before any work starts: unknown keys, wrong types,
+/// out-of-range values and missing files throw ShotError naming the file,
+/// line, column and key path. `--set key.path=value` overrides go through the
+/// same validation (their errors name the override instead of a line).
+/// Relative paths resolve against the shot file's folder.
+#pragma once
+
+#include "sim_params.h"
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace sphfx {
+
+struct ShotOutputs {
+    std::string particles = "cache/particles.$F4.vdb";  ///< per-frame particle cache pattern
+    std::string log = "logs/sim.jsonl";                 ///< JSON-lines frame log
+};
+
+struct Shot {
+    std::filesystem::path file;        ///< the shot file as given
+    std::filesystem::path outputDir;   ///< absolute output folder
+    std::string framesText;            ///< as written, for messages
+    std::vector<int> frames;           ///< sorted, unique; first = time 0
+    SimParams sim;
+    ShotOutputs outputs;
+
+    int firstFrame() const { return frames.front(); }
+    int lastFrame() const { return frames.back(); }
+    /// Simulated time of a frame: the first frame is the initial state.
+    double frameTime(int frame) const { return (frame - firstFrame()) / sim.fps; }
+    std::filesystem::path particlePath(int frame) const;
+    std::filesystem::path logPath() const;
+};
+
+/// Load and validate. `overrides` are "key.path=value" strings; a path
+/// component may be a list index or, for `fluids`, a fluid name.
+Shot loadShot(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});
+
+/// Same, from YAML text (tests); `displayName` is used in messages and
+/// `baseDir` for relative paths.
+Shot loadShotFromString(const std::string& yaml, const std::string& displayName,
+                        const std::filesystem::path& baseDir,
+                        const std::vector<std::string>& overrides = {});
+
+} // namespace sphfx

@@ -1,0 +1,13 @@
+configure_file(version.h.in ${CMAKE_CURRENT_BINARY_DIR}/version.h @ONLY)
+
+add_library(sphfx_pipeline STATIC
+  progress.cpp
+  sim_stage.cpp)
+target_include_directories(sphfx_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(sphfx_pipeline
+  PUBLIC sphfx_io
+  PRIVATE nlohmann_json::nlohmann_json fmt::fmt sphfx_warnings)
+
+add_executable(sphfx main.cpp)
+target_link_libraries(sphfx PRIVATE sphfx_pipeline CLI11::CLI11 fmt::fmt TBB::tbb sphfx_warnings)
+set_target_properties(sphfx PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -1,0 +1,124 @@
+// sphfx command line. Only this file catches errors and chooses exit codes:
+//   0 done, 2 bad input (shot file, options), 3 failed frame(s), 1 anything else.
+#include "errors.h"
+#include "frame_range.h"
+#include "shot.h"
+#include "sim_stage.h"
+#include "solver.h"
+#include "version.h"
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <tbb/global_control.h>
+
+#include <memory>
+#include <optional>
+
+using namespace sphfx;
+
+namespace {
+
+struct Common {
+    std::string shot;
+    std::vector<std::string> sets;
+    std::string frames;
+    int threads = 0;
+    bool quiet = false;
+};
+
+void addShotOptions(CLI::App* sub, Common& c, bool withFrames) {
+    sub->add_option("shot", c.shot, "Shot file (YAML)")->required();
+    sub->add_option("--set", c.sets, "Override a shot key, e.g. --set particle_spacing=0.01 "
+                                     "--set fluids.water.viscosity=0.1 (same validation as the file)")
+        ->take_all();
+    if (withFrames) {
+        sub->add_option("--frames", c.frames, "Frames to write: 1-100, 1-100x2, 5,7,9-12 (default: the shot's)");
+        sub->add_option("--threads", c.threads, "Worker threads (default: all cores)")->check(CLI::PositiveNumber);
+        sub->add_flag("-q,--quiet", c.quiet, "No progress output");
+    }
+}
+
+int runCheck(const Common& c) {
+    const Shot shot = loadShot(c.shot, c.sets);
+    const ShotSummary s = summarizeShot(shot);
+    fmt::print("shot            {}\n", c.shot);
+    fmt::print("frames          {} ({} frames at {} fps, {:.4g} s)\n", shot.framesText, shot.frames.size(),
+               shot.sim.fps, shot.frameTime(shot.lastFrame()));
+    fmt::print("output          {}\n", shot.outputDir.string());
+    fmt::print("particles       {}\n", s.particles);
+    for (std::size_t i = 0; i < shot.sim.fluids.size(); ++i) {
+        const auto& f = shot.sim.fluids[i];
+        fmt::print("  fluid '{}'    {} particles, mass {:.6g} kg, rest density {} kg/m^3, viscosity {} Pa s, "
+                   "stiffness {} m^2/s^2 (sound speed {:.4g} m/s)\n",
+                   f.name, s.particlesPerFluid[i], s.massPerFluid[i], f.restDensity, f.viscosity, f.stiffness,
+                   std::sqrt(f.stiffness));
+    }
+    fmt::print("spacing         {} m\n", shot.sim.particleSpacing);
+    fmt::print("kernel radius   {:.6g} m ({} x spacing)\n", s.kernelRadius, shot.sim.solver.kernelRatio);
+    fmt::print("time step       ~{:.4g} s at rest (~{:.1f} substeps per frame)\n", s.estimatedDtSeconds,
+               s.substepsPerFrame);
+    fmt::print("grid cells      {:.0f}\n", s.gridCells);
+    fmt::print("memory          ~{:.1f} MiB estimated\n", s.estimatedBytes / (1024.0 * 1024.0));
+    fmt::print("particle cache  {}\n", shot.particlePath(shot.firstFrame()).string());
+    fmt::print("log             {}\n", shot.logPath().string());
+    if (s.particles == 0) fmt::print("warning: the shot has no particles\n");
+    return 0;
+}
+
+int runSim(const Common& c) {
+    const Shot shot = loadShot(c.shot, c.sets);
+    SimStageOptions opt;
+    opt.quiet = c.quiet;
+    if (!c.frames.empty()) {
+        try {
+            opt.frames = parseFrameRange(c.frames);
+        } catch (const std::invalid_argument& e) {
+            throw ShotError(fmt::format("--frames: {} (got '{}', expected e.g. 1-48, 1-48x2 or 5,7,9-12)", e.what(),
+                                        c.frames));
+        }
+    }
+    std::unique_ptr<tbb::global_control> threads;
+    if (c.threads > 0)
+        threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, c.threads);
+    const SimStageResult r = runSimStage(shot, opt);
+    if (!c.quiet)
+        fmt::print(stderr, "sim: {} frame(s), {} particles, {:.2f} s -> {}\n", r.framesWritten, r.particles,
+                   r.seconds, shot.particlePath(shot.firstFrame()).parent_path().string());
+    return 0;
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{"sphfx: SPH fluid simulation for visual effects (shot YAML -> particle caches)"};
+    app.set_version_flag("--version", std::string("sphfx ") + kSphfxVersion);
+    app.require_subcommand(1);
+    Common c;
+    CLI::App* sim = app.add_subcommand("sim", "Simulate a shot and write per-frame particle caches");
+    addShotOptions(sim, c, true);
+    CLI::App* check = app.add_subcommand("check", "Validate a shot and print its resolved parameters");
+    addShotOptions(check, c, false);
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        const int rc = app.exit(e);
+        return rc == 0 ? 0 : 2;
+    }
+    try {
+        if (*check) return runCheck(c);
+        if (*sim) return runSim(c);
+    } catch (const ShotError& e) {
+        fmt::print(stderr, "error: {}\n", e.what());
+        return 2;
+    } catch (const SimulationError& e) {
+        fmt::print(stderr, "\nerror: simulation failed: {}\n", e.what());
+        return 3;
+    } catch (const IoError& e) {
+        fmt::print(stderr, "\nerror: {}\n", e.what());
+        return 3;
+    } catch (const std::exception& e) {
+        fmt::print(stderr, "\nerror: {}\n", e.what());
+        return 1;
+    }
+    return 0;
+}

@@ -1,0 +1,177 @@
+#include "sim_stage.h"
+
+#include "errors.h"
+#include "frame_range.h"
+#include "neighbor_grid.h"
+#include "particle_cache.h"
+#include "progress.h"
+#include "solver.h"
+#include "sources.h"
+#include "version.h"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <set>
+
+namespace sphfx {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+/// Bytes per particle while simulating: solver arrays (position, velocity,
+/// acceleration 3x12, density, pressure, id, cell key, permutation 5x4), plus
+/// what writing a points cache holds at once (a copy of P, v, density,
+/// pressure, id and the point index, ~40 bytes).
+constexpr double kSolverBytesPerParticle = 56.0;
+constexpr double kCacheWriteBytesPerParticle = 40.0;
+
+json paramsJson(const Shot& shot) {
+    const SimParams& s = shot.sim;
+    json fluids = json::array();
+    for (const auto& f : s.fluids)
+        fluids.push_back({{"name", f.name},
+                          {"rest_density", f.restDensity},
+                          {"viscosity", f.viscosity},
+                          {"stiffness", f.stiffness},
+                          {"boxes", f.boxSources.size()}});
+    return {{"frames", shot.framesText},
+            {"fps", s.fps},
+            {"particle_spacing", s.particleSpacing},
+            {"kernel_radius", s.kernelRadius()},
+            {"gravity", {s.gravity[0], s.gravity[1], s.gravity[2]}},
+            {"domain",
+             {{"min", {s.domain.min[0], s.domain.min[1], s.domain.min[2]}},
+              {"max", {s.domain.max[0], s.domain.max[1], s.domain.max[2]}}}},
+            {"solver",
+             {{"method", s.solver.method},
+              {"cfl", s.solver.cfl},
+              {"max_substeps", s.solver.maxSubsteps},
+              {"kernel_ratio", s.solver.kernelRatio},
+              {"restitution", s.solver.restitution},
+              {"artificial_viscosity", s.solver.artificialViscosity},
+              {"wall_ghosts", s.solver.wallGhosts},
+              {"negative_pressure", s.solver.negativePressure == NegativePressure::Clamp ? "clamp" : "allow"}}},
+            {"fluids", fluids}};
+}
+
+} // namespace
+
+ShotSummary summarizeShot(const Shot& shot) {
+    ShotSummary s;
+    const SimParams& p = shot.sim;
+    s.kernelRadius = p.kernelRadius();
+    for (const auto& f : p.fluids) {
+        std::size_t n = 0;
+        for (const auto& b : f.boxSources) {
+            std::size_t c = 1;
+            for (int a = 0; a < 3; ++a) c *= std::size_t(latticeCount(double(b.max[a]) - b.min[a], p.particleSpacing));
+            n += c;
+        }
+        s.particlesPerFluid.push_back(n);
+        s.particles += n;
+        s.massPerFluid.push_back(latticeParticleMass(f.restDensity, p.particleSpacing, s.kernelRadius));
+        s.soundSpeed = std::max(s.soundSpeed, std::sqrt(f.stiffness));
+    }
+    double dt = p.solver.cfl * s.kernelRadius / s.soundSpeed;
+    for (const auto& f : p.fluids)
+        if (f.viscosity > 0)
+            dt = std::min(dt, p.solver.viscousFactor * double(s.kernelRadius) * s.kernelRadius /
+                                  (15.0 * f.viscosity / f.restDensity));
+    s.estimatedDtSeconds = dt;
+    s.substepsPerFrame = 1.0 / (p.fps * dt);
+    s.gridCells = NeighborGrid::cellCountFor(p.domain, s.kernelRadius);
+    s.estimatedBytes =
+        double(s.particles) * (kSolverBytesPerParticle + kCacheWriteBytesPerParticle) + s.gridCells * 4.0;
+    return s;
+}
+
+SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::vector<int> want = opt.frames ? *opt.frames : shot.frames;
+    const std::set<int> shotFrames(shot.frames.begin(), shot.frames.end());
+    for (int f : want)
+        if (!shotFrames.count(f))
+            throw ShotError(fmt::format("--frames: frame {} is not in the shot's range {} ({})", f, shot.framesText,
+                                        shot.file.string()));
+    const std::set<int> wanted(want.begin(), want.end());
+    const int last = want.empty() ? shot.firstFrame() : *wanted.rbegin();
+
+    uint32_t nextId = 0;
+    ParticleFrame init = buildInitialParticles(shot.sim, nextId);
+    init.frame = shot.firstFrame();
+    init.timeSeconds = 0;
+    auto solver = makeSolver(shot.sim, std::move(init));
+
+    fs::create_directories(shot.logPath().parent_path());
+    std::ofstream log(shot.logPath(), std::ios::trunc);
+    if (!log) throw IoError(fmt::format("{}: cannot write the frame log", shot.logPath().string()));
+    log << json{{"type", "shot"},
+                {"shot", fs::absolute(shot.file).string()},
+                {"version", kSphfxVersion},
+                {"particles", solver->particles().size()},
+                {"frames_written", formatFrameList(want)},
+                {"params", paramsJson(shot)}}
+               .dump()
+        << '\n';
+    log.flush();
+
+    Progress progress("sim", int(want.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
+    SimStageResult res;
+    res.particles = solver->particles().size();
+    for (int f : shot.frames) {
+        if (f > last) break;
+        const auto tf = std::chrono::steady_clock::now();
+        const FrameStats st = solver->advanceTo(shot.frameTime(f), f);
+        const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
+        if (!wanted.count(f)) continue;
+        const auto tw = std::chrono::steady_clock::now();
+        const ParticleFrame& p = solver->particles();
+        CacheMetadata meta;
+        meta.frame = f;
+        meta.timeSeconds = p.timeSeconds;
+        meta.strings["sphfx_version"] = kSphfxVersion;
+        meta.strings["shot"] = fs::absolute(shot.file).string();
+        meta.numbers["particle_spacing"] = shot.sim.particleSpacing;
+        meta.numbers["kernel_radius"] = shot.sim.kernelRadius();
+        const fs::path path = shot.particlePath(f);
+        writeParticleCache(path, p, shot.sim.kernelRadius(), meta);
+        const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
+        ++res.framesWritten;
+        log << json{{"type", "frame"},
+                    {"frame", f},
+                    {"time", p.timeSeconds},
+                    {"particles", p.size()},
+                    {"substeps", st.substeps},
+                    {"dt_min", st.minDtSeconds},
+                    {"dt_max", st.maxDtSeconds},
+                    {"max_density_error", st.maxDensityError},
+                    {"mean_density_error", st.meanDensityError},
+                    {"max_speed", st.maxSpeed},
+                    {"seconds", simSeconds + writeSeconds},
+                    {"seconds_phases",
+                     {{"sort", st.phases.sort},
+                      {"density", st.phases.density},
+                      {"forces", st.phases.forces},
+                      {"integrate", st.phases.integrate},
+                      {"write", writeSeconds}}},
+                    {"cache", path.string()}}
+                   .dump()
+            << '\n';
+        log.flush();
+        progress.update(res.framesWritten,
+                        fmt::format("frame {} | {} substeps | {} particles | max rho err {:.2f}%", f, st.substeps,
+                                    p.size(), 100.0 * st.maxDensityError));
+    }
+    progress.finish();
+    res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return res;
+}
+
+} // namespace sphfx

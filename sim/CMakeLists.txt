@@ -1,0 +1,6 @@
+add_library(sphfx_sim STATIC
+  neighbor_grid.cpp
+  sources.cpp
+  wcsph.cpp)
+target_include_directories(sphfx_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(sphfx_sim PUBLIC TBB::tbb PRIVATE fmt::fmt sphfx_warnings sphfx_opt)

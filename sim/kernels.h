@@ -1,0 +1,69 @@
+/// @file kernels.h
+/// @brief The three smoothing kernels of Müller, Charypar & Gross 2003 (as used
+/// in the seed paper, section 3.5): poly6 for density, the spiky kernel's
+/// gradient for pressure, and the viscosity kernel's Laplacian for viscosity.
+/// All take the kernel (support) radius h in metres and vanish for r >= h.
+#pragma once
+
+#include <cmath>
+#include <numbers>
+
+namespace sphfx {
+
+struct SphKernels {
+    float h = 1, h2 = 1;
+    float poly6Coef = 0;     ///< 315 / (64 pi h^9)
+    float spikyCoef = 0;     ///< 15 / (pi h^6)          (W_spiky)
+    float spikyGradCoef = 0; ///< 45 / (pi h^6)          (|grad W_spiky| = c (h-r)^2)
+    float viscCoef = 0;      ///< 15 / (2 pi h^3)        (W_viscosity)
+    float viscLapCoef = 0;   ///< 45 / (pi h^6)          (lap W_viscosity = c (h-r))
+
+    explicit SphKernels(double hMeters) { setRadius(hMeters); }
+
+    void setRadius(double hm) {
+        const double pi = std::numbers::pi;
+        h = float(hm);
+        h2 = float(hm * hm);
+        poly6Coef = float(315.0 / (64.0 * pi * std::pow(hm, 9)));
+        spikyCoef = float(15.0 / (pi * std::pow(hm, 6)));
+        spikyGradCoef = float(45.0 / (pi * std::pow(hm, 6)));
+        viscCoef = float(15.0 / (2.0 * pi * std::pow(hm, 3)));
+        viscLapCoef = float(45.0 / (pi * std::pow(hm, 6)));
+    }
+
+    /// W_poly6 from the squared distance (no square root needed).
+    float poly6(float r2) const {
+        if (r2 >= h2) return 0.f;
+        const float t = h2 - r2;
+        return poly6Coef * t * t * t;
+    }
+    /// d W_poly6 / dr (scalar; the gradient is this times r_vec / r).
+    float poly6Derivative(float r) const {
+        if (r >= h) return 0.f;
+        const float t = h2 - r * r;
+        return -6.f * poly6Coef * r * t * t;
+    }
+    float spiky(float r) const {
+        if (r >= h) return 0.f;
+        const float t = h - r;
+        return spikyCoef * t * t * t;
+    }
+    /// d W_spiky / dr = -45/(pi h^6) (h - r)^2 (negative: points inwards).
+    float spikyDerivative(float r) const {
+        if (r >= h) return 0.f;
+        const float t = h - r;
+        return -spikyGradCoef * t * t;
+    }
+    float viscosity(float r) const {
+        if (r >= h || r <= 0.f) return 0.f;
+        const float q = r / h;
+        return viscCoef * (-0.5f * q * q * q + q * q + 0.5f / q - 1.f);
+    }
+    /// Laplacian of W_viscosity: 45/(pi h^6) (h - r), positive on [0, h).
+    float viscosityLaplacian(float r) const {
+        if (r >= h) return 0.f;
+        return viscLapCoef * (h - r);
+    }
+};
+
+} // namespace sphfx

@@ -1,0 +1,56 @@
+/// @file particles.h
+/// @brief The plain particle data every stage exchanges: a struct-of-arrays
+/// frame (positions, velocities, density, pressure, stable ids) plus the time
+/// it belongs to. No behaviour beyond sizing; stages own their own scratch.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace sphfx {
+
+/// Struct-of-arrays particle store. Positions/velocities are single precision
+/// (metres, metres per second): float resolves 0.1 micrometre at 10 m, far
+/// below any particle spacing a shot uses.
+///
+/// `id` is a stable global id (never reused, never renumbered when particles
+/// are re-sorted or, later, migrated between ranks). `fluid` is allocated only
+/// when the scene has more than one fluid; `pressure` only when an output
+/// asks for it.
+struct ParticleFrame {
+    std::vector<float> px, py, pz;   ///< position [m]
+    std::vector<float> vx, vy, vz;   ///< velocity [m/s]
+    std::vector<float> density;      ///< [kg/m^3]
+    std::vector<float> pressure;     ///< [Pa], optional (empty when unused)
+    std::vector<uint32_t> id;        ///< stable global id
+    std::vector<uint8_t> fluid;      ///< fluid index, optional (empty: all fluid 0)
+
+    int frame = 0;          ///< frame number this state belongs to
+    double timeSeconds = 0; ///< simulated time [s]
+
+    std::size_t size() const { return px.size(); }
+    bool empty() const { return px.empty(); }
+
+    /// Resize the always-present arrays; optional ones follow only if in use.
+    void resize(std::size_t n) {
+        px.resize(n); py.resize(n); pz.resize(n);
+        vx.resize(n); vy.resize(n); vz.resize(n);
+        density.resize(n); id.resize(n);
+        if (!pressure.empty()) pressure.resize(n);
+        if (!fluid.empty()) fluid.resize(n);
+    }
+    void reserve(std::size_t n) {
+        px.reserve(n); py.reserve(n); pz.reserve(n);
+        vx.reserve(n); vy.reserve(n); vz.reserve(n);
+        density.reserve(n); id.reserve(n);
+    }
+};
+
+/// Axis-aligned box [m].
+struct Box3 {
+    float min[3] = {0, 0, 0};
+    float max[3] = {1, 1, 1};
+};
+
+} // namespace sphfx

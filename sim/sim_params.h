@@ -1,0 +1,47 @@
+/// @file sim_params.h
+/// @brief Plain, validated-elsewhere parameters of a simulation (SI units).
+/// io/ fills these from a shot file; sim/ never sees YAML.
+#pragma once
+
+#include "particles.h"
+
+#include <string>
+#include <vector>
+
+namespace sphfx {
+
+struct FluidParams {
+    std::string name = "fluid";
+    float restDensity = 1000.f;  ///< rho0 [kg/m^3]
+    float viscosity = 0.f;       ///< dynamic viscosity mu [Pa s] (seed eq. f_visc)
+    float stiffness = 1000.f;    ///< k of p = k (rho - rho0) [m^2/s^2]; sound speed c = sqrt(k)
+    std::vector<Box3> boxSources;  ///< axis-aligned boxes filled with particles at t = 0
+};
+
+enum class NegativePressure { Clamp, Allow };
+
+struct SolverParams {
+    std::string method = "wcsph";
+    double cfl = 0.4;               ///< dt <= cfl * h / (c + |v|max)
+    double forceFactor = 0.25;      ///< dt <= forceFactor * sqrt(h / |a|max)
+    double viscousFactor = 0.5;     ///< dt <= viscousFactor * h^2 / (15 nu)  (see wcsph.cpp)
+    int maxSubsteps = 20000;        ///< per frame; exceeding it is an error
+    float restitution = 0.f;        ///< normal-velocity restitution at the domain walls, [0,1]
+    float kernelRatio = 2.f;        ///< h = kernelRatio * particle spacing
+    double artificialViscosity = 0.05;  ///< Monaghan alpha (wcsph.cpp); 0 = the seed's equations only
+    bool wallGhosts = true;         ///< mirror particles behind the walls (wcsph.h)
+    NegativePressure negativePressure = NegativePressure::Clamp;
+};
+
+struct SimParams {
+    Box3 domain;
+    float gravity[3] = {0.f, -9.81f, 0.f};  ///< [m/s^2]
+    float particleSpacing = 0.01f;          ///< lattice spacing s [m]
+    double fps = 24.0;
+    std::vector<FluidParams> fluids;
+    SolverParams solver;
+
+    float kernelRadius() const { return solver.kernelRatio * particleSpacing; }
+};
+
+} // namespace sphfx

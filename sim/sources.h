@@ -1,0 +1,27 @@
+/// @file sources.h
+/// @brief Initial fluid: fill shapes with particles on a cubic lattice.
+#pragma once
+
+#include "particles.h"
+
+#include <cstdint>
+
+namespace sphfx {
+
+/// Number of lattice points along one axis of length `extent` at `spacing`.
+/// A box whose edge is an integer multiple of the spacing (within 1e-4) holds
+/// exactly that many layers, each half a spacing from the faces.
+int latticeCount(double extent, double spacing);
+
+/// Append particles on a lattice filling `box`, centred in it, at rest.
+/// Ids continue from `nextId`. Returns the number added.
+std::size_t fillBox(const Box3& box, float spacing, uint8_t fluid, bool multiFluid, ParticleFrame& out,
+                    uint32_t& nextId);
+
+struct SimParams;
+
+/// The particles a shot starts with: every fluid's sources, in fluid order,
+/// ids 0..N-1 in that order (the `fluid` array only when there are several).
+ParticleFrame buildInitialParticles(const SimParams& params, uint32_t& nextId);
+
+} // namespace sphfx

@@ -1,0 +1,505 @@
+#include "wcsph.h"
+
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fmt/format.h>
+
+namespace sphfx {
+
+namespace {
+constexpr std::size_t kGrain = 1024;
+constexpr std::size_t kGhostBlock = 4096;
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// max over i of f(i), exact (order-independent), so deterministic.
+template <class F>
+float parallelMax(std::size_t n, F&& f) {
+    return tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, n, kGrain), 0.f,
+        [&](const tbb::blocked_range<std::size_t>& r, float m) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) m = std::max(m, f(i));
+            return m;
+        },
+        [](float a, float b) { return std::max(a, b); });
+}
+
+Box3 expanded(const Box3& b, float by) {
+    Box3 e = b;
+    for (int a = 0; a < 3; ++a) {
+        e.min[a] -= by;
+        e.max[a] += by;
+    }
+    return e;
+}
+
+/// Read-only view of one particle set (real or images) for the inner loops.
+struct View {
+    const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;
+    const uint8_t* fl;
+};
+View viewOf(const ParticleFrame& f) {
+    return {f.px.data(), f.py.data(), f.pz.data(), f.vx.data(), f.vy.data(), f.vz.data(),
+            f.density.data(), f.pressure.data(), f.fluid.empty() ? nullptr : f.fluid.data()};
+}
+
+/// Unnormalised poly6 sum over [b, e) of a view: sum m_j (h^2 - r^2)^3.
+template <bool kMulti>
+inline float densitySum(const View& v, uint32_t b, uint32_t e, float xi, float yi, float zi, float h2,
+                        const float* mass) {
+    float s = 0.f;
+#pragma omp simd reduction(+ : s)
+    for (uint32_t j = b; j < e; ++j) {
+        const float dx = xi - v.x[j], dy = yi - v.y[j], dz = zi - v.z[j];
+        const float t = std::max(h2 - (dx * dx + dy * dy + dz * dz), 0.f);
+        if constexpr (kMulti) s += t * t * t * mass[v.fl[j]];
+        else s += t * t * t;
+    }
+    return s;
+}
+
+struct Accum {
+    float x = 0, y = 0, z = 0;
+};
+struct ParticleI {
+    float x, y, z, vx, vy, vz, p, mu, rho;
+};
+/// Constants of the pair loop.
+struct PairConst {
+    float h, h2;
+    float cP;      ///< 45/(pi h^6) / 2 (pressure, with the 1/2 of (p_i+p_j)/2)
+    float cV;      ///< 45/(pi h^6) (viscosity Laplacian)
+    float cAV;     ///< alpha * c * h * 45/(pi h^6) * 2 (artificial viscosity, see below)
+    float eps2;    ///< 0.01 h^2
+};
+
+/// Pressure + viscosity force density on particle i from [b, e) of a view.
+///
+/// kAV adds Monaghan's artificial viscosity (Monaghan 1992) to the seed's
+/// forces: for approaching pairs (v_ij . r_ij < 0)
+///   a_i += m_j alpha c h (-v_ij . r_ij) / (rho_ij (r^2 + 0.01 h^2)) |grad W_spiky| r_ij / r,
+/// rho_ij = (rho_i + rho_j)/2. It is what stops particles passing through
+/// one another where the clamped pressure is zero (rarefactions, the free
+/// surface); pairwise antisymmetric, so momentum stays conserved, and it
+/// only ever removes kinetic energy. alpha = 0 gives the seed's equations.
+template <bool kMulti, bool kVisc, bool kAV>
+inline void forceSum(const View& v, uint32_t b, uint32_t e, const ParticleI& pi, const PairConst& k,
+                     const float* mass, const float* mu, Accum& acc) {
+    float sx = 0.f, sy = 0.f, sz = 0.f;
+#pragma omp simd reduction(+ : sx, sy, sz)
+    for (uint32_t j = b; j < e; ++j) {
+        const float dx = pi.x - v.x[j], dy = pi.y - v.y[j], dz = pi.z - v.z[j];
+        const float r2 = dx * dx + dy * dy + dz * dz;
+        const bool in = r2 < k.h2 && r2 > 0.f;  // r2 == 0: itself (or coincident: no direction)
+        const float rr = std::sqrt(in ? r2 : k.h2);
+        const float t = in ? k.h - rr : 0.f;
+        const float mj = kMulti ? mass[v.fl[j]] : mass[0];
+        const float mOverRho = mj / v.rho[j];
+        // -m_j (p_i+p_j)/(2 rho_j) grad W_spiky, grad W = -45/(pi h^6) (h-r)^2 r_ij/r
+        float fp = mOverRho * (pi.p + v.p[j]) * k.cP * t * t / rr;
+        const float dvx = v.vx[j] - pi.vx, dvy = v.vy[j] - pi.vy, dvz = v.vz[j] - pi.vz;
+        if constexpr (kAV) {
+            const float vr = -(dvx * dx + dvy * dy + dvz * dz);  // v_ij . r_ij
+            const float approach = vr < 0.f ? -vr : 0.f;
+            // multiplied by rho_i: the sum is divided by rho_i at the end
+            fp += pi.rho * mj * k.cAV * approach / ((pi.rho + v.rho[j]) * (r2 + k.eps2)) * t * t / rr;
+        }
+        sx += fp * dx;
+        sy += fp * dy;
+        sz += fp * dz;
+        if constexpr (kVisc) {
+            const float muij = kMulti ? 0.5f * (pi.mu + mu[v.fl[j]]) : pi.mu;
+            const float fv = muij * mOverRho * k.cV * t;  // mu m_j (v_j - v_i)/rho_j lap W_visc
+            sx += fv * dvx;
+            sy += fv * dvy;
+            sz += fv * dvz;
+        }
+    }
+    acc.x += sx;
+    acc.y += sy;
+    acc.z += sz;
+}
+} // namespace
+
+float latticeParticleMass(float restDensity, float spacing, float kernelRadius) {
+    const SphKernels k(kernelRadius);
+    const int n = int(std::ceil(kernelRadius / spacing)) + 1;
+    double sum = 0;
+    for (int a = -n; a <= n; ++a)
+        for (int b = -n; b <= n; ++b)
+            for (int c = -n; c <= n; ++c) {
+                const double r2 = double(spacing) * spacing * (a * a + b * b + c * c);
+                sum += k.poly6(float(r2));
+            }
+    return float(restDensity / sum);
+}
+
+WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial)
+    : params_(params),
+      kern_(params.kernelRadius()),
+      grid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
+      ghostGrid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
+      p_(std::move(initial)) {
+    if (params_.fluids.empty()) throw std::invalid_argument("WcsphSolver: no fluids");
+    if (params_.fluids.size() > 255) throw std::invalid_argument("WcsphSolver: more than 255 fluids");
+    const bool multi = params_.fluids.size() > 1;
+    if (multi && p_.fluid.size() != p_.size())
+        throw std::invalid_argument("WcsphSolver: several fluids but no per-particle fluid index");
+    if (!multi) p_.fluid.clear();
+    for (const auto& f : params_.fluids) {
+        mass_.push_back(latticeParticleMass(f.restDensity, params_.particleSpacing, kern_.h));
+        restDensity_.push_back(f.restDensity);
+        stiffness_.push_back(f.stiffness);
+        viscosity_.push_back(f.viscosity);
+        soundSpeedMax_ = std::max(soundSpeedMax_, std::sqrt(f.stiffness));
+        kinematicViscosityMax_ = std::max(kinematicViscosityMax_, f.viscosity / f.restDensity);
+        anyViscosity_ = anyViscosity_ || f.viscosity > 0.f;
+    }
+    p_.density.resize(p_.size());
+    p_.pressure.resize(p_.size());
+}
+
+double WcsphSolver::bytesPerParticle() const {
+    const double n = double(std::max<std::size_t>(p_.size(), 1));
+    auto frameBytes = [](const ParticleFrame& f) {
+        return (f.px.capacity() + f.py.capacity() + f.pz.capacity() + f.vx.capacity() + f.vy.capacity() +
+                f.vz.capacity() + f.density.capacity() + f.pressure.capacity()) * 4.0 +
+               f.id.capacity() * 4.0 + f.fluid.capacity();
+    };
+    const double bytes = frameBytes(p_) + frameBytes(g_) + (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 +
+                         idScratch_.capacity() * 4.0 + fluidScratch_.capacity() + grid_.bytesHeld() +
+                         ghostGrid_.bytesHeld();
+    return bytes / n;
+}
+
+bool WcsphSolver::nearWall(float x, float y, float z) const {
+    const Box3& d = params_.domain;
+    const float h = kern_.h;
+    return x - d.min[0] < h || d.max[0] - x < h || y - d.min[1] < h || d.max[1] - y < h || z - d.min[2] < h ||
+           d.max[2] - z < h;
+}
+
+void WcsphSolver::sortByCell() {
+    // Density and pressure are not permuted: they are valid only for an
+    // order that has not changed since they were computed.
+    if (sorted_) return;
+    const auto t0 = Clock::now();
+    const std::size_t n = p_.size();
+    grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n);
+    const auto& perm = grid_.perm();
+    // The acceleration arrays are dead between substeps: use them as scratch.
+    applyPermutation(p_.px, perm, ax_);
+    applyPermutation(p_.py, perm, ax_);
+    applyPermutation(p_.pz, perm, ax_);
+    applyPermutation(p_.vx, perm, ax_);
+    applyPermutation(p_.vy, perm, ax_);
+    applyPermutation(p_.vz, perm, ax_);
+    applyPermutation(p_.id, perm, idScratch_);
+    if (!p_.fluid.empty()) applyPermutation(p_.fluid, perm, fluidScratch_);
+    ax_.resize(n);
+    ay_.resize(n);
+    az_.resize(n);
+    if (params_.solver.wallGhosts) buildGhosts();
+    sorted_ = true;
+    densityValid_ = false;
+    phases_.sort += since(t0);
+}
+
+void WcsphSolver::buildGhosts() {
+    // Images of particle i: reflect in every subset of the walls within h,
+    // except the empty subset. Counted per block, prefix-summed over blocks,
+    // then filled, so the image order is fixed whatever the thread count.
+    const std::size_t n = p_.size();
+    const std::size_t blocks = (n + kGhostBlock - 1) / kGhostBlock;
+    const Box3& d = params_.domain;
+    const float h = kern_.h;
+    const float halfS = 0.5f * params_.particleSpacing;
+    auto options = [&](std::size_t i, float mirror[3][3], int count[3]) {
+        const float pos[3] = {p_.px[i], p_.py[i], p_.pz[i]};
+        for (int a = 0; a < 3; ++a) {
+            int c = 0;
+            mirror[a][c++] = pos[a];
+            // Images sit at least half a spacing behind the wall (where the
+            // lattice puts them at rest), so a particle pressed onto the wall
+            // never meets its own image at r = 0 and is pushed back out.
+            if (pos[a] - d.min[a] < h) mirror[a][c++] = std::min(2.f * d.min[a] - pos[a], d.min[a] - halfS);
+            if (d.max[a] - pos[a] < h) mirror[a][c++] = std::max(2.f * d.max[a] - pos[a], d.max[a] + halfS);
+            count[a] = c;
+        }
+    };
+    std::vector<std::size_t> offset(blocks + 1, 0);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::size_t c = 0;
+        for (std::size_t i = b * kGhostBlock, e = std::min(n, i + kGhostBlock); i < e; ++i) {
+            if (!nearWall(p_.px[i], p_.py[i], p_.pz[i])) continue;
+            float m[3][3];
+            int k[3];
+            options(i, m, k);
+            c += std::size_t(k[0] * k[1] * k[2] - 1);
+        }
+        offset[b + 1] = c;
+    });
+    for (std::size_t b = 0; b < blocks; ++b) offset[b + 1] += offset[b];
+    const bool multi = !p_.fluid.empty();
+    g_.fluid.clear();
+    g_.pressure.assign(1, 0.f);  // mark as in use so resize() sizes it
+    if (multi) g_.fluid.assign(1, 0);
+    g_.resize(offset[blocks]);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::size_t o = offset[b];
+        for (std::size_t i = b * kGhostBlock, e = std::min(n, i + kGhostBlock); i < e; ++i) {
+            if (!nearWall(p_.px[i], p_.py[i], p_.pz[i])) continue;
+            float m[3][3];
+            int k[3];
+            options(i, m, k);
+            const float v[3] = {p_.vx[i], p_.vy[i], p_.vz[i]};
+            for (int c = 0; c < k[2]; ++c)
+                for (int bb = 0; bb < k[1]; ++bb)
+                    for (int a = 0; a < k[0]; ++a) {
+                        if (a == 0 && bb == 0 && c == 0) continue;
+                        g_.px[o] = m[0][a];
+                        g_.py[o] = m[1][bb];
+                        g_.pz[o] = m[2][c];
+                        // free slip: the reflected components reverse
+                        g_.vx[o] = a ? -v[0] : v[0];
+                        g_.vy[o] = bb ? -v[1] : v[1];
+                        g_.vz[o] = c ? -v[2] : v[2];
+                        g_.id[o] = uint32_t(i);
+                        if (multi) g_.fluid[o] = p_.fluid[i];
+                        ++o;
+                    }
+        }
+    });
+    ghostGrid_.build(g_.px.data(), g_.py.data(), g_.pz.data(), g_.size());
+    const auto& perm = ghostGrid_.perm();
+    applyPermutation(g_.px, perm, g_.density);
+    applyPermutation(g_.py, perm, g_.density);
+    applyPermutation(g_.pz, perm, g_.density);
+    applyPermutation(g_.vx, perm, g_.density);
+    applyPermutation(g_.vy, perm, g_.density);
+    applyPermutation(g_.vz, perm, g_.density);
+    applyPermutation(g_.id, perm, idScratch_);
+    if (multi) applyPermutation(g_.fluid, perm, fluidScratch_);
+    g_.density.resize(g_.size());
+}
+
+template <bool kMulti>
+void WcsphSolver::densityPass() {
+    const float h2 = kern_.h2;
+    const View real = viewOf(p_), img = viewOf(g_);
+    const float* mass = mass_.data();
+    const bool ghosts = params_.solver.wallGhosts && !g_.empty();
+    const bool clamp = params_.solver.negativePressure == NegativePressure::Clamp;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), kGrain), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            const float xi = real.x[i], yi = real.y[i], zi = real.z[i];
+            const uint32_t key = grid_.keyOf(xi, yi, zi);
+            float sum = 0.f;
+            grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) {
+                sum += densitySum<kMulti>(real, b, e, xi, yi, zi, h2, mass);
+            });
+            if (ghosts && nearWall(xi, yi, zi))
+                ghostGrid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) {
+                    sum += densitySum<kMulti>(img, b, e, xi, yi, zi, h2, mass);
+                });
+            const int f = kMulti ? real.fl[i] : 0;
+            const float rho = kern_.poly6Coef * (kMulti ? sum : sum * mass[0]);
+            p_.density[i] = rho;
+            const float pr = stiffness_[f] * (rho - restDensity_[f]);
+            p_.pressure[i] = clamp ? std::max(pr, 0.f) : pr;
+        }
+    });
+    if (ghosts)  // an image carries its source's density and pressure
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, g_.size(), kGrain), [&](const auto& r) {
+            for (std::size_t k = r.begin(); k != r.end(); ++k) {
+                g_.density[k] = p_.density[g_.id[k]];
+                g_.pressure[k] = p_.pressure[g_.id[k]];
+            }
+        });
+}
+
+void WcsphSolver::computeDensity() {
+    if (densityValid_) return;
+    const auto t0 = Clock::now();
+    if (p_.fluid.empty()) densityPass<false>();
+    else densityPass<true>();
+    densityValid_ = true;
+    phases_.density += since(t0);
+}
+
+template <bool kMulti>
+void WcsphSolver::forcePass() {
+    const View real = viewOf(p_), img = viewOf(g_);
+    const float* mass = mass_.data();
+    const float* mu = viscosity_.data();
+    PairConst k;
+    k.h = kern_.h;
+    k.h2 = kern_.h2;
+    k.cP = 0.5f * kern_.spikyGradCoef;
+    k.cV = kern_.viscLapCoef;
+    k.cAV = float(2.0 * params_.solver.artificialViscosity * soundSpeedMax_ * kern_.h) * kern_.spikyGradCoef;
+    k.eps2 = 0.01f * kern_.h2;
+    const float g[3] = {params_.gravity[0], params_.gravity[1], params_.gravity[2]};
+    const bool ghosts = params_.solver.wallGhosts && !g_.empty();
+    auto run = [&]<bool kVisc, bool kAV>() {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), kGrain), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const ParticleI pi{real.x[i],  real.y[i], real.z[i],
+                                   real.vx[i], real.vy[i], real.vz[i],
+                                   real.p[i],  mu[kMulti ? real.fl[i] : 0], real.rho[i]};
+                const uint32_t key = grid_.keyOf(pi.x, pi.y, pi.z);
+                Accum acc;
+                grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) {
+                    forceSum<kMulti, kVisc, kAV>(real, b, e, pi, k, mass, mu, acc);
+                });
+                if (ghosts && nearWall(pi.x, pi.y, pi.z))
+                    ghostGrid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) {
+                        forceSum<kMulti, kVisc, kAV>(img, b, e, pi, k, mass, mu, acc);
+                    });
+                const float invRho = 1.f / pi.rho;
+                ax_[i] = acc.x * invRho + g[0];
+                ay_[i] = acc.y * invRho + g[1];
+                az_[i] = acc.z * invRho + g[2];
+            }
+        });
+    };
+    const bool av = params_.solver.artificialViscosity > 0;
+    if (anyViscosity_) {
+        if (av) run.template operator()<true, true>();
+        else run.template operator()<true, false>();
+    } else {
+        if (av) run.template operator()<false, true>();
+        else run.template operator()<false, false>();
+    }
+}
+
+void WcsphSolver::computeForces() {
+    const auto t0 = Clock::now();
+    if (p_.fluid.empty()) forcePass<false>();
+    else forcePass<true>();
+    const std::size_t n = p_.size();
+    maxAccel_ = std::sqrt(parallelMax(n, [&](std::size_t i) {
+        return ax_[i] * ax_[i] + ay_[i] * ay_[i] + az_[i] * az_[i];
+    }));
+    maxSpeed_ = std::sqrt(parallelMax(n, [&](std::size_t i) {
+        return p_.vx[i] * p_.vx[i] + p_.vy[i] * p_.vy[i] + p_.vz[i] * p_.vz[i];
+    }));
+    phases_.forces += since(t0);
+}
+
+double WcsphSolver::chooseDt(double remaining) const {
+    const double h = kern_.h;
+    double dt = params_.solver.cfl * h / (double(soundSpeedMax_) + maxSpeed_);
+    if (maxAccel_ > 0) dt = std::min(dt, params_.solver.forceFactor * std::sqrt(h / maxAccel_));
+    // Explicit viscosity is stable while dt * lambda_max <= 2, with
+    // lambda_max <= 2 nu sum_j V_j lap W = 2 nu * 15 / h^2 for this kernel.
+    if (kinematicViscosityMax_ > 0)
+        dt = std::min(dt, params_.solver.viscousFactor * h * h / (15.0 * kinematicViscosityMax_));
+    // Land exactly on the frame boundary without leaving a sliver step.
+    if (dt >= remaining) return remaining;
+    if (2 * dt > remaining) return 0.5 * remaining;
+    return dt;
+}
+
+bool WcsphSolver::integrate(float dt) {
+    const auto t0 = Clock::now();
+    const Box3& dom = params_.domain;
+    const float e = params_.solver.restitution;
+    float* pos[3] = {p_.px.data(), p_.py.data(), p_.pz.data()};
+    float* vel[3] = {p_.vx.data(), p_.vy.data(), p_.vz.data()};
+    const float* acc[3] = {ax_.data(), ay_.data(), az_.data()};
+    const float bad = parallelMax(p_.size(), [&](std::size_t i) {
+        float nonFinite = 0.f;
+        for (int a = 0; a < 3; ++a) {
+            float v = vel[a][i] + dt * acc[a][i];
+            float x = pos[a][i] + dt * v;
+            // Seed 3.4: a collision reflects the velocity component normal to
+            // the wall (scaled by the restitution); the particle goes back
+            // onto the wall.
+            if (x < dom.min[a]) {
+                x = dom.min[a];
+                if (v < 0.f) v = -e * v;
+            } else if (x > dom.max[a]) {
+                x = dom.max[a];
+                if (v > 0.f) v = -e * v;
+            }
+            if (!std::isfinite(x) || !std::isfinite(v)) nonFinite = 1.f;
+            pos[a][i] = x;
+            vel[a][i] = v;
+        }
+        return nonFinite;
+    });
+    densityValid_ = false;
+    sorted_ = false;
+    phases_.integrate += since(t0);
+    return bad == 0.f;
+}
+
+void WcsphSolver::measureDensityError(FrameStats& s) const {
+    const std::size_t n = p_.size();
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    auto err = [&](std::size_t i) { return p_.density[i] / restDensity_[fl ? fl[i] : 0] - 1.f; };
+    s.maxDensityError = n ? tbb::parallel_reduce(
+                                tbb::blocked_range<std::size_t>(0, n, kGrain), -1e30f,
+                                [&](const auto& r, float m) {
+                                    for (std::size_t i = r.begin(); i != r.end(); ++i) m = std::max(m, err(i));
+                                    return m;
+                                },
+                                [](float a, float b) { return std::max(a, b); })
+                          : 0.0;
+    double sum = 0;  // serial: a fixed summation order keeps logs reproducible
+    for (std::size_t i = 0; i < n; ++i) sum += std::fabs(err(i));
+    s.meanDensityError = n ? sum / double(n) : 0.0;
+}
+
+FrameStats WcsphSolver::advanceTo(double endSeconds, int frame) {
+    FrameStats s;
+    phases_ = {};
+    int sub = 0;
+    while (p_.timeSeconds < endSeconds) {
+        if (sub >= params_.solver.maxSubsteps)
+            throw SimulationError(fmt::format("frame {}: needed more than max_substeps = {} substeps (t = {:.6g} s "
+                                              "of {:.6g} s); raise solver.max_substeps or soften the fluid",
+                                              frame, params_.solver.maxSubsteps, p_.timeSeconds, endSeconds),
+                                  frame, sub);
+        sortByCell();
+        computeDensity();
+        computeForces();
+        const double remaining = endSeconds - p_.timeSeconds;
+        const double dt = chooseDt(remaining);
+        if (!integrate(float(dt)))
+            throw SimulationError(fmt::format("frame {} substep {}: particle state became non-finite (NaN/inf) at "
+                                              "t = {:.6g} s, dt = {:.3g} s; consider a smaller solver.cfl or a "
+                                              "softer stiffness",
+                                              frame, sub, p_.timeSeconds, dt),
+                                  frame, sub);
+        p_.timeSeconds = (dt == remaining) ? endSeconds : p_.timeSeconds + dt;
+        s.minDtSeconds = std::min(s.minDtSeconds, dt);
+        s.maxDtSeconds = std::max(s.maxDtSeconds, dt);
+        ++sub;
+    }
+    // Make density and pressure match the frame's positions (reused by the
+    // next substep, so this costs nothing extra over a run).
+    sortByCell();
+    computeDensity();
+    p_.frame = frame;
+    s.substeps = sub;
+    if (sub == 0) s.minDtSeconds = 0;
+    s.maxSpeed = std::sqrt(parallelMax(p_.size(), [&](std::size_t i) {
+        return p_.vx[i] * p_.vx[i] + p_.vy[i] * p_.vy[i] + p_.vz[i] * p_.vz[i];
+    }));
+    measureDensityError(s);
+    s.phases = phases_;
+    return s;
+}
+
+std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial) {
+    if (params.solver.method == "wcsph") return std::make_unique<WcsphSolver>(params, std::move(initial));
+    throw std::invalid_argument("unknown solver method '" + params.solver.method + "' (expected: wcsph)");
+}
+
+} // namespace sphfx

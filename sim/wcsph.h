@@ -1,0 +1,72 @@
+/// @file wcsph.h
+/// @brief Weakly compressible SPH after Müller, Charypar & Gross 2003, as the
+/// seed paper uses it: density by poly6 summation, p = k (rho - rho0),
+/// symmetric pressure force f = -sum m_j (p_i + p_j)/(2 rho_j) grad W_spiky,
+/// viscosity f = mu sum m_j (v_j - v_i)/rho_j lap W_visc, gravity, and the
+/// domain box as walls. Symplectic Euler.
+///
+/// Walls. A particle near a wall misses the neighbours the wall cuts off;
+/// with nothing done its density drops, and the fluid sinks into the floor
+/// until the bottom layers are over-compressed. Here every particle within h
+/// of a wall gets a mirror image behind it (and behind two or three walls at
+/// edges and corners) with the same density and pressure and the normal
+/// velocity reversed (free slip); an image is never closer than half a
+/// spacing behind the wall. On the initial lattice the images are
+/// exactly the missing lattice, so a box filled to its walls starts at rest
+/// density with no kick. The seed's collision rule (reflect the normal
+/// velocity, with restitution, and put the particle back on the wall) stays
+/// as the hard constraint.
+///
+/// Every pass is a gather over the 27 cells around a particle (each particle
+/// writes only itself), parallel with TBB, so the result is bitwise the same
+/// for the same input whatever the thread count.
+#pragma once
+
+#include "kernels.h"
+#include "neighbor_grid.h"
+#include "solver.h"
+
+namespace sphfx {
+
+class WcsphSolver final : public FluidSolver {
+public:
+    WcsphSolver(const SimParams& params, ParticleFrame initial);
+
+    FrameStats advanceTo(double endSeconds, int frame) override;
+    const ParticleFrame& particles() const override { return p_; }
+    float particleMass(int fluid) const override { return mass_[fluid]; }
+    double bytesPerParticle() const override;
+    std::size_t ghostCount() const { return g_.size(); }
+
+private:
+    double chooseDt(double remaining) const;
+    void sortByCell();
+    void buildGhosts();
+    void computeDensity();
+    void computeForces();
+    /// Returns false if any position or velocity became non-finite.
+    bool integrate(float dt);
+    template <bool kMulti> void densityPass();
+    template <bool kMulti> void forcePass();
+    void measureDensityError(FrameStats& s) const;
+    bool nearWall(float x, float y, float z) const;
+
+    SimParams params_;
+    SphKernels kern_;
+    NeighborGrid grid_;       // real particles
+    NeighborGrid ghostGrid_;  // wall images, same cells
+    ParticleFrame p_;
+    ParticleFrame g_;         // wall images (id = index of the source particle)
+    std::vector<float> ax_, ay_, az_;  // accelerations; permutation scratch between substeps
+    std::vector<uint32_t> idScratch_;
+    std::vector<uint8_t> fluidScratch_;
+    std::vector<float> mass_, restDensity_, stiffness_, viscosity_;
+    float soundSpeedMax_ = 0, kinematicViscosityMax_ = 0;
+    float maxSpeed_ = 0, maxAccel_ = 0;
+    bool densityValid_ = false;
+    bool sorted_ = false;  // order and images match the current positions
+    bool anyViscosity_ = false;
+    PhaseSeconds phases_;
+};
+
+} // namespace sphfx
