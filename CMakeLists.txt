@@ -20,8 +20,9 @@ add_library(sphfx_warnings INTERFACE)
 target_compile_options(sphfx_warnings INTERFACE -Wall -Wextra)
 add_library(sphfx_opt INTERFACE)
 # -fopenmp-simd lets `#pragma omp simd reduction` vectorise the neighbour sums
-# without -ffast-math; no OpenMP runtime is linked.
-target_compile_options(sphfx_opt INTERFACE -fopenmp-simd $<$<BOOL:${SPHFX_NATIVE}>:-march=native>)
+# without -ffast-math; no OpenMP runtime is linked. -fno-math-errno lets sqrt
+# vectorise (nothing here reads errno).
+target_compile_options(sphfx_opt INTERFACE -fopenmp-simd -fno-math-errno $<$<BOOL:${SPHFX_NATIVE}>:-march=native>)
 
 find_program(MOLD_LINKER mold)
 if(MOLD_LINKER)

@@ -40,6 +40,15 @@ public:
     float cellSize() const { return cell_; }
 
     uint32_t keyOf(float x, float y, float z) const;
+    /// World-space box of a cell.
+    void cellBounds(uint32_t key, float lo[3], float hi[3]) const {
+        const uint32_t c[3] = {key % uint32_t(dims_[0]), (key / uint32_t(dims_[0])) % uint32_t(dims_[1]),
+                               key / (uint32_t(dims_[0]) * uint32_t(dims_[1]))};
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = origin_[a] + float(c[a]) * cell_;
+            hi[a] = lo[a] + cell_;
+        }
+    }
 
     /// Calls f(begin, end) for each of the (up to) 9 contiguous sorted-index
     /// ranges covering the 27 cells around the cell `key`.

@@ -10,6 +10,9 @@
 
 namespace sphfx {
 
+using wcsph_internal::CellBox;
+using wcsph_internal::CellCandidates;
+
 namespace {
 constexpr std::size_t kGrain = 1024;
 constexpr std::size_t kGhostBlock = 4096;
@@ -37,7 +40,7 @@ Box3 expanded(const Box3& b, float by) {
     return e;
 }
 
-/// Read-only view of one particle set (real or images) for the inner loops.
+/// Read-only view of one particle set (real or images).
 struct View {
     const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;
     const uint8_t* fl;
@@ -47,24 +50,52 @@ View viewOf(const ParticleFrame& f) {
             f.density.data(), f.pressure.data(), f.fluid.empty() ? nullptr : f.fluid.data()};
 }
 
-/// Unnormalised poly6 sum over [b, e) of a view: sum m_j (h^2 - r^2)^3.
-template <bool kMulti>
-inline float densitySum(const View& v, uint32_t b, uint32_t e, float xi, float yi, float zi, float h2,
-                        const float* mass) {
+/// Append candidates [b, e) of a view that can reach the cell box.
+template <bool kForces>
+void gather(CellCandidates& c, const View& v, uint32_t b, uint32_t e, const CellBox& box, float h2,
+            const float* mass, const float* mu) {
+    c.reserve(c.n + (e - b), kForces);
+    std::size_t k = c.n;
+    for (uint32_t j = b; j < e; ++j) {
+        // Branch-free compaction: always write slot k, advance only if kept.
+        const float px = v.x[j], py = v.y[j], pz = v.z[j];
+        const float dx = std::max({box.lo[0] - px, 0.f, px - box.hi[0]});
+        const float dy = std::max({box.lo[1] - py, 0.f, py - box.hi[1]});
+        const float dz = std::max({box.lo[2] - pz, 0.f, pz - box.hi[2]});
+        const int f = v.fl ? v.fl[j] : 0;
+        c.x[k] = px;
+        c.y[k] = py;
+        c.z[k] = pz;
+        c.m[k] = mass[f];
+        if constexpr (kForces) {
+            c.vx[k] = v.vx[j];
+            c.vy[k] = v.vy[j];
+            c.vz[k] = v.vz[j];
+            const float vol = mass[f] / v.rho[j];
+            c.vol[k] = vol;
+            c.mp[k] = vol * v.p[j];
+            c.rho[k] = v.rho[j];
+            c.mu[k] = mu[f];
+        }
+        k += (dx * dx + dy * dy + dz * dz < h2) ? 1 : 0;
+    }
+    c.n = k;
+}
+
+/// Unnormalised poly6 sum: sum_j m_j (h^2 - r^2)^3.
+inline float densitySum(const CellCandidates& c, float xi, float yi, float zi, float h2) {
+    const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data(), *M = c.m.data();
+    const std::size_t n = c.n;
     float s = 0.f;
 #pragma omp simd reduction(+ : s)
-    for (uint32_t j = b; j < e; ++j) {
-        const float dx = xi - v.x[j], dy = yi - v.y[j], dz = zi - v.z[j];
+    for (std::size_t j = 0; j < n; ++j) {
+        const float dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
         const float t = std::max(h2 - (dx * dx + dy * dy + dz * dz), 0.f);
-        if constexpr (kMulti) s += t * t * t * mass[v.fl[j]];
-        else s += t * t * t;
+        s += t * t * t * M[j];
     }
     return s;
 }
 
-struct Accum {
-    float x = 0, y = 0, z = 0;
-};
 struct ParticleI {
     float x, y, z, vx, vy, vz, p, mu, rho;
 };
@@ -77,7 +108,7 @@ struct PairConst {
     float eps2;    ///< 0.01 h^2
 };
 
-/// Pressure + viscosity force density on particle i from [b, e) of a view.
+/// Pressure + viscosity force density on particle i from the candidates.
 ///
 /// kAV adds Monaghan's artificial viscosity (Monaghan 1992) to the seed's
 /// forces: for approaching pairs (v_ij . r_ij < 0)
@@ -87,41 +118,43 @@ struct PairConst {
 /// surface); pairwise antisymmetric, so momentum stays conserved, and it
 /// only ever removes kinetic energy. alpha = 0 gives the seed's equations.
 template <bool kMulti, bool kVisc, bool kAV>
-inline void forceSum(const View& v, uint32_t b, uint32_t e, const ParticleI& pi, const PairConst& k,
-                     const float* mass, const float* mu, Accum& acc) {
+inline void forceSum(const CellCandidates& c, const ParticleI& pi, const PairConst& k, float out[3]) {
+    const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data();
+    const float *VX = c.vx.data(), *VY = c.vy.data(), *VZ = c.vz.data();
+    const float *VOL = c.vol.data(), *MP = c.mp.data(), *M = c.m.data(), *RHO = c.rho.data(), *MU = c.mu.data();
+    const std::size_t n = c.n;
     float sx = 0.f, sy = 0.f, sz = 0.f;
 #pragma omp simd reduction(+ : sx, sy, sz)
-    for (uint32_t j = b; j < e; ++j) {
-        const float dx = pi.x - v.x[j], dy = pi.y - v.y[j], dz = pi.z - v.z[j];
+    for (std::size_t j = 0; j < n; ++j) {
+        const float dx = pi.x - X[j], dy = pi.y - Y[j], dz = pi.z - Z[j];
         const float r2 = dx * dx + dy * dy + dz * dz;
         const bool in = r2 < k.h2 && r2 > 0.f;  // r2 == 0: itself (or coincident: no direction)
         const float rr = std::sqrt(in ? r2 : k.h2);
         const float t = in ? k.h - rr : 0.f;
-        const float mj = kMulti ? mass[v.fl[j]] : mass[0];
-        const float mOverRho = mj / v.rho[j];
+        const float tt = t * t / rr;  // |grad W_spiky| / r up to its constant
         // -m_j (p_i+p_j)/(2 rho_j) grad W_spiky, grad W = -45/(pi h^6) (h-r)^2 r_ij/r
-        float fp = mOverRho * (pi.p + v.p[j]) * k.cP * t * t / rr;
-        const float dvx = v.vx[j] - pi.vx, dvy = v.vy[j] - pi.vy, dvz = v.vz[j] - pi.vz;
+        float fp = (pi.p * VOL[j] + MP[j]) * k.cP * tt;
+        const float dvx = VX[j] - pi.vx, dvy = VY[j] - pi.vy, dvz = VZ[j] - pi.vz;
         if constexpr (kAV) {
             const float vr = -(dvx * dx + dvy * dy + dvz * dz);  // v_ij . r_ij
             const float approach = vr < 0.f ? -vr : 0.f;
             // multiplied by rho_i: the sum is divided by rho_i at the end
-            fp += pi.rho * mj * k.cAV * approach / ((pi.rho + v.rho[j]) * (r2 + k.eps2)) * t * t / rr;
+            fp += pi.rho * M[j] * k.cAV * approach / ((pi.rho + RHO[j]) * (r2 + k.eps2)) * tt;
         }
         sx += fp * dx;
         sy += fp * dy;
         sz += fp * dz;
         if constexpr (kVisc) {
-            const float muij = kMulti ? 0.5f * (pi.mu + mu[v.fl[j]]) : pi.mu;
-            const float fv = muij * mOverRho * k.cV * t;  // mu m_j (v_j - v_i)/rho_j lap W_visc
+            const float muij = kMulti ? 0.5f * (pi.mu + MU[j]) : pi.mu;
+            const float fv = muij * VOL[j] * k.cV * t;  // mu m_j (v_j - v_i)/rho_j lap W_visc
             sx += fv * dvx;
             sy += fv * dvy;
             sz += fv * dvz;
         }
     }
-    acc.x += sx;
-    acc.y += sy;
-    acc.z += sz;
+    out[0] = sx;
+    out[1] = sy;
+    out[2] = sz;
 }
 } // namespace
 
@@ -203,6 +236,7 @@ void WcsphSolver::sortByCell() {
     ax_.resize(n);
     ay_.resize(n);
     az_.resize(n);
+    buildCellRuns();
     if (params_.solver.wallGhosts) buildGhosts();
     sorted_ = true;
     densityValid_ = false;
@@ -287,33 +321,67 @@ void WcsphSolver::buildGhosts() {
     g_.density.resize(g_.size());
 }
 
-template <bool kMulti>
-void WcsphSolver::densityPass() {
-    const float h2 = kern_.h2;
+template <bool kForces, class PerParticle>
+void WcsphSolver::forEachCell(PerParticle&& body) {
     const View real = viewOf(p_), img = viewOf(g_);
     const float* mass = mass_.data();
+    const float* mu = viscosity_.data();
     const bool ghosts = params_.solver.wallGhosts && !g_.empty();
-    const bool clamp = params_.solver.negativePressure == NegativePressure::Clamp;
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), kGrain), [&](const auto& r) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            const float xi = real.x[i], yi = real.y[i], zi = real.z[i];
-            const uint32_t key = grid_.keyOf(xi, yi, zi);
-            float sum = 0.f;
-            grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) {
-                sum += densitySum<kMulti>(real, b, e, xi, yi, zi, h2, mass);
+    const float h2 = kern_.h2;
+    const std::size_t cells = cellRuns_.size() - 1;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 16), [&](const auto& r) {
+        CellCandidates& c = candidates_.local();
+        for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
+            const uint32_t s = cellRuns_[ci], e = cellRuns_[ci + 1];
+            const uint32_t key = grid_.keyOf(real.x[s], real.y[s], real.z[s]);
+            CellBox box;
+            grid_.cellBounds(key, box.lo, box.hi);
+            c.n = 0;
+            grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t en) {
+                gather<kForces>(c, real, b, en, box, h2, mass, mu);
             });
-            if (ghosts && nearWall(xi, yi, zi))
-                ghostGrid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) {
-                    sum += densitySum<kMulti>(img, b, e, xi, yi, zi, h2, mass);
+            if (ghosts && boxNearWall(box))
+                ghostGrid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t en) {
+                    gather<kForces>(c, img, b, en, box, h2, mass, mu);
                 });
-            const int f = kMulti ? real.fl[i] : 0;
-            const float rho = kern_.poly6Coef * (kMulti ? sum : sum * mass[0]);
-            p_.density[i] = rho;
-            const float pr = stiffness_[f] * (rho - restDensity_[f]);
-            p_.pressure[i] = clamp ? std::max(pr, 0.f) : pr;
+            for (uint32_t i = s; i < e; ++i) body(i, c);
         }
     });
-    if (ghosts)  // an image carries its source's density and pressure
+}
+
+void WcsphSolver::buildCellRuns() {
+    // Start index of every occupied cell in the sorted order (+ end).
+    cellRuns_.clear();
+    const std::size_t n = p_.size();
+    uint32_t prev = ~0u;
+    for (std::size_t i = 0; i < n; ++i) {
+        const uint32_t k = grid_.keyOf(p_.px[i], p_.py[i], p_.pz[i]);
+        if (k != prev) cellRuns_.push_back(uint32_t(i));
+        prev = k;
+    }
+    cellRuns_.push_back(uint32_t(n));
+}
+
+bool WcsphSolver::boxNearWall(const CellBox& b) const {
+    const Box3& d = params_.domain;
+    const float h = kern_.h;
+    for (int a = 0; a < 3; ++a)
+        if (b.lo[a] - d.min[a] < h || d.max[a] - b.hi[a] < h) return true;
+    return false;
+}
+
+void WcsphSolver::densityPass() {
+    const float h2 = kern_.h2;
+    const bool clamp = params_.solver.negativePressure == NegativePressure::Clamp;
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    forEachCell<false>([&](uint32_t i, const CellCandidates& c) {
+        const float rho = kern_.poly6Coef * densitySum(c, p_.px[i], p_.py[i], p_.pz[i], h2);
+        const int f = fl ? fl[i] : 0;
+        p_.density[i] = rho;
+        const float pr = stiffness_[f] * (rho - restDensity_[f]);
+        p_.pressure[i] = clamp ? std::max(pr, 0.f) : pr;
+    });
+    if (params_.solver.wallGhosts && !g_.empty())  // an image carries its source's density and pressure
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, g_.size(), kGrain), [&](const auto& r) {
             for (std::size_t k = r.begin(); k != r.end(); ++k) {
                 g_.density[k] = p_.density[g_.id[k]];
@@ -325,17 +393,15 @@ void WcsphSolver::densityPass() {
 void WcsphSolver::computeDensity() {
     if (densityValid_) return;
     const auto t0 = Clock::now();
-    if (p_.fluid.empty()) densityPass<false>();
-    else densityPass<true>();
+    densityPass();
     densityValid_ = true;
     phases_.density += since(t0);
 }
 
 template <bool kMulti>
 void WcsphSolver::forcePass() {
-    const View real = viewOf(p_), img = viewOf(g_);
-    const float* mass = mass_.data();
     const float* mu = viscosity_.data();
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     PairConst k;
     k.h = kern_.h;
     k.h2 = kern_.h2;
@@ -344,27 +410,16 @@ void WcsphSolver::forcePass() {
     k.cAV = float(2.0 * params_.solver.artificialViscosity * soundSpeedMax_ * kern_.h) * kern_.spikyGradCoef;
     k.eps2 = 0.01f * kern_.h2;
     const float g[3] = {params_.gravity[0], params_.gravity[1], params_.gravity[2]};
-    const bool ghosts = params_.solver.wallGhosts && !g_.empty();
     auto run = [&]<bool kVisc, bool kAV>() {
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), kGrain), [&](const auto& r) {
-            for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                const ParticleI pi{real.x[i],  real.y[i], real.z[i],
-                                   real.vx[i], real.vy[i], real.vz[i],
-                                   real.p[i],  mu[kMulti ? real.fl[i] : 0], real.rho[i]};
-                const uint32_t key = grid_.keyOf(pi.x, pi.y, pi.z);
-                Accum acc;
-                grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) {
-                    forceSum<kMulti, kVisc, kAV>(real, b, e, pi, k, mass, mu, acc);
-                });
-                if (ghosts && nearWall(pi.x, pi.y, pi.z))
-                    ghostGrid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) {
-                        forceSum<kMulti, kVisc, kAV>(img, b, e, pi, k, mass, mu, acc);
-                    });
-                const float invRho = 1.f / pi.rho;
-                ax_[i] = acc.x * invRho + g[0];
-                ay_[i] = acc.y * invRho + g[1];
-                az_[i] = acc.z * invRho + g[2];
-            }
+        forEachCell<true>([&](uint32_t i, const CellCandidates& c) {
+            const ParticleI pi{p_.px[i], p_.py[i], p_.pz[i],          p_.vx[i],         p_.vy[i],
+                               p_.vz[i], p_.pressure[i], mu[fl ? fl[i] : 0], p_.density[i]};
+            float f[3];
+            forceSum<kMulti, kVisc, kAV>(c, pi, k, f);
+            const float invRho = 1.f / pi.rho;
+            ax_[i] = f[0] * invRho + g[0];
+            ay_[i] = f[1] * invRho + g[1];
+            az_[i] = f[2] * invRho + g[2];
         });
     };
     const bool av = params_.solver.artificialViscosity > 0;

@@ -26,7 +26,42 @@
 #include "neighbor_grid.h"
 #include "solver.h"
 
+#include <tbb/enumerable_thread_specific.h>
+
+#include <vector>
+
 namespace sphfx {
+
+namespace wcsph_internal {
+
+/// Candidates of one cell: the particles of the 27 cells around it that lie
+/// within h of the cell's box, copied into contiguous arrays so the inner
+/// loops of all particles in the cell run over one long, in-cache, SIMD-
+/// friendly sequence. Gathered in a fixed order (z, y, x rows; real then
+/// images), so sums do not depend on the thread that built them.
+struct CellCandidates {
+    std::vector<float> x, y, z, vx, vy, vz;
+    std::vector<float> m;      ///< mass m_j
+    std::vector<float> vol;    ///< m_j / rho_j
+    std::vector<float> mp;     ///< m_j p_j / rho_j
+    std::vector<float> rho;    ///< rho_j (artificial viscosity)
+    std::vector<float> mu;     ///< mu_j (several fluids only)
+    std::size_t n = 0;
+    void reserve(std::size_t c, bool forces) {
+        if (x.size() < c) {
+            x.resize(2 * c); y.resize(2 * c); z.resize(2 * c); m.resize(2 * c);
+        }
+        if (forces && vx.size() < c) {
+            for (auto* a : {&vx, &vy, &vz, &vol, &mp, &rho, &mu}) a->resize(2 * c);
+        }
+    }
+};
+
+struct CellBox {
+    float lo[3], hi[3];
+};
+
+} // namespace wcsph_internal
 
 class WcsphSolver final : public FluidSolver {
 public:
@@ -46,8 +81,11 @@ private:
     void computeForces();
     /// Returns false if any position or velocity became non-finite.
     bool integrate(float dt);
-    template <bool kMulti> void densityPass();
+    void densityPass();
     template <bool kMulti> void forcePass();
+    template <bool kForces, class PerParticle> void forEachCell(PerParticle&& body);
+    void buildCellRuns();
+    bool boxNearWall(const wcsph_internal::CellBox& b) const;
     void measureDensityError(FrameStats& s) const;
     bool nearWall(float x, float y, float z) const;
 
@@ -58,6 +96,8 @@ private:
     ParticleFrame p_;
     ParticleFrame g_;         // wall images (id = index of the source particle)
     std::vector<float> ax_, ay_, az_;  // accelerations; permutation scratch between substeps
+    std::vector<uint32_t> cellRuns_;  // first sorted index of each occupied cell, then N
+    tbb::enumerable_thread_specific<wcsph_internal::CellCandidates> candidates_;
     std::vector<uint32_t> idScratch_;
     std::vector<uint8_t> fluidScratch_;
     std::vector<float> mass_, restDensity_, stiffness_, viscosity_;

@@ -1,0 +1,91 @@
+// Solver throughput on a dam break from rest (not a test: prints figures).
+//   bench_solver [particles ...] [--substeps N] [--threads T]
+// For each size: particle-steps per second, the share of time per phase,
+// and bytes of solver state per particle.
+#include "solver.h"
+#include "sources.h"
+
+#include <tbb/global_control.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
+
+using namespace sphfx;
+
+namespace {
+SimParams damBreak(std::size_t target) {
+    // Column a x 2a x a in a tank 4a x 2.5a x a (a 3D dam break); spacing from the count.
+    const double a = 0.2;
+    const double vol = a * 2 * a * a;
+    SimParams p;
+    p.particleSpacing = float(std::cbrt(vol / double(target)));
+    const float s = p.particleSpacing;
+    const float d = std::round(float(a) / s) * s;
+    const float w = std::round(float(a) / s) * s;
+    p.domain.min[0] = p.domain.min[1] = p.domain.min[2] = 0;
+    p.domain.max[0] = 4 * w;
+    p.domain.max[1] = 2.5f * w;
+    p.domain.max[2] = d;
+    FluidParams f;
+    f.restDensity = 1000;
+    f.viscosity = 0.001f;
+    f.stiffness = float(std::pow(10 * std::sqrt(2 * 9.81 * 2 * a), 2));
+    Box3 b;
+    b.min[0] = b.min[1] = b.min[2] = 0;
+    b.max[0] = w;
+    b.max[1] = 2 * w;
+    b.max[2] = d;
+    f.boxSources.push_back(b);
+    p.fluids.push_back(f);
+    return p;
+}
+} // namespace
+
+int main(int argc, char** argv) {
+    std::vector<std::size_t> sizes;
+    int substeps = 40, threads = 0;
+    for (int i = 1; i < argc; ++i) {
+        if (!std::strcmp(argv[i], "--substeps") && i + 1 < argc) substeps = std::atoi(argv[++i]);
+        else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
+        else sizes.push_back(std::strtoull(argv[i], nullptr, 10));
+    }
+    if (sizes.empty()) sizes = {10000, 60000, 1000000};
+    std::unique_ptr<tbb::global_control> gc;
+    if (threads > 0) gc = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
+    std::printf("%10s %10s %12s %8s %8s %8s %8s %10s\n", "particles", "substeps", "Mpsteps/s", "sort%", "dens%",
+                "force%", "integ%", "B/particle");
+    for (std::size_t target : sizes) {
+        SimParams p = damBreak(target);
+        uint32_t id = 0;
+        ParticleFrame init = buildInitialParticles(p, id);
+        const std::size_t n = init.size();
+        auto solver = makeSolver(p, std::move(init));
+        // Warm up 0.02 s of flow so the front has formed, then measure.
+        solver->advanceTo(0.02, 0);
+        PhaseSeconds ph;
+        int done = 0;
+        double t = 0.02;
+        const auto t0 = std::chrono::steady_clock::now();
+        while (done < substeps) {
+            t += 1.0 / 2400;
+            const FrameStats st = solver->advanceTo(t, 1);
+            done += st.substeps;
+            ph.sort += st.phases.sort;
+            ph.density += st.phases.density;
+            ph.forces += st.phases.forces;
+            ph.integrate += st.phases.integrate;
+        }
+        const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        const double tot = ph.total();
+        std::printf("%10zu %10d %12.2f %8.1f %8.1f %8.1f %8.1f %10.1f\n", n, done, double(n) * done / wall / 1e6,
+                    100 * ph.sort / tot, 100 * ph.density / tot, 100 * ph.forces / tot, 100 * ph.integrate / tot,
+                    solver->bytesPerParticle());
+        std::fflush(stdout);
+    }
+}
