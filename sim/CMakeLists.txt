@@ -1,4 +1,5 @@
 add_library(sphfx_sim STATIC
+  analysis.cpp
   neighbor_grid.cpp
   sources.cpp
   wcsph.cpp)

@@ -68,4 +68,8 @@ std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame i
 /// spacing sum (with poly6) to exactly the rest density.
 float latticeParticleMass(float restDensity, float spacing, float kernelRadius);
 
+/// Factor that makes the seed's symmetric pressure force reproduce grad p
+/// exactly for a linear pressure field on the rest lattice (wcsph.h).
+float latticePressureGradientScale(float spacing, float kernelRadius);
+
 } // namespace sphfx

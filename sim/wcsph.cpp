@@ -171,6 +171,27 @@ float latticeParticleMass(float restDensity, float spacing, float kernelRadius) 
     return float(restDensity / sum);
 }
 
+float latticePressureGradientScale(float spacing, float kernelRadius) {
+    // G = sum_j V_j z_j d/dz_i W_spiky(x_i - x_j) at a lattice site x_i = 0,
+    // V_j = 1 / sum_j W_poly6 (the calibrated m / rho0): the discrete
+    // estimate of d p / dz for p = z. The seed's operator
+    // sum_j V_j (p_i + p_j)/2 grad W then estimates G/2 grad p.
+    const SphKernels k(kernelRadius);
+    const int n = int(std::ceil(kernelRadius / spacing)) + 1;
+    double G = 0, Wsum = 0;
+    for (int a = -n; a <= n; ++a)
+        for (int b = -n; b <= n; ++b)
+            for (int c = -n; c <= n; ++c) {
+                const double x = a * double(spacing), y = b * double(spacing), z = c * double(spacing);
+                const double r = std::sqrt(x * x + y * y + z * z);
+                Wsum += k.poly6(float(r * r));
+                if (r > 0) G += -z * double(k.spikyDerivative(float(r))) * (-z) / r;
+            }
+    // dW(x_i - x_j)/dz_i = W'(r) (z_i - z_j)/r = W'(r) (-z)/r; times p_j = z.
+    G = -G;  // W' < 0: make G positive
+    return float(2.0 / (G / Wsum));
+}
+
 WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial)
     : params_(params),
       kern_(params.kernelRadius()),
@@ -192,6 +213,7 @@ WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial)
         kinematicViscosityMax_ = std::max(kinematicViscosityMax_, f.viscosity / f.restDensity);
         anyViscosity_ = anyViscosity_ || f.viscosity > 0.f;
     }
+    pressureScale_ = latticePressureGradientScale(params_.particleSpacing, kern_.h);
     p_.density.resize(p_.size());
     p_.pressure.resize(p_.size());
 }
@@ -405,7 +427,7 @@ void WcsphSolver::forcePass() {
     PairConst k;
     k.h = kern_.h;
     k.h2 = kern_.h2;
-    k.cP = 0.5f * kern_.spikyGradCoef;
+    k.cP = 0.5f * kern_.spikyGradCoef * pressureScale_;
     k.cV = kern_.viscLapCoef;
     k.cAV = float(2.0 * params_.solver.artificialViscosity * soundSpeedMax_ * kern_.h) * kern_.spikyGradCoef;
     k.eps2 = 0.01f * kern_.h2;

@@ -5,6 +5,16 @@
 /// viscosity f = mu sum m_j (v_j - v_i)/rho_j lap W_visc, gravity, and the
 /// domain box as walls. Symplectic Euler.
 ///
+/// Pressure-gradient consistency. Taken literally, the seed's symmetric
+/// operator sum_j m_j (p_i + p_j)/(2 rho_j) grad W estimates only half of
+/// grad p in the continuum (the p_i term integrates to zero), and the spiky
+/// kernel's lattice sum at h = 2 spacings loses another ~45%: a column at
+/// rest then carries 3.6 times the hydrostatic pressure. The force keeps the
+/// seed's form but is multiplied by the constant that makes it exact for a
+/// linear pressure field on the rest lattice (latticePressureGradientScale,
+/// computed once like the particle mass). A constant factor keeps the
+/// forces pairwise symmetric, so momentum is still conserved.
+///
 /// Walls. A particle near a wall misses the neighbours the wall cuts off;
 /// with nothing done its density drops, and the fluid sinks into the floor
 /// until the bottom layers are over-compressed. Here every particle within h
@@ -101,6 +111,7 @@ private:
     std::vector<uint32_t> idScratch_;
     std::vector<uint8_t> fluidScratch_;
     std::vector<float> mass_, restDensity_, stiffness_, viscosity_;
+    float pressureScale_ = 1;  // latticePressureGradientScale (solver.h)
     float soundSpeedMax_ = 0, kinematicViscosityMax_ = 0;
     float maxSpeed_ = 0, maxAccel_ = 0;
     bool densityValid_ = false;

@@ -1,1 +1,21 @@
+include(GoogleTest)
 
+function(sphfx_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE sphfx_pipeline sphfx_io sphfx_sim GTest::gtest_main TBB::tbb fmt::fmt sphfx_warnings sphfx_opt)
+  target_compile_definitions(${name} PRIVATE
+    SPHFX_VALIDATION_DIR="${PROJECT_SOURCE_DIR}/tests/data/validation"
+    SPHFX_BINARY="$<TARGET_FILE:sphfx>"
+    SPHFX_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+endfunction()
+
+sphfx_test(test_kernels sim/test_kernels.cpp)
+sphfx_test(test_neighbor_grid sim/test_neighbor_grid.cpp)
+sphfx_test(test_solver sim/test_solver.cpp)
+sphfx_test(test_dam_break sim/test_dam_break.cpp)
+sphfx_test(test_frame_range io/test_frame_range.cpp)
+sphfx_test(test_shot io/test_shot.cpp)
+sphfx_test(test_particle_cache io/test_particle_cache.cpp)
+sphfx_test(test_cli pipeline/test_cli.cpp)
+add_dependencies(test_cli sphfx)

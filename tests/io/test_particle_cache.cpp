@@ -1,0 +1,105 @@
+#include "errors.h"
+#include "particle_cache.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <map>
+
+using namespace sphfx;
+namespace fs = std::filesystem;
+
+namespace {
+fs::path tempDir(const std::string& name) {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_test_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    return d;
+}
+ParticleFrame sample(std::size_t n, bool multi) {
+    ParticleFrame p;
+    p.resize(n);
+    p.pressure.resize(n);
+    if (multi) p.fluid.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+        p.px[i] = 0.01f * float(i % 17);
+        p.py[i] = 0.013f * float(i % 5);
+        p.pz[i] = -0.02f * float(i % 3);
+        p.vx[i] = float(i);
+        p.vy[i] = -float(i);
+        p.vz[i] = 0.5f;
+        p.density[i] = 1000.f + float(i);
+        p.pressure[i] = 10.f * float(i);
+        p.id[i] = uint32_t(1000 + i);
+        if (multi) p.fluid[i] = uint8_t(i % 2);
+    }
+    return p;
+}
+} // namespace
+
+TEST(ParticleCache, RoundTripsAttributesAndMetadata) {
+    const fs::path dir = tempDir("cache");
+    const ParticleFrame p = sample(500, true);
+    CacheMetadata meta;
+    meta.frame = 17;
+    meta.timeSeconds = 0.6667;
+    meta.strings["shot"] = "x.yaml";
+    writeParticleCache(dir / "p.0017.vdb", p, 0.04f, meta);
+    // atomic write: only the final file in the folder
+    std::size_t files = 0;
+    for (const auto& e : fs::directory_iterator(dir)) {
+        ++files;
+        EXPECT_EQ(e.path().filename(), "p.0017.vdb");
+    }
+    EXPECT_EQ(files, 1u);
+    CacheMetadata back;
+    const ParticleFrame q = readParticleCache(dir / "p.0017.vdb", &back);
+    EXPECT_EQ(back.frame, 17);
+    EXPECT_DOUBLE_EQ(back.timeSeconds, 0.6667);
+    EXPECT_EQ(back.strings["shot"], "x.yaml");
+    ASSERT_EQ(q.size(), p.size());
+    ASSERT_EQ(q.fluid.size(), p.size());
+    std::map<uint32_t, std::size_t> at;
+    for (std::size_t i = 0; i < q.size(); ++i) at[q.id[i]] = i;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+        const std::size_t j = at.at(p.id[i]);
+        EXPECT_NEAR(q.px[j], p.px[i], 1e-6);
+        EXPECT_NEAR(q.py[j], p.py[i], 1e-6);
+        EXPECT_NEAR(q.pz[j], p.pz[i], 1e-6);
+        EXPECT_EQ(q.vx[j], p.vx[i]);
+        EXPECT_EQ(q.density[j], p.density[i]);
+        EXPECT_EQ(q.pressure[j], p.pressure[i]);
+        EXPECT_EQ(q.fluid[j], p.fluid[i]);
+    }
+    fs::remove_all(dir);
+}
+
+TEST(ParticleCache, EmptyFrameIsAValidFile) {
+    const fs::path dir = tempDir("empty");
+    writeParticleCache(dir / "e.vdb", ParticleFrame{}, 0.1f, CacheMetadata{});
+    EXPECT_EQ(readParticleCache(dir / "e.vdb").size(), 0u);
+    fs::remove_all(dir);
+}
+
+TEST(ParticleCache, TruncatedOrMissingFileIsAnError) {
+    const fs::path dir = tempDir("trunc");
+    writeParticleCache(dir / "t.vdb", sample(200, false), 0.04f, CacheMetadata{});
+    const auto size = fs::file_size(dir / "t.vdb");
+    fs::resize_file(dir / "t.vdb", size / 2);
+    EXPECT_THROW(readParticleCache(dir / "t.vdb"), IoError);
+    EXPECT_THROW(readParticleCache(dir / "missing.vdb"), IoError);
+    fs::remove_all(dir);
+}
+
+TEST(ParticleCache, UnwritableTargetIsAnErrorAndLeavesNothing) {
+    // A regular file where the cache folder should be: fails even as root.
+    const fs::path dir = tempDir("ro");
+    std::ofstream(dir / "blocker") << "x";
+    EXPECT_THROW(writeParticleCache(dir / "blocker" / "x.vdb", sample(10, false), 0.04f, CacheMetadata{}), IoError);
+    std::size_t files = 0;
+    for (const auto& e : fs::directory_iterator(dir)) files += e.path().filename() != "blocker";
+    EXPECT_EQ(files, 0u);
+    fs::remove_all(dir);
+}

@@ -1,0 +1,128 @@
+// The sphfx binary end to end: exit codes, what is (not) written, logs.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace {
+struct CmdResult {
+    int code;
+    std::string out;
+};
+CmdResult run(const std::string& args) {
+    const std::string cmd = std::string(SPHFX_BINARY) + " " + args + " 2>&1";
+    FILE* p = ::popen(cmd.c_str(), "r");
+    std::string out;
+    char buf[4096];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+    const int st = ::pclose(p);
+    return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
+
+fs::path makeShot(const std::string& name, const std::string& extra = "", const std::string& frames = "1-3") {
+    const fs::path dir = fs::temp_directory_path() / ("sphfx_cli_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    std::ofstream(dir / "shot.yaml") << "frames: " << frames << R"(
+fps: 60
+output: out
+domain: {min: [0, 0, 0], max: [0.1, 0.1, 0.02]}
+particle_spacing: 0.005
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 200
+    sources:
+      - box: {min: [0, 0, 0], max: [0.04, 0.06, 0.02]}
+)" << extra;
+    return dir;
+}
+std::size_t lines(const fs::path& f) {
+    std::ifstream in(f);
+    std::size_t n = 0;
+    for (std::string l; std::getline(in, l);) ++n;
+    return n;
+}
+} // namespace
+
+TEST(Cli, HelpAndVersion) {
+    EXPECT_EQ(run("--version").code, 0);
+    EXPECT_NE(run("--version").out.find("sphfx 0."), std::string::npos);
+    const CmdResult h = run("--help");
+    EXPECT_EQ(h.code, 0);
+    EXPECT_NE(h.out.find("sim"), std::string::npos);
+    EXPECT_NE(h.out.find("check"), std::string::npos);
+    EXPECT_EQ(run("frobnicate").code, 2);
+}
+
+TEST(Cli, SimWritesOneCachePerFrameAndALogLine) {
+    const fs::path d = makeShot("sim");
+    const CmdResult r = run("sim " + (d / "shot.yaml").string() + " --threads 2");
+    ASSERT_EQ(r.code, 0) << r.out;
+    for (const char* f : {"out/cache/particles.0001.vdb", "out/cache/particles.0002.vdb", "out/cache/particles.0003.vdb"})
+        EXPECT_TRUE(fs::exists(d / f)) << f;
+    EXPECT_EQ(lines(d / "out/logs/sim.jsonl"), 4u);  // shot header + 3 frames
+    std::ifstream log(d / "out/logs/sim.jsonl");
+    std::string all((std::istreambuf_iterator<char>(log)), {});
+    for (const char* key : {"\"substeps\"", "\"dt_min\"", "\"dt_max\"", "\"max_density_error\"", "\"max_speed\"",
+                            "\"seconds\"", "\"particles\""})
+        EXPECT_NE(all.find(key), std::string::npos) << key;
+    // no temporary files left next to the caches
+    for (const auto& e : fs::directory_iterator(d / "out/cache"))
+        EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << e.path();
+    fs::remove_all(d);
+}
+
+TEST(Cli, FramesSubsetAndSetOverride) {
+    const fs::path d = makeShot("subset");
+    const CmdResult r = run("sim " + (d / "shot.yaml").string() + " --frames 2-3 --set particle_spacing=0.01 -q");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_FALSE(fs::exists(d / "out/cache/particles.0001.vdb"));
+    EXPECT_TRUE(fs::exists(d / "out/cache/particles.0003.vdb"));
+    EXPECT_EQ(run("sim " + (d / "shot.yaml").string() + " --frames 7").code, 2);  // not in the shot
+    EXPECT_EQ(run("sim " + (d / "shot.yaml").string() + " --frames 3-1").code, 2);
+    fs::remove_all(d);
+}
+
+TEST(Cli, BadShotExitsTwoNamesTheLineAndWritesNothing) {
+    const fs::path d = makeShot("bad", "solver: {cfll: 0.2}\n");
+    const CmdResult r = run("sim " + (d / "shot.yaml").string());
+    EXPECT_EQ(r.code, 2);
+    EXPECT_NE(r.out.find("shot.yaml:13:10: solver.cfll: unknown key"), std::string::npos) << r.out;
+    EXPECT_FALSE(fs::exists(d / "out"));
+    const CmdResult s = run("sim " + (d / "shot.yaml").string().substr(0, 5) + "/missing.yaml");
+    EXPECT_EQ(s.code, 2);
+    const CmdResult t = run("sim " + makeShot("bad2").string() + "/shot.yaml --set fluids.water.rest_density=-5");
+    EXPECT_EQ(t.code, 2);
+    EXPECT_NE(t.out.find("--set fluids.water.rest_density=-5"), std::string::npos) << t.out;
+    fs::remove_all(d);
+}
+
+TEST(Cli, CheckPrintsResolvedParameters) {
+    const fs::path d = makeShot("check");
+    const CmdResult r = run("check " + (d / "shot.yaml").string());
+    ASSERT_EQ(r.code, 0) << r.out;
+    // 8 x 12 x 4 lattice
+    EXPECT_NE(r.out.find("particles       384"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("kernel radius   0.01 m"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("memory"), std::string::npos);
+    EXPECT_NE(r.out.find("mass"), std::string::npos);
+    EXPECT_FALSE(fs::exists(d / "out"));
+    fs::remove_all(d);
+}
+
+TEST(Cli, FailedFrameExitsThreeAndKeepsEarlierFrames) {
+    const fs::path d = makeShot("fail", "solver: {max_substeps: 3}\n");
+    const CmdResult r = run("sim " + (d / "shot.yaml").string());
+    EXPECT_EQ(r.code, 3) << r.out;
+    EXPECT_NE(r.out.find("frame 2"), std::string::npos) << r.out;
+    EXPECT_TRUE(fs::exists(d / "out/cache/particles.0001.vdb"));   // the initial state
+    EXPECT_FALSE(fs::exists(d / "out/cache/particles.0002.vdb"));  // never half-written
+    fs::remove_all(d);
+}

@@ -1,0 +1,135 @@
+// Uniform-grid neighbour search against brute force.
+#include "neighbor_grid.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+#include <set>
+
+using namespace sphfx;
+
+namespace {
+struct Points {
+    std::vector<float> x, y, z;
+};
+
+// For every particle, the set of ids within r < h found through the grid.
+void checkAgainstBruteForce(Points p, const Box3& dom, float h) {
+    const std::size_t n = p.x.size();
+    std::vector<uint32_t> id(n);
+    for (std::size_t i = 0; i < n; ++i) id[i] = uint32_t(i);
+    const Points orig = p;
+    NeighborGrid g(dom, h);
+    g.build(p.x.data(), p.y.data(), p.z.data(), n);
+    std::vector<float> sf;
+    std::vector<uint32_t> su;
+    applyPermutation(p.x, g.perm(), sf);
+    applyPermutation(p.y, g.perm(), sf);
+    applyPermutation(p.z, g.perm(), sf);
+    applyPermutation(id, g.perm(), su);
+    // sorted by cell key, stable
+    for (std::size_t i = 1; i < n; ++i) {
+        const uint32_t a = g.keyOf(p.x[i - 1], p.y[i - 1], p.z[i - 1]), b = g.keyOf(p.x[i], p.y[i], p.z[i]);
+        ASSERT_LE(a, b);
+        if (a == b) {
+            ASSERT_LT(id[i - 1], id[i]);
+        }
+    }
+    const float h2 = h * h;
+    for (std::size_t i = 0; i < n; ++i) {
+        std::set<uint32_t> viaGrid, brute;
+        g.forEachNeighborRange(g.keyOf(p.x[i], p.y[i], p.z[i]), [&](uint32_t b, uint32_t e) {
+            for (uint32_t j = b; j < e; ++j) {
+                const float dx = p.x[i] - p.x[j], dy = p.y[i] - p.y[j], dz = p.z[i] - p.z[j];
+                if (dx * dx + dy * dy + dz * dz < h2) viaGrid.insert(id[j]);
+            }
+        });
+        const uint32_t me = id[i];
+        for (std::size_t j = 0; j < n; ++j) {
+            const float dx = orig.x[me] - orig.x[j], dy = orig.y[me] - orig.y[j], dz = orig.z[me] - orig.z[j];
+            if (dx * dx + dy * dy + dz * dz < h2) brute.insert(uint32_t(j));
+        }
+        ASSERT_EQ(viaGrid, brute) << "particle " << me;
+    }
+}
+
+Box3 unitBox() {
+    Box3 b;
+    for (int a = 0; a < 3; ++a) {
+        b.min[a] = 0.f;
+        b.max[a] = 1.f;
+    }
+    return b;
+}
+} // namespace
+
+TEST(NeighborGrid, RandomPointsMatchBruteForce) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> u(0.f, 1.f);
+    Points p;
+    for (int i = 0; i < 3000; ++i) {
+        p.x.push_back(u(rng));
+        p.y.push_back(u(rng));
+        p.z.push_back(u(rng));
+    }
+    checkAgainstBruteForce(p, unitBox(), 0.07f);
+}
+
+TEST(NeighborGrid, ClusteredPointsMatchBruteForce) {
+    std::mt19937 rng(11);
+    std::normal_distribution<float> nd(0.f, 0.02f);
+    Points p;
+    for (int c = 0; c < 5; ++c)
+        for (int i = 0; i < 600; ++i) {
+            p.x.push_back(0.2f + 0.15f * c + nd(rng));
+            p.y.push_back(0.5f + nd(rng));
+            p.z.push_back(0.5f + nd(rng));
+        }
+    checkAgainstBruteForce(p, unitBox(), 0.05f);
+}
+
+TEST(NeighborGrid, PointsOnCellBordersMatchBruteForce) {
+    // A lattice at exactly the cell size: every point on a cell border, and
+    // pairs at exactly r = h (excluded: r < h).
+    const float h = 0.125f;
+    Points p;
+    for (int i = 0; i <= 8; ++i)
+        for (int j = 0; j <= 8; ++j)
+            for (int k = 0; k <= 8; ++k) {
+                p.x.push_back(i * h);
+                p.y.push_back(j * h);
+                p.z.push_back(k * h);
+                p.x.push_back(i * h + 0.5f * h);  // and half-way points
+                p.y.push_back(j * h);
+                p.z.push_back(k * h + 0.999f * h);
+            }
+    checkAgainstBruteForce(p, unitBox(), h);
+}
+
+TEST(NeighborGrid, PointsOutsideTheDomainMatchBruteForce) {
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-0.5f, 1.5f);
+    Points p;
+    for (int i = 0; i < 2000; ++i) {
+        p.x.push_back(u(rng));
+        p.y.push_back(u(rng));
+        p.z.push_back(u(rng));
+    }
+    checkAgainstBruteForce(p, unitBox(), 0.1f);
+}
+
+TEST(NeighborGrid, EmptyAndSingle) {
+    Points p;
+    checkAgainstBruteForce(p, unitBox(), 0.1f);
+    p.x = {0.5f};
+    p.y = {0.5f};
+    p.z = {0.5f};
+    checkAgainstBruteForce(p, unitBox(), 0.1f);
+}
+
+TEST(NeighborGrid, RejectsBadCellSize) {
+    EXPECT_THROW(NeighborGrid(unitBox(), 0.f), std::invalid_argument);
+    EXPECT_THROW(NeighborGrid(unitBox(), -1.f), std::invalid_argument);
+    EXPECT_THROW(NeighborGrid(unitBox(), 1e-4f), std::invalid_argument);  // 10^12 cells
+}

@@ -1,0 +1,322 @@
+// WCSPH solver behaviour: determinism, hydrostatics, conservation, walls,
+// free-surface pressure, degenerate inputs, failure reporting.
+#include "analysis.h"
+#include "solver.h"
+#include "sources.h"
+
+#include <gtest/gtest.h>
+#include <tbb/task_arena.h>
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <random>
+
+using namespace sphfx;
+
+namespace {
+Box3 box(float x0, float y0, float z0, float x1, float y1, float z1) {
+    Box3 b;
+    b.min[0] = x0, b.min[1] = y0, b.min[2] = z0;
+    b.max[0] = x1, b.max[1] = y1, b.max[2] = z1;
+    return b;
+}
+
+SimParams waterIn(const Box3& domain, float spacing, float stiffness = 400.f, float mu = 0.001f) {
+    SimParams p;
+    p.domain = domain;
+    p.particleSpacing = spacing;
+    FluidParams f;
+    f.name = "water";
+    f.restDensity = 1000.f;
+    f.viscosity = mu;
+    f.stiffness = stiffness;
+    p.fluids.push_back(f);
+    return p;
+}
+
+ParticleFrame initial(const SimParams& p) {
+    uint32_t id = 0;
+    return buildInitialParticles(p, id);
+}
+
+void expectBitwiseEqual(const ParticleFrame& a, const ParticleFrame& b) {
+    ASSERT_EQ(a.size(), b.size());
+    EXPECT_EQ(a.px, b.px);
+    EXPECT_EQ(a.py, b.py);
+    EXPECT_EQ(a.pz, b.pz);
+    EXPECT_EQ(a.vx, b.vx);
+    EXPECT_EQ(a.vy, b.vy);
+    EXPECT_EQ(a.vz, b.vz);
+    EXPECT_EQ(a.density, b.density);
+    EXPECT_EQ(a.id, b.id);
+}
+
+ParticleFrame runSmallDamBreak(int threads) {
+    SimParams p = waterIn(box(0, 0, 0, 0.16f, 0.1f, 0.02f), 0.004f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.04f, 0.08f, 0.02f));
+    ParticleFrame out;
+    tbb::task_arena arena(threads);
+    arena.execute([&] {
+        auto s = makeSolver(p, initial(p));
+        s->advanceTo(0.05, 1);
+        out = s->particles();
+    });
+    return out;
+}
+} // namespace
+
+TEST(Solver, BitwiseIdenticalForSameInputAndAcrossThreadCounts) {
+    const ParticleFrame a = runSmallDamBreak(2);
+    const ParticleFrame b = runSmallDamBreak(2);
+    const ParticleFrame c = runSmallDamBreak(1);
+    expectBitwiseEqual(a, b);
+    expectBitwiseEqual(a, c);
+    // and the fluid did move (the comparison is not between two rest states)
+    double maxV = 0;
+    for (float v : a.vx) maxV = std::max(maxV, double(std::fabs(v)));
+    EXPECT_GT(maxV, 0.1);
+}
+
+TEST(Solver, IdsStayAPermutationOfTheInitialIds) {
+    const ParticleFrame a = runSmallDamBreak(2);
+    std::vector<uint32_t> ids = a.id;
+    std::sort(ids.begin(), ids.end());
+    for (std::size_t i = 0; i < ids.size(); ++i) ASSERT_EQ(ids[i], i);
+}
+
+TEST(Solver, HydrostaticColumnSettles) {
+    // Column 0.06 x 0.12 x 0.024 on the floor of a closed box. Settle 0.5 s
+    // (viscous, to damp the initial bounce), then average 20 snapshots over
+    // 0.4 s: WCSPH keeps a small sloshing noise (~0.03 m/s), which the
+    // average removes.
+    const float s = 0.004f;
+    const float H0 = 0.12f;
+    SimParams p = waterIn(box(0, 0, 0, 0.06f, 0.2f, 0.024f), s, 400.f, 0.5f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.06f, H0, 0.024f));
+    auto solver = makeSolver(p, initial(p));
+    double t = 0.5;
+    solver->advanceTo(t, 1);
+    const double g = 9.81;
+    std::map<int, double> pSum, dSum;
+    std::map<int, int> count;
+    double meanErr = 0, topSum = 0;
+    const int snaps = 20;
+    for (int k = 0; k < snaps; ++k) {
+        t += 0.02;
+        solver->advanceTo(t, 1);
+        const ParticleFrame& q = solver->particles();
+        double top = 0, err = 0;
+        for (std::size_t i = 0; i < q.size(); ++i) {
+            err += std::fabs(q.density[i] / 1000.0 - 1.0);
+            top = std::max(top, double(q.py[i]));
+            for (int a = 0; a < 3; ++a) {
+                const float x = a == 0 ? q.px[i] : a == 1 ? q.py[i] : q.pz[i];
+                ASSERT_GE(x, p.domain.min[a]);
+                ASSERT_LE(x, p.domain.max[a]);
+            }
+        }
+        meanErr += err / double(q.size()) / snaps;
+        const double H = top + 0.5 * s;  // free surface: top particle + half a spacing
+        topSum += H / snaps;
+        for (std::size_t i = 0; i < q.size(); ++i) {
+            const int L = int(q.py[i] / s);
+            pSum[L] += q.pressure[i];
+            dSum[L] += H - q.py[i];
+            ++count[L];
+        }
+    }
+    EXPECT_LE(meanErr, 0.01);
+    // Interior: the lower half of the column (within a few h of the free
+    // surface the kernel is cut off and the clamp lowers p; see README).
+    double worst = 0;
+    int layers = 0;
+    for (auto& [L, n] : count) {
+        const double pMean = pSum[L] / n, dMean = dSum[L] / n;
+        if (dMean < 0.5 * topSum) continue;
+        ++layers;
+        const double rel = std::fabs(pMean - 1000.0 * g * dMean) / (1000.0 * g * dMean);
+        worst = std::max(worst, rel);
+        EXPECT_LE(rel, 0.05) << "layer at y = " << L * s << " depth " << dMean << " p " << pMean;
+    }
+    EXPECT_GE(layers, 12);
+    std::printf("hydrostatic: mean |rho/rho0-1| %.4f, worst interior layer pressure error %.2f%%\n", meanErr,
+                100 * worst);
+    RecordProperty("worst_layer_pressure_error", std::to_string(worst));
+    RecordProperty("mean_density_error", std::to_string(meanErr));
+}
+
+TEST(Solver, ColumnTouchingWallsAndFloorStartsWithoutKick) {
+    // The box exactly filled: particles half a spacing from every wall.
+    const float s = 0.004f;
+    SimParams p = waterIn(box(0, 0, 0, 0.08f, 0.16f, 0.04f), s);
+    p.fluids[0].boxSources.push_back(p.domain);
+    auto solver = makeSolver(p, initial(p));
+    FrameStats st = solver->advanceTo(0.0, 1);
+    EXPECT_LT(std::fabs(st.maxDensityError), 1e-4);  // the wall images complete the lattice
+    // First substeps: nothing moves faster than free fall would make it.
+    double t = 0;
+    for (int k = 0; k < 20; ++k) {
+        t += 1e-4;
+        st = solver->advanceTo(t, 1);
+        EXPECT_LE(st.maxSpeed, 9.81 * t * 1.5 + 1e-3) << "after " << t << " s";
+    }
+    // Without gravity the filled box is an equilibrium: it stays at rest.
+    p.gravity[1] = 0;
+    auto still = makeSolver(p, initial(p));
+    const FrameStats st2 = still->advanceTo(0.01, 1);
+    EXPECT_LT(st2.maxSpeed, 1e-3);
+}
+
+TEST(Solver, MomentumConservedWithoutGravityAndWalls) {
+    // A blob in the middle of a big box with random velocities: pressure and
+    // artificial viscosity are pairwise antisymmetric, so sum m v holds.
+    const float s = 0.005f;
+    SimParams p = waterIn(box(0, 0, 0, 1, 1, 1), s, 400.f, 0.f);
+    p.gravity[1] = 0;
+    p.fluids[0].boxSources.push_back(box(0.45f, 0.45f, 0.45f, 0.55f, 0.55f, 0.55f));
+    ParticleFrame init = initial(p);
+    std::mt19937 rng(5);
+    std::normal_distribution<float> nd(0.f, 0.05f);
+    for (std::size_t i = 0; i < init.size(); ++i) {
+        init.vx[i] = nd(rng);
+        init.vy[i] = nd(rng);
+        init.vz[i] = nd(rng);
+    }
+    auto solver = makeSolver(p, init);
+    const double m = solver->particleMass(0);
+    const auto P0 = totalMomentum(solver->particles(), m);
+    const double scale = momentumMagnitudeSum(solver->particles(), m);
+    const FrameStats st = solver->advanceTo(0.05, 1);
+    ASSERT_GT(st.substeps, 50);
+    const auto P1 = totalMomentum(solver->particles(), m);
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(P1[a], P0[a], 1e-5 * scale) << "axis " << a;
+}
+
+TEST(Solver, ViscosityOnlyRemovesKineticEnergy) {
+    // A shear flow in an expanded lattice (density below rest: clamped
+    // pressure is zero), so only viscosity acts: kinetic energy must fall at
+    // every substep.
+    const float s = 0.005f;
+    SimParams p = waterIn(box(0, 0, 0, 1, 1, 1), s, 400.f, 0.5f);
+    p.gravity[1] = 0;
+    ParticleFrame init;
+    uint32_t id = 0;
+    fillBox(box(0.4f, 0.4f, 0.4f, 0.6f, 0.6f, 0.6f), 1.1f * s, 0, false, init, id);
+    for (std::size_t i = 0; i < init.size(); ++i) init.vx[i] = 0.1f * std::sin(60.f * init.py[i]);
+    auto solver = makeSolver(p, init);
+    const double m = solver->particleMass(0);
+    double e = kineticEnergy(solver->particles(), m), t = 0;
+    const double e0 = e;
+    for (int k = 0; k < 200; ++k) {
+        t += 2e-4;
+        solver->advanceTo(t, 1);
+        const double e1 = kineticEnergy(solver->particles(), m);
+        ASSERT_LT(e1, e) << "substep " << k;
+        e = e1;
+    }
+    EXPECT_LT(e, 0.99 * e0);
+}
+
+TEST(Solver, NegativePressureClampedAtTheFreeSurface) {
+    // Two particles closer than h, far from walls, no gravity: their density
+    // is below rest, so p = k (rho - rho0) < 0. Clamped (default), they feel
+    // no force and stay where they are; allowed, they attract.
+    const float s = 0.01f;
+    for (auto mode : {NegativePressure::Clamp, NegativePressure::Allow}) {
+        SimParams p = waterIn(box(0, 0, 0, 1, 1, 1), s, 400.f, 0.f);
+        p.gravity[1] = 0;
+        p.solver.negativePressure = mode;
+        ParticleFrame f;
+        f.resize(2);
+        f.px = {0.5f, 0.5f + s};
+        f.py = {0.5f, 0.5f};
+        f.pz = {0.5f, 0.5f};
+        f.vx = f.vy = f.vz = {0.f, 0.f};
+        f.id = {0, 1};
+        auto solver = makeSolver(p, f);
+        // one short substep: enough to move, short of the pair colliding
+        solver->advanceTo(1e-5, 1);
+        const ParticleFrame& q = solver->particles();
+        EXPECT_LT(q.density[0], 1000.f);
+        const std::size_t a = q.id[0] == 0 ? 0 : 1, b = 1 - a;
+        if (mode == NegativePressure::Clamp) {
+            EXPECT_EQ(q.pressure[0], 0.f);
+            EXPECT_EQ(q.px[a], 0.5f);  // not a bit moved
+            EXPECT_EQ(q.px[b], 0.5f + s);
+            EXPECT_EQ(q.vx[a], 0.f);
+        } else {
+            EXPECT_LT(q.pressure[0], 0.f);
+            EXPECT_GT(q.vx[a], 0.f);  // pulled towards each other
+            EXPECT_LT(q.vx[b], 0.f);
+            EXPECT_LT(q.px[b] - q.px[a], s);
+        }
+    }
+}
+
+TEST(Solver, EmptyAndSingleParticleRun) {
+    SimParams p = waterIn(box(0, 0, 0, 0.1f, 0.1f, 0.1f), 0.005f);
+    auto empty = makeSolver(p, ParticleFrame{});
+    FrameStats st = empty->advanceTo(0.1, 2);
+    EXPECT_EQ(empty->particles().size(), 0u);
+    ParticleFrame one;
+    one.resize(1);
+    one.px = {0.05f};
+    one.py = {0.09f};
+    one.pz = {0.05f};
+    one.vx = one.vy = one.vz = {0.f};
+    one.id = {0};
+    auto single = makeSolver(p, one);
+    st = single->advanceTo(0.5, 2);
+    const ParticleFrame& q = single->particles();
+    EXPECT_TRUE(std::isfinite(q.py[0]));
+    EXPECT_GE(q.py[0], 0.f);      // fell to the floor and stayed in the box
+    EXPECT_LT(q.py[0], 0.005f);
+}
+
+TEST(Solver, NonFiniteStateReportsFrameAndSubstep) {
+    SimParams p = waterIn(box(0, 0, 0, 0.1f, 0.1f, 0.1f), 0.005f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.05f, 0.05f, 0.05f));
+    ParticleFrame f = initial(p);
+    f.vx[3] = std::numeric_limits<float>::quiet_NaN();
+    auto s = makeSolver(p, f);
+    try {
+        s->advanceTo(0.04, 7);
+        FAIL() << "expected SimulationError";
+    } catch (const SimulationError& e) {
+        EXPECT_EQ(e.frame(), 7);
+        EXPECT_EQ(e.substep(), 0);
+        EXPECT_NE(std::string(e.what()).find("non-finite"), std::string::npos);
+    }
+}
+
+TEST(Solver, MaxSubstepsIsAnErrorNamingTheFrame) {
+    SimParams p = waterIn(box(0, 0, 0, 0.1f, 0.1f, 0.1f), 0.005f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.05f, 0.05f, 0.05f));
+    p.solver.maxSubsteps = 5;
+    auto s = makeSolver(p, initial(p));
+    try {
+        s->advanceTo(1.0 / 24, 12);
+        FAIL() << "expected SimulationError";
+    } catch (const SimulationError& e) {
+        EXPECT_EQ(e.frame(), 12);
+        EXPECT_NE(std::string(e.what()).find("max_substeps"), std::string::npos);
+    }
+}
+
+TEST(Solver, TimeStepRespectsCflAndViscousLimits) {
+    SimParams p = waterIn(box(0, 0, 0, 0.1f, 0.1f, 0.1f), 0.005f, 400.f, 0.f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.05f, 0.05f, 0.05f));
+    auto s = makeSolver(p, initial(p));
+    FrameStats st = s->advanceTo(0.01, 1);
+    const double h = p.kernelRadius();
+    EXPECT_LE(st.maxDtSeconds, p.solver.cfl * h / 20.0 * (1 + 1e-9));
+    // A very viscous fluid: the viscous limit h^2/(15 nu) * factor engages.
+    SimParams v = p;
+    v.fluids[0].viscosity = 50.f;  // nu = 0.05 m^2/s
+    auto sv = makeSolver(v, initial(v));
+    st = sv->advanceTo(0.002, 1);
+    const double limit = v.solver.viscousFactor * h * h / (15.0 * 0.05);
+    EXPECT_LE(st.maxDtSeconds, limit * (1 + 1e-9));
+    EXPECT_LT(limit, p.solver.cfl * h / 20.0);  // it is the binding limit here
+}
