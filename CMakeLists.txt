@@ -39,6 +39,7 @@ find_package(fmt REQUIRED)
 find_library(XXHASH_LIB xxhash REQUIRED)
 
 add_subdirectory(sim)
+add_subdirectory(surface)
 add_subdirectory(io)
 add_subdirectory(pipeline)
 

@@ -19,3 +19,7 @@ sphfx_test(test_shot io/test_shot.cpp)
 sphfx_test(test_particle_cache io/test_particle_cache.cpp)
 sphfx_test(test_cli pipeline/test_cli.cpp)
 add_dependencies(test_cli sphfx)
+
+find_package(CGAL REQUIRED)
+sphfx_test(test_surface surface/test_surface.cpp)
+target_link_libraries(test_surface PRIVATE sphfx_surface CGAL::CGAL)

@@ -1,0 +1,351 @@
+#include "surfacer.h"
+
+#include "neighbor_grid.h"
+
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/LevelSetFilter.h>
+#include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/Prune.h>
+#include <openvdb/tools/VolumeToMesh.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <mutex>
+#include <stdexcept>
+
+namespace sphfx {
+
+namespace {
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+void initOpenVdb() {
+    static std::once_flag once;
+    std::call_once(once, [] { openvdb::initialize(); });
+}
+
+inline float metaball(float r2, float invR2) {
+    const float q = 1.f - r2 * invR2;
+    return q > 0.f ? q * q * q : 0.f;
+}
+
+/// rho_j = sum_k f(|x_j - x_k|), by the simulator's uniform grid.
+std::vector<float> selfDensity(const ParticleFrame& p, float R) {
+    const std::size_t n = p.size();
+    Box3 bb;
+    for (int a = 0; a < 3; ++a) {
+        bb.min[a] = 1e30f;
+        bb.max[a] = -1e30f;
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+        const float x[3] = {p.px[i], p.py[i], p.pz[i]};
+        for (int a = 0; a < 3; ++a) {
+            bb.min[a] = std::min(bb.min[a], x[a]);
+            bb.max[a] = std::max(bb.max[a], x[a]);
+        }
+    }
+    for (int a = 0; a < 3; ++a) bb.max[a] = std::max(bb.max[a], bb.min[a] + R);
+    NeighborGrid grid(bb, R);
+    grid.build(p.px.data(), p.py.data(), p.pz.data(), n);
+    const auto& perm = grid.perm();
+    std::vector<float> x(n), y(n), z(n);
+    for (std::size_t i = 0; i < n; ++i) {
+        x[i] = p.px[perm[i]];
+        y[i] = p.py[perm[i]];
+        z[i] = p.pz[perm[i]];
+    }
+    const float invR2 = 1.f / (R * R);
+    std::vector<float> rho(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            float s = 0.f;
+            grid.forEachNeighborRange(grid.keyOf(x[i], y[i], z[i]), [&](uint32_t b, uint32_t e) {
+                for (uint32_t j = b; j < e; ++j) {
+                    const float dx = x[i] - x[j], dy = y[i] - y[j], dz = z[i] - z[j];
+                    s += metaball(dx * dx + dy * dy + dz * dz, invR2);
+                }
+            });
+            rho[perm[i]] = s;  // >= 1: the particle itself
+        }
+    });
+    return rho;
+}
+
+struct LeafBins {
+    openvdb::Coord origin;  // bin (= leaf) coordinate of the first bin
+    int dims[3];
+    std::vector<uint32_t> start;  // per bin, into order
+    std::vector<uint32_t> order;  // particle indices sorted by bin, stable
+    std::size_t index(int i, int j, int k) const { return (std::size_t(k) * dims[1] + j) * dims[0] + i; }
+};
+
+/// Particles binned by the leaf (8^3 voxels) their centre voxel lies in.
+LeafBins binByLeaf(const ParticleFrame& p, double dx) {
+    LeafBins b;
+    const std::size_t n = p.size();
+    std::vector<openvdb::Coord> c(n);
+    openvdb::Coord lo(std::numeric_limits<int>::max()), hi(std::numeric_limits<int>::min());
+    for (std::size_t i = 0; i < n; ++i) {
+        const openvdb::Coord v(int(std::floor(p.px[i] / dx + 0.5)), int(std::floor(p.py[i] / dx + 0.5)),
+                               int(std::floor(p.pz[i] / dx + 0.5)));
+        c[i] = openvdb::Coord(v.x() >> 3, v.y() >> 3, v.z() >> 3);
+        lo.minComponent(c[i]);
+        hi.maxComponent(c[i]);
+    }
+    b.origin = lo;
+    for (int a = 0; a < 3; ++a) b.dims[a] = hi[a] - lo[a] + 1;
+    b.start.assign(std::size_t(b.dims[0]) * b.dims[1] * b.dims[2] + 1, 0);
+    std::vector<uint32_t> key(n);
+    for (std::size_t i = 0; i < n; ++i) {
+        key[i] = uint32_t(b.index(c[i].x() - lo.x(), c[i].y() - lo.y(), c[i].z() - lo.z()));
+        ++b.start[key[i] + 1];
+    }
+    for (std::size_t k = 1; k < b.start.size(); ++k) b.start[k] += b.start[k - 1];
+    std::vector<uint32_t> cur(b.start.begin(), b.start.end() - 1);
+    b.order.resize(n);
+    for (std::size_t i = 0; i < n; ++i) b.order[cur[key[i]]++] = uint32_t(i);
+    return b;
+}
+
+void flipIfInward(TriangleMesh& m) {
+    double vol = 0;  // divergence theorem: sum of signed tetra volumes
+    for (const auto& t : m.triangles) {
+        const auto &a = m.vertices[t[0]], &b = m.vertices[t[1]], &c = m.vertices[t[2]];
+        vol += (double(a[0]) * (double(b[1]) * c[2] - double(b[2]) * c[1]) -
+                double(a[1]) * (double(b[0]) * c[2] - double(b[2]) * c[0]) +
+                double(a[2]) * (double(b[0]) * c[1] - double(b[1]) * c[0])) / 6.0;
+    }
+    if (vol < 0)
+        for (auto& t : m.triangles) std::swap(t[1], t[2]);
+}
+} // namespace
+
+double faceIsoValue(double s, double R) {
+    const int n = int(std::ceil(R / s)) + 1;
+    const double invR2 = 1.0 / (R * R);
+    auto f = [&](double r2) {
+        const double q = 1 - r2 * invR2;
+        return q > 0 ? q * q * q : 0.0;
+    };
+    // rho of a particle in layer k (centre at z = -(k + 1/2) s): its lattice
+    // neighbours that are inside the half-space (layers k' >= 0).
+    std::vector<double> rho(std::size_t(n + 2), 0.0);
+    for (int k = 0; k <= n + 1; ++k)
+        for (int a = -n; a <= n; ++a)
+            for (int b = -n; b <= n; ++b)
+                for (int c = -n; c <= n; ++c) {
+                    if (k + c < 0) continue;
+                    rho[std::size_t(k)] += f(s * s * double(a * a + b * b + c * c));
+                }
+    // phi on the face (z = 0) at lateral offsets covering one lattice cell.
+    double sum = 0;
+    int samples = 0;
+    for (double ox : {0.0, 0.25, 0.5})
+        for (double oy : {0.0, 0.25, 0.5}) {
+            double phi = 0;
+            for (int k = 0; k <= n + 1; ++k)
+                for (int a = -n - 1; a <= n + 1; ++a)
+                    for (int b = -n - 1; b <= n + 1; ++b) {
+                        const double dx = (a - ox) * s, dy = (b - oy) * s, dz = (k + 0.5) * s;
+                        phi += f(dx * dx + dy * dy + dz * dz) / rho[std::size_t(k)];
+                    }
+            sum += phi;
+            ++samples;
+        }
+    return sum / samples;
+}
+
+double resolvedIso(const SurfaceParams& sp) {
+    return sp.iso > 0 ? double(sp.iso) : faceIsoValue(sp.particleSpacing, sp.kernelRadius);
+}
+
+double loneParticleRadius(const SurfaceParams& sp) {
+    return sp.kernelRadius * std::sqrt(1.0 - std::cbrt(resolvedIso(sp)));
+}
+
+SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) {
+    const float iso = float(resolvedIso(sp));
+    if (!(sp.voxelSize > 0) || !(sp.kernelRadius > 0) || !(iso > 0 && iso < 1))
+        throw std::invalid_argument("surfaceParticles: need voxel size > 0, kernel radius > 0, 0 < iso < 1");
+    initOpenVdb();
+    SurfaceResult out;
+    const double dx = sp.voxelSize;
+    const float R = sp.kernelRadius, invR2 = 1.f / (R * R);
+    auto xform = openvdb::math::Transform::createLinearTransform(dx);
+    out.density = openvdb::FloatGrid::create(0.f);
+    out.density->setTransform(xform);
+    out.density->setName("density");
+    out.density->setGridClass(openvdb::GRID_FOG_VOLUME);
+    if (sp.velocity) {
+        out.velocity = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f));
+        out.velocity->setTransform(xform);
+        out.velocity->setName("vel");
+        out.velocity->setVectorType(openvdb::VEC_CONTRAVARIANT_RELATIVE);
+    }
+    const auto t0 = Clock::now();
+    const std::size_t n = p.size();
+    if (n > 0) {
+        const std::vector<float> rho = selfDensity(p, R);
+        const LeafBins bins = binByLeaf(p, dx);
+        const int reach = int(std::ceil(R / (8.0 * dx)));  // leaves a particle can touch beyond its own
+        // Candidate leaves: every leaf within `reach` of an occupied bin.
+        std::vector<uint8_t> want(std::size_t(bins.dims[0] + 2 * reach) * (bins.dims[1] + 2 * reach) *
+                                      (bins.dims[2] + 2 * reach),
+                                  0);
+        const int W[3] = {bins.dims[0] + 2 * reach, bins.dims[1] + 2 * reach, bins.dims[2] + 2 * reach};
+        auto wantIndex = [&](int i, int j, int k) { return (std::size_t(k) * W[1] + j) * W[0] + i; };
+        for (int k = 0; k < bins.dims[2]; ++k)
+            for (int j = 0; j < bins.dims[1]; ++j)
+                for (int i = 0; i < bins.dims[0]; ++i) {
+                    const std::size_t bi = bins.index(i, j, k);
+                    if (bins.start[bi] == bins.start[bi + 1]) continue;
+                    for (int c = 0; c <= 2 * reach; ++c)
+                        for (int b = 0; b <= 2 * reach; ++b)
+                            for (int a = 0; a <= 2 * reach; ++a) want[wantIndex(i + a, j + b, k + c)] = 1;
+                }
+        // Create the leaves serially (fixed order), fill them in parallel.
+        std::vector<openvdb::FloatTree::LeafNodeType*> leaves;
+        std::vector<openvdb::Vec3STree::LeafNodeType*> vleaves;
+        std::vector<openvdb::Coord> leafBin;
+        for (int k = 0; k < W[2]; ++k)
+            for (int j = 0; j < W[1]; ++j)
+                for (int i = 0; i < W[0]; ++i) {
+                    if (!want[wantIndex(i, j, k)]) continue;
+                    const openvdb::Coord bc(bins.origin.x() + i - reach, bins.origin.y() + j - reach,
+                                            bins.origin.z() + k - reach);
+                    const openvdb::Coord org(bc.x() * 8, bc.y() * 8, bc.z() * 8);
+                    leaves.push_back(out.density->tree().touchLeaf(org));
+                    if (sp.velocity) vleaves.push_back(out.velocity->tree().touchLeaf(org));
+                    leafBin.push_back(bc);
+                }
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves.size(), 4), [&](const auto& r) {
+            std::vector<float> phi(512), wsum(512);
+            std::vector<openvdb::Vec3s> vel(512);
+            for (std::size_t l = r.begin(); l != r.end(); ++l) {
+                std::fill(phi.begin(), phi.end(), 0.f);
+                if (sp.velocity) {
+                    std::fill(wsum.begin(), wsum.end(), 0.f);
+                    std::fill(vel.begin(), vel.end(), openvdb::Vec3s(0.f));
+                }
+                const openvdb::Coord org = leaves[l]->origin();
+                const openvdb::Coord bc = leafBin[l];
+                for (int c = -reach; c <= reach; ++c)
+                    for (int b = -reach; b <= reach; ++b)
+                        for (int a = -reach; a <= reach; ++a) {
+                            const int i = bc.x() + a - bins.origin.x(), j = bc.y() + b - bins.origin.y(),
+                                      k = bc.z() + c - bins.origin.z();
+                            if (i < 0 || j < 0 || k < 0 || i >= bins.dims[0] || j >= bins.dims[1] ||
+                                k >= bins.dims[2])
+                                continue;
+                            const std::size_t bi = bins.index(i, j, k);
+                            for (uint32_t q = bins.start[bi]; q < bins.start[bi + 1]; ++q) {
+                                const uint32_t pi = bins.order[q];
+                                const double u[3] = {p.px[pi] / dx, p.py[pi] / dx, p.pz[pi] / dx};
+                                int lo[3], hi[3];
+                                bool any = true;
+                                for (int d = 0; d < 3; ++d) {
+                                    lo[d] = std::max(int(std::ceil(u[d] - R / dx)) - org[d], 0);
+                                    hi[d] = std::min(int(std::floor(u[d] + R / dx)) - org[d], 7);
+                                    any = any && lo[d] <= hi[d];
+                                }
+                                if (!any) continue;
+                                const float amp = 1.f / rho[pi];
+                                for (int x = lo[0]; x <= hi[0]; ++x) {
+                                    const float ddx = float((org[0] + x) * dx) - p.px[pi];
+                                    for (int y = lo[1]; y <= hi[1]; ++y) {
+                                        const float ddy = float((org[1] + y) * dx) - p.py[pi];
+                                        const int row = (x << 6) | (y << 3);
+                                        for (int z = lo[2]; z <= hi[2]; ++z) {
+                                            const float ddz = float((org[2] + z) * dx) - p.pz[pi];
+                                            const float w = metaball(ddx * ddx + ddy * ddy + ddz * ddz, invR2);
+                                            phi[row | z] += amp * w;
+                                            if (sp.velocity && w > 0.f) {
+                                                wsum[row | z] += amp * w;
+                                                vel[row | z] += amp * w * openvdb::Vec3s(p.vx[pi], p.vy[pi], p.vz[pi]);
+                                            }
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                auto* leaf = leaves[l];
+                for (int o = 0; o < 512; ++o) {
+                    if (phi[o] > 0.f) leaf->setValueOn(openvdb::Index(o), phi[o]);
+                    else leaf->setValueOff(openvdb::Index(o), 0.f);
+                }
+                if (sp.velocity)
+                    for (int o = 0; o < 512; ++o) {
+                        if (wsum[o] > 0.f) vleaves[l]->setValueOn(openvdb::Index(o), vel[o] / wsum[o]);
+                        else vleaves[l]->setValueOff(openvdb::Index(o), openvdb::Vec3s(0.f));
+                    }
+            }
+        });
+        openvdb::tools::pruneInactive(out.density->tree());
+        if (sp.velocity) openvdb::tools::pruneInactive(out.velocity->tree());
+    }
+    out.timings.field = since(t0);
+
+    // Mesh psi = iso - phi at 0 (negative inside, as OpenVDB expects), then
+    // the narrow-band level set from that mesh.
+    const auto t1 = Clock::now();
+    openvdb::FloatGrid::Ptr psi = out.density->deepCopy();
+    openvdb::tools::foreach (psi->beginValueAll(), [iso](const openvdb::FloatGrid::ValueAllIter& it) {
+        it.setValue(iso - *it);
+    });
+    psi->tree().root().setBackground(iso, /*updateChildNodes=*/true);
+    std::vector<openvdb::Vec3s> points;
+    std::vector<openvdb::Vec3I> tris;
+    std::vector<openvdb::Vec4I> quads;
+    openvdb::tools::volumeToMesh(*psi, points, tris, quads, 0.0, 0.0);
+    const float halfWidth = 3.f;
+    out.levelSet = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, points, tris, quads, halfWidth);
+    if (sp.smoothingIterations > 0) {
+        openvdb::tools::LevelSetFilter<openvdb::FloatGrid> filter(*out.levelSet);
+        for (int i = 0; i < sp.smoothingIterations; ++i) filter.gaussian(1);
+        points.clear();
+        tris.clear();
+        quads.clear();
+        openvdb::tools::volumeToMesh(*out.levelSet, points, tris, quads, 0.0, 0.0);
+    }
+    out.levelSet->setName("surface");
+    out.levelSet->setGridClass(openvdb::GRID_LEVEL_SET);
+    out.timings.levelSet = since(t1);
+
+    const auto t2 = Clock::now();
+    TriangleMesh& m = out.mesh;
+    m.vertices.resize(points.size());
+    for (std::size_t i = 0; i < points.size(); ++i) m.vertices[i] = {points[i][0], points[i][1], points[i][2]};
+    m.triangles.reserve(tris.size() + 2 * quads.size());
+    for (const auto& t : tris) m.triangles.push_back({t[0], t[1], t[2]});
+    for (const auto& q : quads) {
+        m.triangles.push_back({q[0], q[1], q[2]});
+        m.triangles.push_back({q[0], q[2], q[3]});
+    }
+    flipIfInward(m);
+    // Normals: -grad phi (the field falls outwards), central differences.
+    m.normals.resize(m.vertices.size());
+    const openvdb::FloatGrid& field = sp.smoothingIterations > 0 ? *out.levelSet : *out.density;
+    const float sign = sp.smoothingIterations > 0 ? 1.f : -1.f;  // SDF grows outwards
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m.vertices.size(), 1024), [&](const auto& r) {
+        openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> s(
+            field.getConstAccessor(), field.transform());
+        const double e = 0.5 * dx;
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            const auto& v = m.vertices[i];
+            const openvdb::Vec3d c(v[0], v[1], v[2]);
+            openvdb::Vec3d g(s.wsSample(c + openvdb::Vec3d(e, 0, 0)) - s.wsSample(c - openvdb::Vec3d(e, 0, 0)),
+                             s.wsSample(c + openvdb::Vec3d(0, e, 0)) - s.wsSample(c - openvdb::Vec3d(0, e, 0)),
+                             s.wsSample(c + openvdb::Vec3d(0, 0, e)) - s.wsSample(c - openvdb::Vec3d(0, 0, e)));
+            g *= sign;
+            const double len = g.length();
+            m.normals[i] = len > 0 ? std::array<float, 3>{float(g[0] / len), float(g[1] / len), float(g[2] / len)}
+                                   : std::array<float, 3>{0.f, 1.f, 0.f};
+        }
+    });
+    out.timings.mesh = since(t2);
+    return out;
+}
+
+} // namespace sphfx

@@ -1,0 +1,203 @@
+// Surfacing: metaball field -> closed, manifold, outward mesh (checked with
+// CGAL Polygon_mesh_processing), sphere radius, volume, determinism.
+#include "surfacer.h"
+
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Polygon_mesh_processing/connected_components.h>
+#include <CGAL/Polygon_mesh_processing/manifoldness.h>
+#include <CGAL/Polygon_mesh_processing/measure.h>
+#include <CGAL/Polygon_mesh_processing/orientation.h>
+#include <CGAL/Polygon_mesh_processing/self_intersections.h>
+#include <CGAL/Surface_mesh.h>
+#include <gtest/gtest.h>
+#include <tbb/task_arena.h>
+
+#include <cmath>
+#include <map>
+#include <random>
+#include <set>
+
+using namespace sphfx;
+namespace PMP = CGAL::Polygon_mesh_processing;
+using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+using SM = CGAL::Surface_mesh<K::Point_3>;
+
+namespace {
+struct Built {
+    SM sm;
+    std::size_t rejectedFaces = 0;
+};
+// Build a halfedge mesh; a face the structure refuses means a non-manifold
+// edge or inconsistent orientation.
+Built toSurfaceMesh(const TriangleMesh& m) {
+    Built b;
+    std::vector<SM::Vertex_index> v;
+    for (const auto& p : m.vertices) v.push_back(b.sm.add_vertex(K::Point_3(p[0], p[1], p[2])));
+    for (const auto& t : m.triangles)
+        if (b.sm.add_face(v[t[0]], v[t[1]], v[t[2]]) == SM::null_face()) ++b.rejectedFaces;
+    return b;
+}
+
+void expectClosedManifoldOutward(const TriangleMesh& m, const char* what) {
+    ASSERT_FALSE(m.empty()) << what;
+    std::set<std::array<float, 3>> unique(m.vertices.begin(), m.vertices.end());
+    EXPECT_EQ(unique.size(), m.vertices.size()) << what << ": duplicate vertices";
+    EXPECT_EQ(m.normals.size(), m.vertices.size());
+    Built b = toSurfaceMesh(m);
+    EXPECT_EQ(b.rejectedFaces, 0u) << what << ": non-manifold or inconsistently wound faces";
+    EXPECT_TRUE(CGAL::is_closed(b.sm)) << what;
+    std::size_t nm = 0;
+    for (auto v : b.sm.vertices()) nm += PMP::is_non_manifold_vertex(v, b.sm) ? 1 : 0;
+    EXPECT_EQ(nm, 0u) << what << ": non-manifold vertices";
+    EXPECT_TRUE(PMP::is_outward_oriented(b.sm)) << what;
+    EXPECT_FALSE(PMP::does_self_intersect(b.sm)) << what;
+}
+
+ParticleFrame lattice(float s, float radius, float cx, float cy, float cz) {
+    ParticleFrame p;
+    const int n = int(radius / s) + 1;
+    uint32_t id = 0;
+    for (int i = -n; i <= n; ++i)
+        for (int j = -n; j <= n; ++j)
+            for (int k = -n; k <= n; ++k) {
+                const float x = i * s, y = j * s, z = k * s;
+                if (x * x + y * y + z * z > radius * radius) continue;
+                p.px.push_back(cx + x);
+                p.py.push_back(cy + y);
+                p.pz.push_back(cz + z);
+                p.vx.push_back(1.f);
+                p.vy.push_back(0.f);
+                p.vz.push_back(0.f);
+                p.density.push_back(1000.f);
+                p.id.push_back(id++);
+            }
+    return p;
+}
+} // namespace
+
+TEST(Surface, LoneParticleIsASphereOfTheStatedRadius) {
+    ParticleFrame p = lattice(1.f, 0.f, 0.013f, -0.4f, 0.21f);  // one particle, off the voxel grid
+    ASSERT_EQ(p.size(), 1u);
+    SurfaceParams sp;
+    sp.kernelRadius = 0.2f;
+    sp.particleSpacing = 0.1f;
+    sp.voxelSize = 0.01f;
+    const SurfaceResult r = surfaceParticles(p, sp);
+    expectClosedManifoldOutward(r.mesh, "lone particle");
+    const double r0 = loneParticleRadius(sp);
+    EXPECT_NEAR(r0, 0.2 * std::sqrt(1 - std::cbrt(faceIsoValue(0.1, 0.2))), 1e-6);
+    for (const auto& v : r.mesh.vertices) {
+        const double d = std::sqrt(std::pow(v[0] - 0.013, 2) + std::pow(v[1] + 0.4, 2) + std::pow(v[2] - 0.21, 2));
+        ASSERT_NEAR(d, r0, sp.voxelSize);
+    }
+    // normals point away from the centre
+    for (std::size_t i = 0; i < r.mesh.vertices.size(); ++i) {
+        const auto& v = r.mesh.vertices[i];
+        const auto& n = r.mesh.normals[i];
+        EXPECT_GT(n[0] * (v[0] - 0.013) + n[1] * (v[1] + 0.4) + n[2] * (v[2] - 0.21), 0.0);
+    }
+}
+
+TEST(Surface, PackedSphereIsClosedAndHoldsTheParticlesVolume) {
+    const float s = 0.01f;
+    // centred near the origin: the ball straddles VDB leaves in all octants
+    ParticleFrame p = lattice(s, 10 * s, 0.003f, -0.002f, 0.001f);
+    SurfaceParams sp;
+    sp.kernelRadius = 2 * s;
+    sp.particleSpacing = s;
+    sp.voxelSize = 0.5f * s;
+    const SurfaceResult r = surfaceParticles(p, sp);
+    expectClosedManifoldOutward(r.mesh, "packed sphere");
+    Built b = toSurfaceMesh(r.mesh);
+    const double vol = PMP::volume(b.sm), expected = double(p.size()) * s * s * s;
+    std::printf("packed sphere: %zu particles, %zu triangles, volume %.4g vs N s^3 %.4g (%.2f%%)\n", p.size(),
+                r.mesh.triangles.size(), vol, expected, 100 * (vol / expected - 1));
+    EXPECT_NEAR(vol / expected, 1.0, 0.03);
+}
+
+TEST(Surface, TwoSeparatedBlobsGiveTwoComponents) {
+    const float s = 0.01f;
+    ParticleFrame a = lattice(s, 4 * s, 0, 0, 0), b = lattice(s, 4 * s, 0.2f, 0.05f, 0);
+    for (std::size_t i = 0; i < b.size(); ++i) {
+        a.px.push_back(b.px[i]);
+        a.py.push_back(b.py[i]);
+        a.pz.push_back(b.pz[i]);
+        a.vx.push_back(0);
+        a.vy.push_back(0);
+        a.vz.push_back(0);
+        a.density.push_back(1000);
+        a.id.push_back(uint32_t(10000 + i));
+    }
+    SurfaceParams sp;
+    sp.kernelRadius = 2 * s;
+    sp.particleSpacing = s;
+    sp.voxelSize = 0.5f * s;
+    const SurfaceResult r = surfaceParticles(a, sp);
+    expectClosedManifoldOutward(r.mesh, "two blobs");
+    Built m = toSurfaceMesh(r.mesh);
+    auto fcc = m.sm.add_property_map<SM::Face_index, std::size_t>("f:cc").first;
+    EXPECT_EQ(PMP::connected_components(m.sm, fcc), 2u);
+}
+
+TEST(Surface, RandomCloudAcrossManyLeavesHasNoCracks) {
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<float> u(-0.15f, 0.15f);
+    ParticleFrame p;
+    for (int i = 0; i < 4000; ++i) {
+        const float x = u(rng), y = u(rng), z = u(rng);
+        if (x * x + y * y + z * z > 0.15f * 0.15f) continue;
+        p.px.push_back(x);
+        p.py.push_back(y);
+        p.pz.push_back(z);
+        p.vx.push_back(0);
+        p.vy.push_back(0);
+        p.vz.push_back(0);
+        p.density.push_back(1000);
+        p.id.push_back(uint32_t(i));
+    }
+    SurfaceParams sp;
+    sp.kernelRadius = 0.04f;
+    sp.particleSpacing = 0.02f;
+    sp.voxelSize = 0.006f;  // leaves of 4.8 cm: the cloud spans ~7 per axis
+    const SurfaceResult r = surfaceParticles(p, sp);
+    expectClosedManifoldOutward(r.mesh, "random cloud");
+}
+
+TEST(Surface, EmptyFrameGivesEmptyMeshAndGrids) {
+    SurfaceParams sp;
+    const SurfaceResult r = surfaceParticles(ParticleFrame{}, sp);
+    EXPECT_TRUE(r.mesh.empty());
+    EXPECT_EQ(r.density->activeVoxelCount(), 0u);
+    EXPECT_EQ(r.levelSet->activeVoxelCount(), 0u);
+}
+
+TEST(Surface, BitwiseIdenticalAcrossRunsAndThreadCounts) {
+    const float s = 0.01f;
+    ParticleFrame p = lattice(s, 8 * s, 0.001f, 0.002f, 0.003f);
+    std::mt19937 rng(1);
+    std::normal_distribution<float> nd(0.f, 0.2f * s);
+    for (std::size_t i = 0; i < p.size(); ++i) p.px[i] += nd(rng);
+    SurfaceParams sp;
+    sp.kernelRadius = 2 * s;
+    sp.particleSpacing = s;
+    sp.voxelSize = 0.5f * s;
+    sp.velocity = true;
+    auto runWith = [&](int threads) {
+        SurfaceResult r;
+        tbb::task_arena(threads).execute([&] { r = surfaceParticles(p, sp); });
+        return r;
+    };
+    const SurfaceResult a = runWith(2), b = runWith(2), c = runWith(1);
+    for (const SurfaceResult* x : {&b, &c}) {
+        EXPECT_EQ(a.mesh.vertices, x->mesh.vertices);
+        EXPECT_EQ(a.mesh.triangles, x->mesh.triangles);
+        EXPECT_EQ(a.mesh.normals, x->mesh.normals);
+        ASSERT_EQ(a.density->activeVoxelCount(), x->density->activeVoxelCount());
+        auto acc = x->density->getConstAccessor();
+        for (auto it = a.density->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, acc.getValue(it.getCoord()));
+        auto lacc = x->levelSet->getConstAccessor();
+        for (auto it = a.levelSet->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, lacc.getValue(it.getCoord()));
+    }
+    // the splatted velocity is the particles' (all move at +x 1 m/s)
+    for (auto it = a.velocity->cbeginValueOn(); it; ++it) ASSERT_NEAR((*it)[0], 1.f, 1e-5);
+}
