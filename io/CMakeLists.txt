@@ -2,8 +2,9 @@ add_library(sphfx_io STATIC
   atomic_file.cpp
   frame_range.cpp
   particle_cache.cpp
-  shot.cpp)
+  shot.cpp
+  surface_io.cpp)
 target_include_directories(sphfx_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sphfx_io
-  PUBLIC sphfx_sim
+  PUBLIC sphfx_sim sphfx_surface
   PRIVATE OpenVDB::openvdb yaml-cpp fmt::fmt sphfx_warnings)

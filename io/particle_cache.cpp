@@ -94,7 +94,7 @@ ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
     vp::PointDataGrid::Ptr grid;
     try {
         openvdb::io::File file(path.string());
-        file.open();
+        file.open(/*delayLoad=*/false);  // read it all now: a truncated file fails here, not later
         openvdb::GridBase::Ptr base = file.readGrid("points");
         file.close();
         grid = openvdb::gridPtrCast<vp::PointDataGrid>(base);

@@ -220,7 +220,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
            const std::map<std::string, std::string>& overridePaths) {
     Reader r(name, overridePaths);
     r.expectMap(root, "", {"frames", "fps", "output", "domain", "gravity", "particle_spacing", "fluids", "solver",
-                           "outputs"});
+                           "surface", "outputs"});
     Shot shot;
     shot.file = name;
 
@@ -301,14 +301,43 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
         sim.fluids.push_back(fp);
     }
 
+    {  // surface
+        const float s = sim.particleSpacing;
+        ShotSurface& sf = shot.surface;
+        sf.voxelSize = 0.5f * s;
+        sf.kernelRadius = 2.f * s;
+        if (YAML::Node n = root["surface"]; n.IsDefined() && !n.IsNull()) {
+            r.expectMap(n, "surface", {"voxel_size", "kernel_radius", "iso", "smoothing", "velocity"});
+            sf.voxelSize = float(r.number(n, "surface", "voxel_size", sf.voxelSize, 0.0, HUGE_VAL, true));
+            sf.kernelRadius = float(r.number(n, "surface", "kernel_radius", sf.kernelRadius, 0.0, HUGE_VAL, true));
+            sf.iso = float(r.number(n, "surface", "iso", 0.0, 0.0, 1.0, true));
+            if (n["iso"] && sf.iso >= 1.f)
+                r.fail(n["iso"], "surface.iso", fmt::format("out of range (got {}, expected in (0, 1))", sf.iso));
+            sf.smoothing = r.integer(n, "surface", "smoothing", 0, 0, 100);
+            sf.velocity = r.boolean(n, "surface", "velocity", false);
+            if (sf.kernelRadius > 8 * 8 * sf.voxelSize)
+                r.fail(n, "surface.kernel_radius", fmt::format("more than 64 voxels (got {} m with voxel_size {} m)",
+                                                               sf.kernelRadius, sf.voxelSize));
+            if (sf.kernelRadius < sf.voxelSize)
+                r.fail(n, "surface.kernel_radius", fmt::format("smaller than one voxel (got {} m, voxel_size {} m, expected >= voxel_size)",
+                                                               sf.kernelRadius, sf.voxelSize));
+        }
+    }
+
     if (YAML::Node o = root["outputs"]; o.IsDefined() && !o.IsNull()) {
-        r.expectMap(o, "outputs", {"particles", "log"});
+        r.expectMap(o, "outputs", {"particles", "log", "mesh", "volume", "surface_log"});
         shot.outputs.particles = r.string(o, "outputs", "particles", shot.outputs.particles);
         shot.outputs.log = r.string(o, "outputs", "log", shot.outputs.log);
-        if (!hasFrameToken(shot.outputs.particles))
-            r.fail(o["particles"], "outputs.particles",
-                   fmt::format("pattern has no frame token, every frame would overwrite one file (got '{}', expected e.g. "
-                               "particles.$F4.vdb or particles.####.vdb)", shot.outputs.particles));
+        shot.outputs.mesh = r.string(o, "outputs", "mesh", shot.outputs.mesh);
+        shot.outputs.volume = r.string(o, "outputs", "volume", shot.outputs.volume);
+        shot.outputs.surfaceLog = r.string(o, "outputs", "surface_log", shot.outputs.surfaceLog);
+        for (const char* key : {"particles", "mesh", "volume"}) {
+            const std::string& pat = key[0] == 'p' ? shot.outputs.particles : key[0] == 'm' ? shot.outputs.mesh : shot.outputs.volume;
+            if (!hasFrameToken(pat))
+                r.fail(o[key] ? o[key] : o, std::string("outputs.") + key,
+                       fmt::format("pattern has no frame token, every frame would overwrite one file (got '{}', expected "
+                                   "e.g. name.$F4.ext or name.####.ext)", pat));
+        }
     }
     return shot;
 }
@@ -332,6 +361,9 @@ YAML::Node loadYaml(const std::string& text, const std::string& name) {
 
 fs::path Shot::particlePath(int frame) const { return outputDir / expandFramePattern(outputs.particles, frame); }
 fs::path Shot::logPath() const { return outputDir / outputs.log; }
+fs::path Shot::meshPath(int frame) const { return outputDir / expandFramePattern(outputs.mesh, frame); }
+fs::path Shot::volumePath(int frame) const { return outputDir / expandFramePattern(outputs.volume, frame); }
+fs::path Shot::surfaceLogPath() const { return outputDir / outputs.surfaceLog; }
 
 Shot loadShotFromString(const std::string& yaml, const std::string& displayName, const fs::path& baseDir,
                         const std::vector<std::string>& overrides) {

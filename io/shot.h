@@ -19,6 +19,18 @@ namespace sphfx {
 struct ShotOutputs {
     std::string particles = "cache/particles.$F4.vdb";  ///< per-frame particle cache pattern
     std::string log = "logs/sim.jsonl";                 ///< JSON-lines frame log
+    std::string mesh = "surface/surface.$F4.obj";       ///< per-frame surface mesh
+    std::string volume = "surface/surface.$F4.vdb";     ///< per-frame density + level set
+    std::string surfaceLog = "logs/surface.jsonl";
+};
+
+/// The `surface:` block, resolved (defaults from the particle spacing s).
+struct ShotSurface {
+    float voxelSize = 0;      ///< default 0.5 s
+    float kernelRadius = 0;   ///< default 2 s
+    float iso = 0;            ///< 0 = the face-calibrated default (surfacer.h)
+    int smoothing = 0;        ///< Gaussian passes on the level set
+    bool velocity = false;    ///< write a `vel` grid
 };
 
 struct Shot {
@@ -27,6 +39,7 @@ struct Shot {
     std::string framesText;            ///< as written, for messages
     std::vector<int> frames;           ///< sorted, unique; first = time 0
     SimParams sim;
+    ShotSurface surface;
     ShotOutputs outputs;
 
     int firstFrame() const { return frames.front(); }
@@ -35,6 +48,9 @@ struct Shot {
     double frameTime(int frame) const { return (frame - firstFrame()) / sim.fps; }
     std::filesystem::path particlePath(int frame) const;
     std::filesystem::path logPath() const;
+    std::filesystem::path meshPath(int frame) const;
+    std::filesystem::path volumePath(int frame) const;
+    std::filesystem::path surfaceLogPath() const;
 };
 
 /// Load and validate. `overrides` are "key.path=value" strings; a path

@@ -3,7 +3,8 @@ configure_file(version.h.in ${CMAKE_CURRENT_BINARY_DIR}/version.h @ONLY)
 add_library(sphfx_pipeline STATIC
   progress.cpp
   validation.cpp
-  sim_stage.cpp)
+  sim_stage.cpp
+  surface_stage.cpp)
 target_include_directories(sphfx_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(sphfx_pipeline
   PUBLIC sphfx_io

@@ -4,6 +4,7 @@
 #include "frame_range.h"
 #include "shot.h"
 #include "sim_stage.h"
+#include "surface_stage.h"
 #include "solver.h"
 #include "version.h"
 
@@ -59,9 +60,40 @@ int runCheck(const Common& c) {
                s.substepsPerFrame);
     fmt::print("grid cells      {:.0f}\n", s.gridCells);
     fmt::print("memory          ~{:.1f} MiB estimated\n", s.estimatedBytes / (1024.0 * 1024.0));
+    fmt::print("surface         voxel {:.4g} m, metaball radius {:.4g} m, lone-particle sphere radius {:.4g} m\n",
+               shot.surface.voxelSize, shot.surface.kernelRadius, s.loneParticleRadius);
     fmt::print("particle cache  {}\n", shot.particlePath(shot.firstFrame()).string());
+    fmt::print("mesh / volume   {} / {}\n", shot.meshPath(shot.firstFrame()).string(),
+               shot.volumePath(shot.firstFrame()).string());
     fmt::print("log             {}\n", shot.logPath().string());
     if (s.particles == 0) fmt::print("warning: the shot has no particles\n");
+    return 0;
+}
+
+std::optional<std::vector<int>> framesOption(const Common& c) {
+    if (c.frames.empty()) return std::nullopt;
+    try {
+        return parseFrameRange(c.frames);
+    } catch (const std::invalid_argument& e) {
+        throw ShotError(fmt::format("--frames: {} (got '{}', expected e.g. 1-48, 1-48x2 or 5,7,9-12)", e.what(), c.frames));
+    }
+}
+
+std::unique_ptr<tbb::global_control> threadLimit(const Common& c) {
+    if (c.threads <= 0) return nullptr;
+    return std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, c.threads);
+}
+
+int runSurface(const Common& c) {
+    const Shot shot = loadShot(c.shot, c.sets);
+    SurfaceStageOptions opt;
+    opt.quiet = c.quiet;
+    opt.frames = framesOption(c);
+    const auto threads = threadLimit(c);
+    const SurfaceStageResult r = runSurfaceStage(shot, opt);
+    if (!c.quiet)
+        fmt::print(stderr, "surface: {} frame(s), {:.2f} s -> {}\n", r.framesWritten, r.seconds,
+                   shot.meshPath(shot.firstFrame()).parent_path().string());
     return 0;
 }
 
@@ -69,17 +101,8 @@ int runSim(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
     SimStageOptions opt;
     opt.quiet = c.quiet;
-    if (!c.frames.empty()) {
-        try {
-            opt.frames = parseFrameRange(c.frames);
-        } catch (const std::invalid_argument& e) {
-            throw ShotError(fmt::format("--frames: {} (got '{}', expected e.g. 1-48, 1-48x2 or 5,7,9-12)", e.what(),
-                                        c.frames));
-        }
-    }
-    std::unique_ptr<tbb::global_control> threads;
-    if (c.threads > 0)
-        threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, c.threads);
+    opt.frames = framesOption(c);
+    const auto threads = threadLimit(c);
     const SimStageResult r = runSimStage(shot, opt);
     if (!c.quiet)
         fmt::print(stderr, "sim: {} frame(s), {} particles, {:.2f} s -> {}\n", r.framesWritten, r.particles,
@@ -96,6 +119,8 @@ int main(int argc, char** argv) {
     Common c;
     CLI::App* sim = app.add_subcommand("sim", "Simulate a shot and write per-frame particle caches");
     addShotOptions(sim, c, true);
+    CLI::App* surface = app.add_subcommand("surface", "Surface cached frames: OBJ meshes and VDB volumes");
+    addShotOptions(surface, c, true);
     CLI::App* check = app.add_subcommand("check", "Validate a shot and print its resolved parameters");
     addShotOptions(check, c, false);
     try {
@@ -107,6 +132,7 @@ int main(int argc, char** argv) {
     try {
         if (*check) return runCheck(c);
         if (*sim) return runSim(c);
+        if (*surface) return runSurface(c);
     } catch (const ShotError& e) {
         fmt::print(stderr, "error: {}\n", e.what());
         return 2;

@@ -7,6 +7,7 @@
 #include "progress.h"
 #include "solver.h"
 #include "sources.h"
+#include "surface_params.h"
 #include "version.h"
 
 #include <fmt/format.h>
@@ -87,6 +88,12 @@ ShotSummary summarizeShot(const Shot& shot) {
     s.estimatedDtSeconds = dt;
     s.substepsPerFrame = 1.0 / (p.fps * dt);
     s.gridCells = NeighborGrid::cellCountFor(p.domain, s.kernelRadius);
+    SurfaceParams sp;
+    sp.voxelSize = shot.surface.voxelSize;
+    sp.kernelRadius = shot.surface.kernelRadius;
+    sp.iso = shot.surface.iso;
+    sp.particleSpacing = p.particleSpacing;
+    s.loneParticleRadius = loneParticleRadius(sp);
     s.estimatedBytes =
         double(s.particles) * (kSolverBytesPerParticle + kCacheWriteBytesPerParticle) + s.gridCells * 4.0;
     return s;

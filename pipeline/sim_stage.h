@@ -32,6 +32,7 @@ struct ShotSummary {
     double estimatedDtSeconds = 0, substepsPerFrame = 0;
     double gridCells = 0;
     double estimatedBytes = 0;
+    double loneParticleRadius = 0;  ///< surfacing: sphere a lone particle gives [m]
 };
 ShotSummary summarizeShot(const Shot& shot);
 

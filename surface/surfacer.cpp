@@ -4,7 +4,6 @@
 
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/LevelSetFilter.h>
-#include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <tbb/parallel_for.h>
@@ -109,6 +108,46 @@ LeafBins binByLeaf(const ParticleFrame& p, double dx) {
     return b;
 }
 
+/// Narrow-band signed distance from the field, to first order:
+///   d(x) = (iso - phi(x)) / |grad phi(x)|,
+/// with grad phi by central differences, kept where |d| < halfWidth voxels;
+/// outside the band the value is +-halfWidth * dx (inactive), as a VDB level
+/// set expects. The surface (d = 0) is exactly the mesh's phi = iso; the
+/// distance is exact to first order in the distance from it.
+openvdb::FloatGrid::Ptr distanceFromField(const openvdb::FloatGrid& phi, float iso, float halfWidth) {
+    const double dx = phi.voxelSize()[0];
+    const float w = float(halfWidth * dx);
+    openvdb::FloatGrid::Ptr d = openvdb::FloatGrid::create(w);
+    d->setTransform(phi.transform().copy());
+    d->setGridClass(openvdb::GRID_LEVEL_SET);
+    // Same topology as phi (leaves cover the fluid and a kernel radius
+    // around it), one leaf at a time in parallel.
+    d->tree().topologyUnion(phi.tree());
+    std::vector<openvdb::FloatTree::LeafNodeType*> leaves;
+    d->tree().getNodes(leaves);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves.size(), 8), [&](const auto& r) {
+        auto acc = phi.getConstAccessor();
+        const float inv2dx = float(0.5 / dx);
+        for (std::size_t l = r.begin(); l != r.end(); ++l) {
+            auto* leaf = leaves[l];
+            for (openvdb::Index o = 0; o < openvdb::FloatTree::LeafNodeType::SIZE; ++o) {
+                const openvdb::Coord c = leaf->offsetToGlobalCoord(o);
+                const float v = acc.getValue(c);
+                const float gx = (acc.getValue(c.offsetBy(1, 0, 0)) - acc.getValue(c.offsetBy(-1, 0, 0))) * inv2dx;
+                const float gy = (acc.getValue(c.offsetBy(0, 1, 0)) - acc.getValue(c.offsetBy(0, -1, 0))) * inv2dx;
+                const float gz = (acc.getValue(c.offsetBy(0, 0, 1)) - acc.getValue(c.offsetBy(0, 0, -1))) * inv2dx;
+                const float g = std::sqrt(gx * gx + gy * gy + gz * gz);
+                const float inside = v > iso ? -1.f : 1.f;
+                float dist = g > 0.f ? (iso - v) / g : inside * w;
+                if (std::fabs(dist) < w) leaf->setValueOn(o, dist);
+                else leaf->setValueOff(o, inside * w);
+            }
+        }
+    });
+    openvdb::tools::pruneLevelSet(d->tree());
+    return d;
+}
+
 void flipIfInward(TriangleMesh& m) {
     double vol = 0;  // divergence theorem: sum of signed tetra volumes
     for (const auto& t : m.triangles) {
@@ -121,49 +160,6 @@ void flipIfInward(TriangleMesh& m) {
         for (auto& t : m.triangles) std::swap(t[1], t[2]);
 }
 } // namespace
-
-double faceIsoValue(double s, double R) {
-    const int n = int(std::ceil(R / s)) + 1;
-    const double invR2 = 1.0 / (R * R);
-    auto f = [&](double r2) {
-        const double q = 1 - r2 * invR2;
-        return q > 0 ? q * q * q : 0.0;
-    };
-    // rho of a particle in layer k (centre at z = -(k + 1/2) s): its lattice
-    // neighbours that are inside the half-space (layers k' >= 0).
-    std::vector<double> rho(std::size_t(n + 2), 0.0);
-    for (int k = 0; k <= n + 1; ++k)
-        for (int a = -n; a <= n; ++a)
-            for (int b = -n; b <= n; ++b)
-                for (int c = -n; c <= n; ++c) {
-                    if (k + c < 0) continue;
-                    rho[std::size_t(k)] += f(s * s * double(a * a + b * b + c * c));
-                }
-    // phi on the face (z = 0) at lateral offsets covering one lattice cell.
-    double sum = 0;
-    int samples = 0;
-    for (double ox : {0.0, 0.25, 0.5})
-        for (double oy : {0.0, 0.25, 0.5}) {
-            double phi = 0;
-            for (int k = 0; k <= n + 1; ++k)
-                for (int a = -n - 1; a <= n + 1; ++a)
-                    for (int b = -n - 1; b <= n + 1; ++b) {
-                        const double dx = (a - ox) * s, dy = (b - oy) * s, dz = (k + 0.5) * s;
-                        phi += f(dx * dx + dy * dy + dz * dz) / rho[std::size_t(k)];
-                    }
-            sum += phi;
-            ++samples;
-        }
-    return sum / samples;
-}
-
-double resolvedIso(const SurfaceParams& sp) {
-    return sp.iso > 0 ? double(sp.iso) : faceIsoValue(sp.particleSpacing, sp.kernelRadius);
-}
-
-double loneParticleRadius(const SurfaceParams& sp) {
-    return sp.kernelRadius * std::sqrt(1.0 - std::cbrt(resolvedIso(sp)));
-}
 
 SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) {
     const float iso = float(resolvedIso(sp));
@@ -287,20 +283,14 @@ SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) 
     }
     out.timings.field = since(t0);
 
-    // Mesh psi = iso - phi at 0 (negative inside, as OpenVDB expects), then
-    // the narrow-band level set from that mesh.
+    // Mesh phi = iso directly; volumeToMesh takes values below the iso as
+    // inside, so its winding is inward here and flipIfInward turns it.
     const auto t1 = Clock::now();
-    openvdb::FloatGrid::Ptr psi = out.density->deepCopy();
-    openvdb::tools::foreach (psi->beginValueAll(), [iso](const openvdb::FloatGrid::ValueAllIter& it) {
-        it.setValue(iso - *it);
-    });
-    psi->tree().root().setBackground(iso, /*updateChildNodes=*/true);
     std::vector<openvdb::Vec3s> points;
     std::vector<openvdb::Vec3I> tris;
     std::vector<openvdb::Vec4I> quads;
-    openvdb::tools::volumeToMesh(*psi, points, tris, quads, 0.0, 0.0);
-    const float halfWidth = 3.f;
-    out.levelSet = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, points, tris, quads, halfWidth);
+    openvdb::tools::volumeToMesh(*out.density, points, tris, quads, double(iso), 0.0);
+    out.levelSet = distanceFromField(*out.density, iso, 3.f);
     if (sp.smoothingIterations > 0) {
         openvdb::tools::LevelSetFilter<openvdb::FloatGrid> filter(*out.levelSet);
         for (int i = 0; i < sp.smoothingIterations; ++i) filter.gaussian(1);

@@ -21,20 +21,12 @@
 #pragma once
 
 #include "mesh.h"
+#include "surface_params.h"
 #include "particles.h"
 
 #include <openvdb/openvdb.h>
 
 namespace sphfx {
-
-struct SurfaceParams {
-    float voxelSize = 0.01f;     ///< [m]
-    float kernelRadius = 0.02f;  ///< metaball radius R [m]
-    float iso = 0.f;             ///< iso value of phi; <= 0: faceIsoValue(particleSpacing, R)
-    float particleSpacing = 0.01f;  ///< lattice spacing of the particles [m] (for the default iso)
-    int smoothingIterations = 0; ///< mean-curvature-free Gaussian passes on the level set (0 = none)
-    bool velocity = false;       ///< also splat a `vel` vector grid
-};
 
 struct SurfaceTimings {
     double field = 0, levelSet = 0, mesh = 0;
@@ -50,13 +42,5 @@ struct SurfaceResult {
 
 /// Surface one frame. Throws std::invalid_argument for bad parameters.
 SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& params);
-
-/// phi on the face plane of a half-space lattice (spacing s, layers s/2,
-/// 3s/2, ... behind the face), averaged over the face.
-double faceIsoValue(double spacing, double kernelRadius);
-/// The iso value `surfaceParticles` uses for these parameters.
-double resolvedIso(const SurfaceParams& params);
-/// Radius of the sphere a lone particle produces.
-double loneParticleRadius(const SurfaceParams& params);
 
 } // namespace sphfx

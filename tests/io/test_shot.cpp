@@ -146,5 +146,7 @@ TEST(Shot, MissingFileAndSyntaxError) {
 
 TEST(Shot, ShippedConfigsValidate) {
     for (const auto& entry : std::filesystem::directory_iterator(SPHFX_CONFIGS_DIR))
-        if (entry.path().extension() == ".yaml") EXPECT_NO_THROW(loadShot(entry.path())) << entry.path();
+        if (entry.path().extension() == ".yaml") {
+            EXPECT_NO_THROW(loadShot(entry.path())) << entry.path();
+        }
 }

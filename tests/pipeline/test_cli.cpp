@@ -126,3 +126,20 @@ TEST(Cli, FailedFrameExitsThreeAndKeepsEarlierFrames) {
     EXPECT_FALSE(fs::exists(d / "out/cache/particles.0002.vdb"));  // never half-written
     fs::remove_all(d);
 }
+
+TEST(Cli, SurfaceWritesMeshAndVolumePerFrame) {
+    const fs::path d = makeShot("surf", "surface: {voxel_size: 0.0025}\n");
+    ASSERT_EQ(run("sim " + (d / "shot.yaml").string() + " -q").code, 0);
+    const CmdResult r = run("surface " + (d / "shot.yaml").string() + " --frames 1,3 -q");
+    ASSERT_EQ(r.code, 0) << r.out;
+    for (const char* f : {"out/surface/surface.0001.obj", "out/surface/surface.0001.vdb", "out/surface/surface.0003.obj",
+                          "out/surface/surface.0003.vdb"})
+        EXPECT_TRUE(fs::exists(d / f)) << f;
+    EXPECT_FALSE(fs::exists(d / "out/surface/surface.0002.obj"));
+    // a frame without a cache: exit 3, named
+    fs::remove(d / "out/cache/particles.0002.vdb");
+    const CmdResult m = run("surface " + (d / "shot.yaml").string() + " --frames 2 -q");
+    EXPECT_EQ(m.code, 3);
+    EXPECT_NE(m.out.find("frame 2"), std::string::npos) << m.out;
+    fs::remove_all(d);
+}

@@ -1,0 +1,25 @@
+/// @file surface_io.h
+/// @brief Per-frame surfacing outputs: an OBJ mesh (v, vn, f triangles) and
+/// a VDB with the `density` fog volume, the `surface` level set and an
+/// optional `vel` grid, all with frame/time/source metadata. Atomic writes.
+#pragma once
+
+#include "mesh.h"
+
+#include <filesystem>
+#include <string>
+
+namespace sphfx {
+
+struct SurfaceResult;
+
+struct SurfaceMetadata {
+    int frame = 0;
+    double timeSeconds = 0;
+    std::string sourceCache;
+};
+
+void writeObj(const std::filesystem::path& path, const TriangleMesh& mesh, const SurfaceMetadata& meta);
+void writeSurfaceVdb(const std::filesystem::path& path, const SurfaceResult& r, const SurfaceMetadata& meta);
+
+} // namespace sphfx

@@ -1,0 +1,100 @@
+// Surfacing outputs: the VDB reads back with the grids a renderer expects,
+// the OBJ is a triangle mesh with normals.
+#include "surface_io.h"
+#include "surfacer.h"
+
+#include <gtest/gtest.h>
+#include <openvdb/tools/Interpolation.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+using namespace sphfx;
+namespace fs = std::filesystem;
+
+namespace {
+ParticleFrame ball(float s, float radius) {
+    ParticleFrame p;
+    const int n = int(radius / s) + 1;
+    for (int i = -n; i <= n; ++i)
+        for (int j = -n; j <= n; ++j)
+            for (int k = -n; k <= n; ++k) {
+                if (float(i * i + j * j + k * k) * s * s > radius * radius) continue;
+                p.px.push_back(0.5f + i * s);
+                p.py.push_back(0.2f + j * s);
+                p.pz.push_back(-0.1f + k * s);
+                p.vx.push_back(0.f);
+                p.vy.push_back(-2.f);
+                p.vz.push_back(0.f);
+                p.density.push_back(1000.f);
+                p.id.push_back(uint32_t(p.id.size()));
+            }
+    return p;
+}
+} // namespace
+
+TEST(SurfaceIo, VdbReadsBackWithNamesClassesTransformsAndCounts) {
+    const fs::path dir = fs::temp_directory_path() / ("sphfx_sio_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    SurfaceParams sp;
+    sp.particleSpacing = 0.01f;
+    sp.kernelRadius = 0.02f;
+    sp.voxelSize = 0.005f;
+    sp.velocity = true;
+    const SurfaceResult r = surfaceParticles(ball(0.01f, 0.06f), sp);
+    writeSurfaceVdb(dir / "surface.0042.vdb", r, {42, 1.75, "cache/particles.0042.vdb"});
+    writeObj(dir / "surface.0042.obj", r.mesh, {42, 1.75, "cache/particles.0042.vdb"});
+    openvdb::io::File f((dir / "surface.0042.vdb").string());
+    f.open();
+    auto grids = f.getGrids();
+    f.close();
+    ASSERT_EQ(grids->size(), 3u);
+    std::map<std::string, openvdb::GridBase::Ptr> byName;
+    for (auto& g : *grids) byName[g->getName()] = g;
+    ASSERT_TRUE(byName.count("density") && byName.count("surface") && byName.count("vel"));
+    EXPECT_EQ(byName["density"]->getGridClass(), openvdb::GRID_FOG_VOLUME);
+    EXPECT_EQ(byName["surface"]->getGridClass(), openvdb::GRID_LEVEL_SET);
+    for (auto& [name, g] : byName) {
+        EXPECT_NEAR(g->voxelSize()[0], 0.005, 1e-9) << name;
+        EXPECT_EQ(g->metaValue<int32_t>("frame"), 42) << name;
+        EXPECT_DOUBLE_EQ(g->metaValue<double>("time"), 1.75) << name;
+        EXPECT_EQ(g->metaValue<std::string>("source_cache"), "cache/particles.0042.vdb") << name;
+    }
+    EXPECT_EQ(byName["density"]->activeVoxelCount(), r.density->activeVoxelCount());
+    EXPECT_EQ(byName["surface"]->activeVoxelCount(), r.levelSet->activeVoxelCount());
+    EXPECT_GT(r.levelSet->activeVoxelCount(), 0u);
+    // world position: the density's active bbox is around the ball centre
+    const openvdb::CoordBBox bb = byName["density"]->evalActiveVoxelBoundingBox();
+    const openvdb::Vec3d c = byName["density"]->indexToWorld(bb.getCenter());
+    EXPECT_NEAR(c[0], 0.5, 0.01);
+    EXPECT_NEAR(c[1], 0.2, 0.01);
+    EXPECT_NEAR(c[2], -0.1, 0.01);
+    // the level set is a signed distance in metres: ~0 at mesh vertices,
+    // negative at the ball's centre
+    auto ls = openvdb::gridPtrCast<openvdb::FloatGrid>(byName["surface"]);
+    openvdb::tools::GridSampler<openvdb::FloatGrid, openvdb::tools::BoxSampler> samp(*ls);
+    for (std::size_t i = 0; i < r.mesh.vertices.size(); i += 17) {
+        const auto& v = r.mesh.vertices[i];
+        EXPECT_NEAR(samp.wsSample(openvdb::Vec3d(v[0], v[1], v[2])), 0.0, 0.5 * sp.voxelSize);
+    }
+    EXPECT_LT(samp.wsSample(openvdb::Vec3d(0.5, 0.2, -0.1)), 0.0);
+    // OBJ: v, vn, f counts match the mesh; faces are triangles
+    std::ifstream obj(dir / "surface.0042.obj");
+    std::size_t v = 0, vn = 0, faces = 0;
+    for (std::string line; std::getline(obj, line);) {
+        if (line.rfind("v ", 0) == 0) ++v;
+        else if (line.rfind("vn ", 0) == 0) ++vn;
+        else if (line.rfind("f ", 0) == 0) {
+            ++faces;
+            std::istringstream ss(line.substr(2));
+            int corners = 0;
+            for (std::string t; ss >> t;) ++corners;
+            ASSERT_EQ(corners, 3);
+        }
+    }
+    EXPECT_EQ(v, r.mesh.vertices.size());
+    EXPECT_EQ(vn, r.mesh.normals.size());
+    EXPECT_EQ(faces, r.mesh.triangles.size());
+    fs::remove_all(dir);
+}
