@@ -1,10 +1,12 @@
 add_library(sphfx_io STATIC
   atomic_file.cpp
+  checkpoint.cpp
   frame_range.cpp
   particle_cache.cpp
   shot.cpp
-  surface_io.cpp)
+  surface_io.cpp
+  vdb_uuid.cpp)
 target_include_directories(sphfx_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sphfx_io
   PUBLIC sphfx_sim sphfx_surface
-  PRIVATE OpenVDB::openvdb yaml-cpp fmt::fmt sphfx_warnings)
+  PRIVATE OpenVDB::openvdb yaml-cpp fmt::fmt ${XXHASH_LIB} sphfx_warnings)

@@ -2,6 +2,7 @@
 
 #include "atomic_file.h"
 #include "errors.h"
+#include "vdb_uuid.h"
 
 #include <openvdb/openvdb.h>
 #include <openvdb/points/PointAttribute.h>
@@ -85,6 +86,7 @@ void writeParticleCache(const fs::path& path, const ParticleFrame& p, float voxe
         openvdb::GridPtrVec grids{grid};
         file.write(grids);
         file.close();
+        stampContentUuid(tmp);
     });
 }
 

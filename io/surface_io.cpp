@@ -2,6 +2,7 @@
 
 #include "atomic_file.h"
 #include "errors.h"
+#include "vdb_uuid.h"
 #include "surfacer.h"
 
 #include <cstdio>
@@ -61,6 +62,7 @@ void writeSurfaceVdb(const fs::path& path, const SurfaceResult& r, const Surface
         openvdb::io::File file(tmp.string());
         file.write(grids);
         file.close();
+        stampContentUuid(tmp);
     });
 }
 

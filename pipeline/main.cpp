@@ -25,6 +25,7 @@ struct Common {
     std::string frames;
     int threads = 0;
     bool quiet = false;
+    bool force = false;
 };
 
 void addShotOptions(CLI::App* sub, Common& c, bool withFrames) {
@@ -36,6 +37,7 @@ void addShotOptions(CLI::App* sub, Common& c, bool withFrames) {
         sub->add_option("--frames", c.frames, "Frames to write: 1-100, 1-100x2, 5,7,9-12 (default: the shot's)");
         sub->add_option("--threads", c.threads, "Worker threads (default: all cores)")->check(CLI::PositiveNumber);
         sub->add_flag("-q,--quiet", c.quiet, "No progress output");
+        sub->add_flag("--force", c.force, "Recompute frames even when their manifest matches");
     }
 }
 
@@ -101,12 +103,15 @@ int runSim(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
     SimStageOptions opt;
     opt.quiet = c.quiet;
+    opt.force = c.force;
     opt.frames = framesOption(c);
     const auto threads = threadLimit(c);
     const SimStageResult r = runSimStage(shot, opt);
     if (!c.quiet)
-        fmt::print(stderr, "sim: {} frame(s), {} particles, {:.2f} s -> {}\n", r.framesWritten, r.particles,
-                   r.seconds, shot.particlePath(shot.firstFrame()).parent_path().string());
+        fmt::print(stderr, "sim: {} frame(s) written, {} up to date{}, {} particles, {:.2f} s -> {}\n",
+                   r.framesWritten, r.framesUpToDate,
+                   r.resumedFromFrame >= 0 ? fmt::format(", resumed from the checkpoint of frame {}", r.resumedFromFrame) : "",
+                   r.particles, r.seconds, shot.particlePath(shot.firstFrame()).parent_path().string());
     return 0;
 }
 
@@ -136,6 +141,9 @@ int main(int argc, char** argv) {
     } catch (const ShotError& e) {
         fmt::print(stderr, "error: {}\n", e.what());
         return 2;
+    } catch (const LockedError& e) {
+        fmt::print(stderr, "error: {}\n", e.what());
+        return 4;
     } catch (const SimulationError& e) {
         fmt::print(stderr, "\nerror: simulation failed: {}\n", e.what());
         return 3;

@@ -1,5 +1,7 @@
 #include "sim_stage.h"
 
+#include "checkpoint.h"
+#include "atomic_file.h"
 #include "errors.h"
 #include "frame_range.h"
 #include "neighbor_grid.h"
@@ -18,6 +20,10 @@
 #include <cmath>
 #include <fstream>
 #include <set>
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
 
 namespace sphfx {
 
@@ -99,6 +105,55 @@ ShotSummary summarizeShot(const Shot& shot) {
     return s;
 }
 
+namespace {
+fs::path stateDir(const Shot& shot) { return shot.outputDir / ".sphfx"; }
+fs::path manifestPath(const Shot& shot, int f) { return stateDir(shot) / "sim" / fmt::format("frame.{:04d}.json", f); }
+fs::path checkpointPath(const Shot& shot, int f) {
+    return stateDir(shot) / "checkpoints" / fmt::format("sim.{:04d}.ckpt", f);
+}
+
+/// An exclusive advisory lock on a file; released by the kernel when the
+/// process dies, so a lock left by a killed run is never stale.
+class StageLock {
+public:
+    explicit StageLock(const fs::path& path) {
+        fs::create_directories(path.parent_path());
+        fd_ = ::open(path.c_str(), O_RDWR | O_CREAT, 0644);
+        if (fd_ < 0) throw IoError(fmt::format("{}: cannot create lock file", path.string()));
+        if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+            ::close(fd_);
+            throw LockedError(fmt::format("{} is locked: another sphfx run is simulating this shot", path.string()));
+        }
+        const std::string pid = std::to_string(::getpid()) + "\n";
+        if (::ftruncate(fd_, 0) == 0 && ::write(fd_, pid.data(), pid.size()) < 0) {
+        }
+    }
+    ~StageLock() { ::close(fd_); }
+    StageLock(const StageLock&) = delete;
+    StageLock& operator=(const StageLock&) = delete;
+
+private:
+    int fd_ = -1;
+};
+} // namespace
+
+uint64_t simParamsHash(const Shot& shot) {
+    return hashString(paramsJson(shot).dump() + "|" + kSphfxVersion);
+}
+
+bool simFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
+    const fs::path m = manifestPath(shot, f), cache = shot.particlePath(f);
+    if (!fs::exists(m) || !fs::exists(cache)) return false;
+    try {
+        std::ifstream in(m);
+        const json j = json::parse(in);
+        return j.at("params_hash").get<std::string>() == hex64(paramsHash) &&
+               j.at("cache_hash").get<std::string>() == hex64(hashFile(cache));
+    } catch (const std::exception&) {
+        return false;  // unreadable manifest: recompute
+    }
+}
+
 SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     const auto t0 = std::chrono::steady_clock::now();
     std::vector<int> want = opt.frames ? *opt.frames : shot.frames;
@@ -110,34 +165,100 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     const std::set<int> wanted(want.begin(), want.end());
     const int last = want.empty() ? shot.firstFrame() : *wanted.rbegin();
 
+    StageLock lock(stateDir(shot) / "sim.lock");
+    // Temporaries of a killed earlier run (we hold the lock: nobody else
+    // writes caches, manifests or checkpoints of this shot now).
+    for (const fs::path& dir : {shot.particlePath(shot.firstFrame()).parent_path(), stateDir(shot) / "sim",
+                                stateDir(shot) / "checkpoints"}) {
+        std::error_code ec;
+        for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+            const std::string name = it->path().filename().string();
+            if (name.size() > 1 && name[0] == '.' && name.find(".tmp.") != std::string::npos) fs::remove(it->path(), ec);
+        }
+    }
+    const uint64_t paramsHash = simParamsHash(shot);
+    SimStageResult res;
+    // The first requested frame that must be (re)computed.
+    std::optional<int> firstStale;
+    for (int f : wanted)
+        if (opt.force || !simFrameUpToDate(shot, f, paramsHash)) {
+            firstStale = f;
+            break;
+        }
+    if (!firstStale) {
+        res.framesUpToDate = int(wanted.size());
+        res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        if (!opt.quiet) fmt::print(stderr, "[sim] all {} frame(s) up to date\n", wanted.size());
+        return res;
+    }
+    for (int f : wanted) res.framesUpToDate += f < *firstStale ? 1 : 0;
+    // Resume from the newest valid checkpoint before it.
     uint32_t nextId = 0;
-    ParticleFrame init = buildInitialParticles(shot.sim, nextId);
-    init.frame = shot.firstFrame();
-    init.timeSeconds = 0;
+    ParticleFrame init;
+    for (auto it = shot.frames.rbegin(); it != shot.frames.rend(); ++it) {
+        if (*it >= *firstStale || opt.force) continue;
+        const fs::path cp = checkpointPath(shot, *it);
+        if (!fs::exists(cp)) continue;
+        try {
+            SimCheckpoint c = readCheckpoint(cp);
+            if (c.paramsHash != paramsHash || c.particles.frame != *it) continue;
+            init = std::move(c.particles);
+            nextId = c.nextId;
+            res.resumedFromFrame = *it;
+            break;
+        } catch (const IoError& e) {
+            fmt::print(stderr, "warning: {}; ignoring it\n", e.what());
+        }
+    }
+    if (res.resumedFromFrame < 0) {
+        init = buildInitialParticles(shot.sim, nextId);
+        init.frame = shot.firstFrame();
+        init.timeSeconds = 0;
+    }
     auto solver = makeSolver(shot.sim, std::move(init));
 
     fs::create_directories(shot.logPath().parent_path());
-    std::ofstream log(shot.logPath(), std::ios::trunc);
+    std::ofstream log(shot.logPath(), std::ios::app);
     if (!log) throw IoError(fmt::format("{}: cannot write the frame log", shot.logPath().string()));
-    log << json{{"type", "shot"},
+    log << json{{"type", "run"},
                 {"shot", fs::absolute(shot.file).string()},
                 {"version", kSphfxVersion},
                 {"particles", solver->particles().size()},
                 {"frames_written", formatFrameList(want)},
+                {"first_stale", *firstStale},
+                {"resumed_from_frame", res.resumedFromFrame},
+                {"params_hash", hex64(paramsHash)},
                 {"params", paramsJson(shot)}}
                .dump()
         << '\n';
     log.flush();
 
     Progress progress("sim", int(want.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
-    SimStageResult res;
     res.particles = solver->particles().size();
+    std::vector<int> checkpoints;
+    int sinceCheckpoint = 0;
     for (int f : shot.frames) {
         if (f > last) break;
+        if (res.resumedFromFrame >= 0 && f <= res.resumedFromFrame) continue;
         const auto tf = std::chrono::steady_clock::now();
         const FrameStats st = solver->advanceTo(shot.frameTime(f), f);
         const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
+        if (++sinceCheckpoint >= opt.checkpointEvery) {
+            sinceCheckpoint = 0;
+            writeCheckpoint(checkpointPath(shot, f), SimCheckpoint{solver->particles(), nextId, paramsHash});
+            checkpoints.push_back(f);
+            while (int(checkpoints.size()) > opt.checkpointsKept) {
+                std::error_code ec;
+                fs::remove(checkpointPath(shot, checkpoints.front()), ec);
+                checkpoints.erase(checkpoints.begin());
+            }
+        }
         if (!wanted.count(f)) continue;
+        if (f < *firstStale) continue;  // counted above
+        if (!opt.force && f > *firstStale && simFrameUpToDate(shot, f, paramsHash)) {
+            ++res.framesUpToDate;
+            continue;
+        }
         const auto tw = std::chrono::steady_clock::now();
         const ParticleFrame& p = solver->particles();
         CacheMetadata meta;
@@ -149,6 +270,13 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         meta.numbers["kernel_radius"] = shot.sim.kernelRadius();
         const fs::path path = shot.particlePath(f);
         writeParticleCache(path, p, shot.sim.kernelRadius(), meta);
+        writeTextAtomically(manifestPath(shot, f), json{{"stage", "sim"},
+                                                        {"frame", f},
+                                                        {"version", kSphfxVersion},
+                                                        {"params_hash", hex64(paramsHash)},
+                                                        {"cache", path.string()},
+                                                        {"cache_hash", hex64(hashFile(path))}}
+                                                       .dump(2));
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
         log << json{{"type", "frame"},

@@ -15,13 +15,31 @@ namespace sphfx {
 struct SimStageOptions {
     std::optional<std::vector<int>> frames;  ///< subset of the shot's frames to write (default: all)
     bool quiet = false;
+    bool force = false;         ///< recompute even frames whose manifest matches
+    int checkpointEvery = 1;    ///< frames between checkpoints
+    int checkpointsKept = 2;    ///< older checkpoints are deleted
 };
 
 struct SimStageResult {
     int framesWritten = 0;
+    int framesUpToDate = 0;     ///< skipped: cache and manifest match
+    int resumedFromFrame = -1;  ///< checkpoint frame the run started from (-1: the initial state)
     std::size_t particles = 0;
     double seconds = 0;
 };
+
+/// Another process holds the stage's lock (exit code 4).
+class LockedError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
+};
+
+/// Hash of everything that determines the simulation's output (resolved
+/// parameters and program version).
+uint64_t simParamsHash(const Shot& shot);
+/// A frame's cache exists, its manifest names these parameters and the
+/// cache's bytes hash to what the manifest recorded.
+bool simFrameUpToDate(const Shot& shot, int frame, uint64_t paramsHash);
 
 /// Resolved numbers a user checks before a long run (`sphfx check`).
 struct ShotSummary {
@@ -36,8 +54,11 @@ struct ShotSummary {
 };
 ShotSummary summarizeShot(const Shot& shot);
 
-/// Throws SimulationError (frame/substep) or IoError; frames before the
-/// failure stay on disk.
+/// Resumable: frames whose cache and manifest match are kept; the run
+/// starts from the newest valid checkpoint before the first frame to
+/// compute (bitwise the same result as an uninterrupted run), or from the
+/// initial state. Throws SimulationError (frame/substep), IoError or
+/// LockedError; frames before a failure stay on disk.
 SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt);
 
 } // namespace sphfx

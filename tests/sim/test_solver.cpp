@@ -320,3 +320,29 @@ TEST(Solver, TimeStepRespectsCflAndViscousLimits) {
     EXPECT_LE(st.maxDtSeconds, limit * (1 + 1e-9));
     EXPECT_LT(limit, p.solver.cfl * h / 20.0);  // it is the binding limit here
 }
+
+TEST(Solver, WallCollisionReflectsTheNormalVelocityWithRestitution) {
+    // A lone particle (density below rest: no pressure) thrown at the x = 0
+    // wall without gravity: after the bounce its normal velocity is -e times
+    // the incoming one and the tangential part is kept.
+    for (float e : {0.f, 0.5f, 1.f}) {
+        SimParams p = waterIn(box(0, 0, 0, 1, 1, 1), 0.01f, 400.f, 0.f);
+        p.gravity[1] = 0;
+        p.solver.restitution = e;
+        ParticleFrame f;
+        f.resize(1);
+        f.px = {0.05f};
+        f.py = {0.5f};
+        f.pz = {0.5f};
+        f.vx = {-2.f};
+        f.vy = {0.3f};
+        f.vz = {0.f};
+        f.id = {0};
+        auto s = makeSolver(p, f);
+        s->advanceTo(0.05, 1);
+        const ParticleFrame& q = s->particles();
+        EXPECT_FLOAT_EQ(q.vx[0], 2.f * e) << "e = " << e;
+        EXPECT_FLOAT_EQ(q.vy[0], 0.3f);
+        EXPECT_GE(q.px[0], 0.f);
+    }
+}

@@ -98,3 +98,29 @@ TEST(SurfaceIo, VdbReadsBackWithNamesClassesTransformsAndCounts) {
     EXPECT_EQ(faces, r.mesh.triangles.size());
     fs::remove_all(dir);
 }
+
+TEST(SurfaceIo, SameFrameGivesIdenticalFiles) {
+    const fs::path dir = fs::temp_directory_path() / ("sphfx_sio2_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    SurfaceParams sp;
+    sp.particleSpacing = 0.01f;
+    sp.kernelRadius = 0.02f;
+    sp.voxelSize = 0.005f;
+    const ParticleFrame p = ball(0.01f, 0.05f);
+    auto slurp = [](const fs::path& f) {
+        std::ifstream in(f, std::ios::binary);
+        return std::string((std::istreambuf_iterator<char>(in)), {});
+    };
+    std::string obj[2], vdb[2];
+    for (int k = 0; k < 2; ++k) {
+        const SurfaceResult r = surfaceParticles(p, sp);
+        writeObj(dir / "s.obj", r.mesh, {1, 0.0, "c.vdb"});
+        writeSurfaceVdb(dir / "s.vdb", r, {1, 0.0, "c.vdb"});
+        obj[k] = slurp(dir / "s.obj");
+        vdb[k] = slurp(dir / "s.vdb");
+    }
+    EXPECT_FALSE(obj[0].empty());
+    EXPECT_EQ(obj[0], obj[1]);
+    EXPECT_EQ(vdb[0], vdb[1]);
+    fs::remove_all(dir);
+}

@@ -1,0 +1,116 @@
+#include "checkpoint.h"
+
+#include "atomic_file.h"
+#include "errors.h"
+
+#include <xxhash.h>
+
+#include <cstdio>
+#include <cstring>
+#include <fmt/format.h>
+#include <fstream>
+#include <vector>
+
+namespace sphfx {
+
+namespace fs = std::filesystem;
+
+namespace {
+constexpr char kMagic[8] = {'S', 'P', 'H', 'F', 'X', 'C', 'K', '1'};
+
+template <class T>
+void put(std::string& b, const T& v) {
+    b.append(reinterpret_cast<const char*>(&v), sizeof(T));
+}
+template <class T>
+void putArray(std::string& b, const std::vector<T>& v) {
+    put(b, uint64_t(v.size()));
+    b.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+}
+struct Reader {
+    const std::string& b;
+    std::size_t at;
+    const fs::path& path;
+    template <class T>
+    T get() {
+        if (at + sizeof(T) > b.size()) throw IoError(fmt::format("{}: checkpoint truncated", path.string()));
+        T v;
+        std::memcpy(&v, b.data() + at, sizeof(T));
+        at += sizeof(T);
+        return v;
+    }
+    template <class T>
+    void getArray(std::vector<T>& v, uint64_t expect) {
+        const uint64_t n = get<uint64_t>();
+        if (n != expect && !(n == 0 && expect != 0))
+            throw IoError(fmt::format("{}: checkpoint arrays disagree in length", path.string()));
+        if (at + n * sizeof(T) > b.size()) throw IoError(fmt::format("{}: checkpoint truncated", path.string()));
+        v.resize(n);
+        std::memcpy(v.data(), b.data() + at, n * sizeof(T));
+        at += n * sizeof(T);
+    }
+};
+} // namespace
+
+uint64_t hashString(const std::string& s) { return XXH64(s.data(), s.size(), 0); }
+
+std::string hex64(uint64_t v) { return fmt::format("{:016x}", v); }
+
+uint64_t hashFile(const fs::path& path) {
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    if (!f) throw IoError(fmt::format("{}: cannot read", path.string()));
+    XXH64_state_t* st = XXH64_createState();
+    XXH64_reset(st, 0);
+    std::vector<char> buf(1 << 20);
+    std::size_t n;
+    while ((n = std::fread(buf.data(), 1, buf.size(), f)) > 0) XXH64_update(st, buf.data(), n);
+    const bool err = std::ferror(f);
+    std::fclose(f);
+    const uint64_t h = XXH64_digest(st);
+    XXH64_freeState(st);
+    if (err) throw IoError(fmt::format("{}: read error", path.string()));
+    return h;
+}
+
+void writeCheckpoint(const fs::path& path, const SimCheckpoint& c) {
+    const ParticleFrame& p = c.particles;
+    std::string b;
+    b.append(kMagic, sizeof kMagic);
+    put(b, int32_t(p.frame));
+    put(b, p.timeSeconds);
+    put(b, c.nextId);
+    put(b, c.paramsHash);
+    put(b, uint64_t(p.size()));
+    for (const auto* a : {&p.px, &p.py, &p.pz, &p.vx, &p.vy, &p.vz}) putArray(b, *a);
+    putArray(b, p.id);
+    putArray(b, p.fluid);
+    put(b, XXH64(b.data(), b.size(), 0));
+    writeTextAtomically(path, b);
+}
+
+SimCheckpoint readCheckpoint(const fs::path& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw IoError(fmt::format("{}: cannot open checkpoint", path.string()));
+    const std::string b((std::istreambuf_iterator<char>(in)), {});
+    if (b.size() < sizeof kMagic + 8 || std::memcmp(b.data(), kMagic, sizeof kMagic) != 0)
+        throw IoError(fmt::format("{}: not an sphfx checkpoint", path.string()));
+    uint64_t stored;
+    std::memcpy(&stored, b.data() + b.size() - 8, 8);
+    if (XXH64(b.data(), b.size() - 8, 0) != stored)
+        throw IoError(fmt::format("{}: checkpoint checksum mismatch (truncated or corrupt)", path.string()));
+    Reader r{b, sizeof kMagic, path};
+    SimCheckpoint c;
+    ParticleFrame& p = c.particles;
+    p.frame = r.get<int32_t>();
+    p.timeSeconds = r.get<double>();
+    c.nextId = r.get<uint32_t>();
+    c.paramsHash = r.get<uint64_t>();
+    const uint64_t n = r.get<uint64_t>();
+    for (auto* a : {&p.px, &p.py, &p.pz, &p.vx, &p.vy, &p.vz}) r.getArray(*a, n);
+    r.getArray(p.id, n);
+    r.getArray(p.fluid, n);
+    p.density.assign(n, 0.f);
+    return c;
+}
+
+} // namespace sphfx

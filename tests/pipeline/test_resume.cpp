@@ -1,0 +1,175 @@
+// Resumable simulation: checkpoints give bitwise the same frames as an
+// uninterrupted run; corrupt or missing files are detected and recomputed;
+// a changed parameter invalidates; SIGKILL at random points loses nothing.
+#include "checkpoint.h"
+#include "errors.h"
+#include "shot.h"
+#include "sim_stage.h"
+
+#include <gtest/gtest.h>
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <thread>
+
+using namespace sphfx;
+namespace fs = std::filesystem;
+
+namespace {
+fs::path makeShot(const std::string& name) {
+    const fs::path dir = fs::temp_directory_path() / ("sphfx_resume_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    std::ofstream(dir / "shot.yaml") << R"(frames: 1-8
+fps: 60
+output: out
+domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.02]}
+particle_spacing: 0.004
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 200
+    sources:
+      - box: {min: [0, 0, 0], max: [0.04, 0.08, 0.02]}
+)";
+    return dir;
+}
+std::map<int, uint64_t> cacheHashes(const Shot& s) {
+    std::map<int, uint64_t> h;
+    for (int f : s.frames) h[f] = hashFile(s.particlePath(f));
+    return h;
+}
+SimStageOptions quiet() {
+    SimStageOptions o;
+    o.quiet = true;
+    return o;
+}
+} // namespace
+
+TEST(Resume, FromACheckpointIsBitwiseTheUninterruptedRun) {
+    const fs::path d = makeShot("ckpt");
+    const Shot shot = loadShot(d / "shot.yaml");
+    runSimStage(shot, quiet());
+    const auto reference = cacheHashes(shot);
+    fs::remove_all(d / "out");
+    SimStageOptions part = quiet();
+    part.frames = std::vector<int>{1, 2, 3, 4};
+    runSimStage(shot, part);                 // "interrupted" after frame 4
+    const SimStageResult r = runSimStage(shot, quiet());
+    EXPECT_EQ(r.resumedFromFrame, 4);
+    EXPECT_EQ(r.framesUpToDate, 4);
+    EXPECT_EQ(r.framesWritten, 4);
+    EXPECT_EQ(cacheHashes(shot), reference);
+    // Nothing to do the second time.
+    const SimStageResult again = runSimStage(shot, quiet());
+    EXPECT_EQ(again.framesWritten, 0);
+    EXPECT_EQ(again.framesUpToDate, 8);
+    fs::remove_all(d);
+}
+
+TEST(Resume, CorruptFilesAreDetectedAndRecomputed) {
+    const fs::path d = makeShot("corrupt");
+    const Shot shot = loadShot(d / "shot.yaml");
+    runSimStage(shot, quiet());
+    const auto reference = cacheHashes(shot);
+    const uint64_t ph = simParamsHash(shot);
+    // truncate a cache
+    fs::resize_file(shot.particlePath(6), fs::file_size(shot.particlePath(6)) / 2);
+    EXPECT_FALSE(simFrameUpToDate(shot, 6, ph));
+    // delete a manifest
+    fs::remove(d / "out/.sphfx/sim/frame.0007.json");
+    EXPECT_FALSE(simFrameUpToDate(shot, 7, ph));
+    // flip a byte in the newest checkpoint before frame 6 (frames 7, 8 are kept)
+    for (const auto& e : fs::directory_iterator(d / "out/.sphfx/checkpoints")) {
+        std::fstream f(e.path(), std::ios::in | std::ios::out | std::ios::binary);
+        f.seekp(100);
+        char c;
+        f.seekg(100);
+        f.get(c);
+        f.seekp(100);
+        f.put(char(c ^ 0x5a));
+    }
+    EXPECT_THROW(readCheckpoint(d / "out/.sphfx/checkpoints/sim.0008.ckpt"), IoError);
+    const SimStageResult r = runSimStage(shot, quiet());
+    EXPECT_EQ(r.resumedFromFrame, -1);  // every checkpoint corrupt: from the start
+    EXPECT_EQ(r.framesWritten, 2);       // 6 (truncated), 7 (no manifest); 8 still matches
+    EXPECT_EQ(cacheHashes(shot), reference);
+    fs::remove_all(d);
+}
+
+TEST(Resume, ChangedParameterInvalidatesEveryFrame) {
+    const fs::path d = makeShot("param");
+    runSimStage(loadShot(d / "shot.yaml"), quiet());
+    const Shot changed = loadShot(d / "shot.yaml", {"fluids.water.viscosity=0.01"});
+    EXPECT_FALSE(simFrameUpToDate(changed, 1, simParamsHash(changed)));
+    const SimStageResult r = runSimStage(changed, quiet());
+    EXPECT_EQ(r.framesWritten, 8);
+    EXPECT_EQ(r.resumedFromFrame, -1);
+    fs::remove_all(d);
+}
+
+TEST(Resume, SigkillAtRandomPointsLosesNothing) {
+    const fs::path d = makeShot("kill");
+    const Shot shot = loadShot(d / "shot.yaml");
+    runSimStage(shot, quiet());
+    const auto reference = cacheHashes(shot);
+    std::mt19937 rng(20261213);
+    // kill points spread over the length of one uninterrupted run
+    const auto t0 = std::chrono::steady_clock::now();
+    fs::remove_all(d / "out");
+    ASSERT_EQ(std::system((std::string(SPHFX_BINARY) + " sim " + (d / "shot.yaml").string() + " -q --threads 1").c_str()), 0);
+    const int runMs = int(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    std::uniform_int_distribution<int> delayMs(1, std::max(2, runMs * 9 / 10));
+    int killedMidRun = 0;
+    for (int k = 0; k < 10; ++k) {
+        fs::remove_all(d / "out/cache");  // keep checkpoints/manifests of earlier attempts: resume uses them
+        const pid_t pid = ::fork();
+        ASSERT_GE(pid, 0);
+        if (pid == 0) {
+            const std::string shotPath = (d / "shot.yaml").string();
+            ::execl(SPHFX_BINARY, SPHFX_BINARY, "sim", shotPath.c_str(), "-q", "--threads", "1", (char*)nullptr);
+            ::_exit(127);
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(delayMs(rng)));
+        ::kill(pid, SIGKILL);
+        int st = 0;
+        ::waitpid(pid, &st, 0);
+        killedMidRun += WIFSIGNALED(st) ? 1 : 0;
+        runSimStage(shot, quiet());  // resume to completion
+        ASSERT_EQ(cacheHashes(shot), reference) << "kill point " << k;
+        for (const auto& e : fs::directory_iterator(d / "out/cache"))
+            EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
+    }
+    EXPECT_GE(killedMidRun, 5);  // most kills landed while it was running
+    fs::remove_all(d);
+}
+
+TEST(Resume, ConcurrentRunIsRefusedWhileTheLockIsHeld) {
+    const fs::path d = makeShot("lock");
+    const Shot shot = loadShot(d / "shot.yaml");
+    const pid_t pid = ::fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+        const std::string shotPath = (d / "shot.yaml").string();
+        ::execl(SPHFX_BINARY, SPHFX_BINARY, "sim", shotPath.c_str(), "-q", "--threads", "1", "--set",
+                "particle_spacing=0.002", (char*)nullptr);
+        ::_exit(127);
+    }
+    // wait until the child holds the lock (its log appears after locking)
+    for (int i = 0; i < 200 && !fs::exists(d / "out/logs/sim.jsonl"); ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    EXPECT_THROW(runSimStage(shot, quiet()), LockedError);
+    ::kill(pid, SIGKILL);
+    ::waitpid(pid, nullptr, 0);
+    // the dead holder's lock is gone with it
+    EXPECT_NO_THROW(runSimStage(shot, quiet()));
+    fs::remove_all(d);
+}
