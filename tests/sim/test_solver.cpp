@@ -324,11 +324,14 @@ TEST(Solver, TimeStepRespectsCflAndViscousLimits) {
 TEST(Solver, WallCollisionReflectsTheNormalVelocityWithRestitution) {
     // A lone particle (density below rest: no pressure) thrown at the x = 0
     // wall without gravity: after the bounce its normal velocity is -e times
-    // the incoming one and the tangential part is kept.
+    // the incoming one and the tangential part is kept. Artificial viscosity
+    // is off: with it, the particle's wall image (approaching it at twice
+    // its normal speed) brakes it before it reaches the wall.
     for (float e : {0.f, 0.5f, 1.f}) {
         SimParams p = waterIn(box(0, 0, 0, 1, 1, 1), 0.01f, 400.f, 0.f);
         p.gravity[1] = 0;
         p.solver.restitution = e;
+        p.solver.artificialViscosity = 0;
         ParticleFrame f;
         f.resize(1);
         f.px = {0.05f};
