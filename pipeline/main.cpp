@@ -1,5 +1,6 @@
 // sphfx command line. Only this file catches errors and chooses exit codes:
-//   0 done, 2 bad input (shot file, options), 3 failed frame(s), 1 anything else.
+//   0 done, 2 bad input (shot file, options), 3 failed frame(s), 4 locked by
+//   another run, 1 anything else.
 #include "errors.h"
 #include "frame_range.h"
 #include "shot.h"
@@ -9,6 +10,7 @@
 #include "version.h"
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 #include <fmt/format.h>
 #include <tbb/global_control.h>
 
@@ -90,12 +92,59 @@ int runSurface(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
     SurfaceStageOptions opt;
     opt.quiet = c.quiet;
+    opt.force = c.force;
     opt.frames = framesOption(c);
     const auto threads = threadLimit(c);
     const SurfaceStageResult r = runSurfaceStage(shot, opt);
     if (!c.quiet)
-        fmt::print(stderr, "surface: {} frame(s), {:.2f} s -> {}\n", r.framesWritten, r.seconds,
-                   shot.meshPath(shot.firstFrame()).parent_path().string());
+        fmt::print(stderr, "surface: {} frame(s) written, {} up to date, {:.2f} s -> {}\n", r.framesWritten,
+                   r.framesUpToDate, r.seconds, shot.meshPath(shot.firstFrame()).parent_path().string());
+    return 0;
+}
+
+int runStatus(const Common& c, bool asJson) {
+    const Shot shot = loadShot(c.shot, c.sets);
+    const uint64_t simHash = simParamsHash(shot), surfHash = surfaceParamsHash(shot);
+    nlohmann::json j;
+    j["shot"] = c.shot;
+    for (const char* stage : {"sim", "surface"}) {
+        std::vector<int> done, stale, missing;
+        for (int f : shot.frames) {
+            const bool isSim = stage[1] == 'i';
+            const bool ok = isSim ? simFrameUpToDate(shot, f, simHash) : surfaceFrameUpToDate(shot, f, surfHash);
+            const bool exists = isSim ? std::filesystem::exists(shot.particlePath(f))
+                                      : std::filesystem::exists(shot.meshPath(f)) || std::filesystem::exists(shot.volumePath(f));
+            (ok ? done : exists ? stale : missing).push_back(f);
+        }
+        j[stage] = {{"done", formatFrameList(done)}, {"stale", formatFrameList(stale)}, {"missing", formatFrameList(missing)},
+                    {"done_count", done.size()}, {"stale_count", stale.size()}, {"missing_count", missing.size()}};
+        if (!asJson)
+            fmt::print("{:8} done {:>5} [{}]  stale {:>5} [{}]  missing {:>5} [{}]\n", stage, done.size(),
+                       formatFrameList(done), stale.size(), formatFrameList(stale), missing.size(),
+                       formatFrameList(missing));
+    }
+    if (asJson) fmt::print("{}\n", j.dump(2));
+    return 0;
+}
+
+int runShot(const Common& c, const std::string& stage) {
+    const Shot shot = loadShot(c.shot, c.sets);
+    const auto threads = threadLimit(c);
+    if (stage == "sim" || stage == "all") {
+        SimStageOptions opt;
+        opt.quiet = c.quiet;
+        opt.force = c.force;
+        opt.frames = framesOption(c);
+        runSimStage(shot, opt);
+    }
+    if (stage == "surface" || stage == "all") {
+        SurfaceStageOptions opt;
+        opt.quiet = c.quiet;
+        opt.force = c.force;
+        opt.frames = framesOption(c);
+        const SurfaceStageResult r = runSurfaceStage(shot, opt);
+        if (!c.quiet) fmt::print(stderr, "surface: {} frame(s) written, {} up to date\n", r.framesWritten, r.framesUpToDate);
+    }
     return 0;
 }
 
@@ -126,6 +175,14 @@ int main(int argc, char** argv) {
     addShotOptions(sim, c, true);
     CLI::App* surface = app.add_subcommand("surface", "Surface cached frames: OBJ meshes and VDB volumes");
     addShotOptions(surface, c, true);
+    CLI::App* run = app.add_subcommand("run", "Simulate, then surface; resumes and skips up-to-date frames");
+    addShotOptions(run, c, true);
+    std::string stage = "all";
+    run->add_option("--stage", stage, "Stages to run")->check(CLI::IsMember({"sim", "surface", "all"}));
+    CLI::App* status = app.add_subcommand("status", "Per stage: frames done, stale, missing");
+    addShotOptions(status, c, false);
+    bool asJson = false;
+    status->add_flag("--json", asJson, "Machine-readable output");
     CLI::App* check = app.add_subcommand("check", "Validate a shot and print its resolved parameters");
     addShotOptions(check, c, false);
     try {
@@ -138,6 +195,8 @@ int main(int argc, char** argv) {
         if (*check) return runCheck(c);
         if (*sim) return runSim(c);
         if (*surface) return runSurface(c);
+        if (*run) return runShot(c, stage);
+        if (*status) return runStatus(c, asJson);
     } catch (const ShotError& e) {
         fmt::print(stderr, "error: {}\n", e.what());
         return 2;

@@ -1,6 +1,9 @@
 #include "surface_stage.h"
 
+#include "atomic_file.h"
+#include "checkpoint.h"
 #include "errors.h"
+#include "version.h"
 #include "particle_cache.h"
 #include "progress.h"
 #include "surface_io.h"
@@ -13,10 +16,69 @@
 #include <fstream>
 #include <set>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 namespace sphfx {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
+
+namespace {
+fs::path manifestPath(const Shot& shot, int f) {
+    return shot.outputDir / ".sphfx" / "surface" / fmt::format("frame.{:04d}.json", f);
+}
+SurfaceParams paramsOf(const Shot& shot) {
+    SurfaceParams sp;
+    sp.voxelSize = shot.surface.voxelSize;
+    sp.kernelRadius = shot.surface.kernelRadius;
+    sp.iso = shot.surface.iso;
+    sp.particleSpacing = shot.sim.particleSpacing;
+    sp.smoothingIterations = shot.surface.smoothing;
+    sp.velocity = shot.surface.velocity;
+    return sp;
+}
+/// Non-blocking per-frame lock; false if another process holds it.
+struct FrameLock {
+    int fd = -1;
+    explicit FrameLock(const fs::path& p) {
+        fs::create_directories(p.parent_path());
+        fd = ::open(p.c_str(), O_RDWR | O_CREAT, 0644);
+        if (fd >= 0 && ::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+            ::close(fd);
+            fd = -1;
+        }
+    }
+    ~FrameLock() {
+        if (fd >= 0) ::close(fd);
+    }
+    bool held() const { return fd >= 0; }
+};
+} // namespace
+
+uint64_t surfaceParamsHash(const Shot& shot) {
+    const SurfaceParams sp = paramsOf(shot);
+    return hashString(fmt::format("voxel={} R={} iso={} smooth={} vel={}|{}", sp.voxelSize, sp.kernelRadius,
+                                  resolvedIso(sp), sp.smoothingIterations, sp.velocity, kSphfxVersion));
+}
+
+bool surfaceFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
+    const fs::path m = manifestPath(shot, f);
+    if (!fs::exists(m) || !fs::exists(shot.particlePath(f)) || !fs::exists(shot.meshPath(f)) ||
+        !fs::exists(shot.volumePath(f)))
+        return false;
+    try {
+        std::ifstream in(m);
+        const json j = json::parse(in);
+        return j.at("params_hash").get<std::string>() == hex64(paramsHash) &&
+               j.at("input_hash").get<std::string>() == hex64(hashFile(shot.particlePath(f))) &&
+               j.at("mesh_hash").get<std::string>() == hex64(hashFile(shot.meshPath(f))) &&
+               j.at("volume_hash").get<std::string>() == hex64(hashFile(shot.volumePath(f)));
+    } catch (const std::exception&) {
+        return false;
+    }
+}
 
 SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& opt) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -26,13 +88,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         if (!inShot.count(f))
             throw ShotError(fmt::format("--frames: frame {} is not in the shot's range {} ({})", f, shot.framesText,
                                         shot.file.string()));
-    SurfaceParams sp;
-    sp.voxelSize = shot.surface.voxelSize;
-    sp.kernelRadius = shot.surface.kernelRadius;
-    sp.iso = shot.surface.iso;
-    sp.particleSpacing = shot.sim.particleSpacing;
-    sp.smoothingIterations = shot.surface.smoothing;
-    sp.velocity = shot.surface.velocity;
+    const SurfaceParams sp = paramsOf(shot);
+    const uint64_t paramsHash = surfaceParamsHash(shot);
 
     fs::create_directories(shot.surfaceLogPath().parent_path());
     std::ofstream log(shot.surfaceLogPath(), std::ios::app);
@@ -49,6 +106,15 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
     Progress progress("surface", int(frames.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
     SurfaceStageResult res;
     for (int f : frames) {
+        if (!opt.force && surfaceFrameUpToDate(shot, f, paramsHash)) {
+            ++res.framesUpToDate;
+            continue;
+        }
+        FrameLock lock(manifestPath(shot, f).string() + ".lock");
+        if (!lock.held()) {
+            fmt::print(stderr, "[surface] frame {} is being surfaced by another process; skipped\n", f);
+            continue;
+        }
         const auto tf = std::chrono::steady_clock::now();
         const fs::path cache = shot.particlePath(f);
         if (!fs::exists(cache))
@@ -62,6 +128,15 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         SurfaceMetadata meta{f, cm.timeSeconds, cache.string()};
         writeObj(shot.meshPath(f), r.mesh, meta);
         writeSurfaceVdb(shot.volumePath(f), r, meta);
+        writeTextAtomically(manifestPath(shot, f), json{{"stage", "surface"},
+                                                        {"frame", f},
+                                                        {"version", kSphfxVersion},
+                                                        {"params_hash", hex64(paramsHash)},
+                                                        {"input", cache.string()},
+                                                        {"input_hash", hex64(hashFile(cache))},
+                                                        {"mesh_hash", hex64(hashFile(shot.meshPath(f)))},
+                                                        {"volume_hash", hex64(hashFile(shot.volumePath(f)))}}
+                                                       .dump(2));
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
         log << json{{"type", "frame"},

@@ -14,15 +14,25 @@ namespace sphfx {
 struct SurfaceStageOptions {
     std::optional<std::vector<int>> frames;
     bool quiet = false;
+    bool force = false;  ///< recompute frames whose manifest matches
 };
 
 struct SurfaceStageResult {
     int framesWritten = 0;
+    int framesUpToDate = 0;
     double seconds = 0;
 };
 
-/// Throws IoError when a frame's particle cache is missing or unreadable
-/// (frames before it are complete on disk).
+/// Hash of the resolved surfacing parameters and the program version.
+uint64_t surfaceParamsHash(const Shot& shot);
+/// The frame's mesh and volume exist and match its manifest, which names
+/// these parameters and the current particle cache's content.
+bool surfaceFrameUpToDate(const Shot& shot, int frame, uint64_t paramsHash);
+
+/// Frames whose outputs match their manifest are skipped. Each frame is
+/// locked while it is surfaced (a frame another process holds is skipped
+/// and reported), so farm tasks may overlap. Throws IoError when a frame's
+/// particle cache is missing or unreadable (frames before it are complete).
 SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& opt);
 
 } // namespace sphfx

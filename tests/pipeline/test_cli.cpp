@@ -143,3 +143,28 @@ TEST(Cli, SurfaceWritesMeshAndVolumePerFrame) {
     EXPECT_NE(m.out.find("frame 2"), std::string::npos) << m.out;
     fs::remove_all(d);
 }
+
+TEST(Cli, RunStatusAndAChangedIsoResurfacesWithoutResimulating) {
+    const fs::path d = makeShot("run", "surface: {voxel_size: 0.0025}\n");
+    const std::string shot = (d / "shot.yaml").string();
+    CmdResult st = run("status " + shot);
+    EXPECT_NE(st.out.find("sim      done     0 []  stale     0 []  missing     3 [1-3]"), std::string::npos) << st.out;
+    ASSERT_EQ(run("run " + shot + " -q").code, 0);
+    st = run("status " + shot + " --json");
+    EXPECT_NE(st.out.find("\"done\": \"1-3\""), std::string::npos) << st.out;
+    const auto simTime = fs::last_write_time(d / "out/cache/particles.0002.vdb");
+    const auto meshTime = fs::last_write_time(d / "out/surface/surface.0002.obj");
+    // nothing to do: nothing rewritten
+    ASSERT_EQ(run("run " + shot + " -q").code, 0);
+    EXPECT_EQ(fs::last_write_time(d / "out/surface/surface.0002.obj"), meshTime);
+    // a new iso: surfaces again, the caches stay
+    const CmdResult r = run("run " + shot + " --set surface.iso=0.5");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("all 3 frame(s) up to date"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("surface: 3 frame(s) written"), std::string::npos) << r.out;
+    EXPECT_EQ(fs::last_write_time(d / "out/cache/particles.0002.vdb"), simTime);
+    // status with the old iso now reports the surfaces stale
+    st = run("status " + shot);
+    EXPECT_NE(st.out.find("surface  done     0 []  stale     3 [1-3]"), std::string::npos) << st.out;
+    fs::remove_all(d);
+}
