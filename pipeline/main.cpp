@@ -2,6 +2,7 @@
 //   0 done, 2 bad input (shot file, options), 3 failed frame(s), 4 locked by
 //   another run, 1 anything else.
 #include "errors.h"
+#include "farm.h"
 #include "frame_range.h"
 #include "shot.h"
 #include "sim_stage.h"
@@ -183,6 +184,15 @@ int main(int argc, char** argv) {
     addShotOptions(status, c, false);
     bool asJson = false;
     status->add_flag("--json", asJson, "Machine-readable output");
+    CLI::App* farm = app.add_subcommand("farm", "Render-farm submission");
+    CLI::App* submit = farm->add_subcommand("submit", "Submit the shot: a simulation job, then a surfacing array");
+    farm->require_subcommand(1);
+    addShotOptions(submit, c, false);
+    FarmOptions fo;
+    submit->add_option("--engine", fo.engine, "Farm scheduler")->check(CLI::IsMember({"slurm"}));
+    submit->add_option("--frames", c.frames, "Frames (default: the shot's)");
+    submit->add_option("--chunk", fo.chunk, "Frames per surfacing task")->check(CLI::PositiveNumber);
+    submit->add_flag("--dry-run", fo.dryRun, "Print the job scripts and commands, submit nothing");
     CLI::App* check = app.add_subcommand("check", "Validate a shot and print its resolved parameters");
     addShotOptions(check, c, false);
     try {
@@ -196,6 +206,13 @@ int main(int argc, char** argv) {
         if (*sim) return runSim(c);
         if (*surface) return runSurface(c);
         if (*run) return runShot(c, stage);
+        if (*submit) {
+            const Shot shot = loadShot(c.shot, c.sets);
+            fo.frames = framesOption(c);
+            fo.sets = c.sets;
+            fmt::print("{}", submitFarm(shot, fo, std::filesystem::canonical("/proc/self/exe").string()));
+            return 0;
+        }
         if (*status) return runStatus(c, asJson);
     } catch (const ShotError& e) {
         fmt::print(stderr, "error: {}\n", e.what());

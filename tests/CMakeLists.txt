@@ -27,3 +27,9 @@ sphfx_test(test_surface_io surface/test_surface_io.cpp)
 target_link_libraries(test_surface_io PRIVATE sphfx_surface OpenVDB::openvdb)
 sphfx_test(test_resume pipeline/test_resume.cpp)
 add_dependencies(test_resume sphfx)
+
+# A real Slurm started by the test (as root; installs slurmctld/slurmd/munge
+# from Debian when missing). Exit 77 = skipped when not root.
+add_test(NAME Farm.SlurmSubmitFailAndResubmit
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/farm/slurm_farm_test.sh $<TARGET_FILE:sphfx>)
+set_tests_properties(Farm.SlurmSubmitFailAndResubmit PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)

@@ -5,6 +5,7 @@
 #include "errors.h"
 #include "shot.h"
 #include "sim_stage.h"
+#include "surface_stage.h"
 
 #include <gtest/gtest.h>
 
@@ -171,5 +172,46 @@ TEST(Resume, ConcurrentRunIsRefusedWhileTheLockIsHeld) {
     ::waitpid(pid, nullptr, 0);
     // the dead holder's lock is gone with it
     EXPECT_NO_THROW(runSimStage(shot, quiet()));
+    fs::remove_all(d);
+}
+
+TEST(Resume, SigkillDuringSurfacingLosesNothing) {
+    const fs::path d = makeShot("killsurf");
+    std::ofstream(d / "shot.yaml", std::ios::app) << "surface: {voxel_size: 0.001}\n";
+    const Shot shot = loadShot(d / "shot.yaml");
+    runSimStage(shot, quiet());
+    SurfaceStageOptions so;
+    so.quiet = true;
+    runSurfaceStage(shot, so);
+    std::map<int, std::pair<uint64_t, uint64_t>> reference;
+    for (int f : shot.frames) reference[f] = {hashFile(shot.meshPath(f)), hashFile(shot.volumePath(f))};
+    const auto t0 = std::chrono::steady_clock::now();
+    so.force = true;
+    runSurfaceStage(shot, so);
+    const int runMs = int(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    so.force = false;
+    std::mt19937 rng(7);
+    std::uniform_int_distribution<int> delayMs(1, std::max(2, runMs));
+    for (int k = 0; k < 10; ++k) {
+        fs::remove_all(d / "out/surface");
+        const pid_t pid = ::fork();
+        ASSERT_GE(pid, 0);
+        if (pid == 0) {
+            const std::string shotPath = (d / "shot.yaml").string();
+            ::execl(SPHFX_BINARY, SPHFX_BINARY, "surface", shotPath.c_str(), "-q", "--threads", "1", (char*)nullptr);
+            ::_exit(127);
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(delayMs(rng)));
+        ::kill(pid, SIGKILL);
+        ::waitpid(pid, nullptr, 0);
+        runSurfaceStage(shot, so);
+        for (int f : shot.frames) {
+            ASSERT_EQ(hashFile(shot.meshPath(f)), reference[f].first) << "kill " << k << " frame " << f;
+            ASSERT_EQ(hashFile(shot.volumePath(f)), reference[f].second) << "kill " << k << " frame " << f;
+        }
+        // the resumed run removed the killed writer's temporaries
+        for (const auto& e : fs::directory_iterator(d / "out/surface"))
+            EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
+    }
     fs::remove_all(d);
 }

@@ -1,0 +1,111 @@
+#include "farm.h"
+
+#include "atomic_file.h"
+#include "errors.h"
+#include "frame_range.h"
+#include "sim_stage.h"
+#include "surface_stage.h"
+
+#include <cstdio>
+#include <fmt/format.h>
+#include <set>
+
+namespace sphfx {
+
+namespace fs = std::filesystem;
+
+namespace {
+std::string quote(const std::string& s) {  // single-quoted for bash
+    std::string q = "'";
+    for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    return q + "'";
+}
+std::string setArgs(const FarmOptions& opt) {
+    std::string a;
+    for (const auto& s : opt.sets) a += " --set " + quote(s);
+    return a;
+}
+std::string run(const std::string& cmd) {
+    FILE* p = ::popen((cmd + " 2>&1").c_str(), "r");
+    if (!p) throw IoError("cannot run: " + cmd);
+    std::string out;
+    char buf[512];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+    const int rc = ::pclose(p);
+    if (rc != 0) throw IoError(fmt::format("`{}` failed: {}", cmd, out));
+    while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
+    return out;
+}
+} // namespace
+
+FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& binary) {
+    if (opt.engine != "slurm") throw ShotError(fmt::format("--engine: unknown farm engine (got '{}', expected slurm)", opt.engine));
+    if (opt.chunk < 1) throw ShotError(fmt::format("--chunk: must be >= 1 (got {})", opt.chunk));
+    const std::vector<int> frames = opt.frames ? *opt.frames : shot.frames;
+    const uint64_t simHash = simParamsHash(shot), surfHash = surfaceParamsHash(shot);
+    FarmPlan plan;
+    std::vector<int> surf;
+    for (int f : frames) {
+        const bool simOk = simFrameUpToDate(shot, f, simHash);
+        plan.needSim = plan.needSim || !simOk;
+        if (!simOk || !surfaceFrameUpToDate(shot, f, surfHash)) surf.push_back(f);
+    }
+    for (std::size_t i = 0; i < surf.size(); i += std::size_t(opt.chunk))
+        plan.chunks.push_back(formatFrameList(
+            std::vector<int>(surf.begin() + long(i), surf.begin() + long(std::min(surf.size(), i + std::size_t(opt.chunk))))));
+    const std::string shotPath = fs::absolute(shot.file).string();
+    const std::string logs = (shot.outputDir / "logs").string();
+    const std::string all = formatFrameList(frames);
+    plan.simScript = fmt::format(
+        "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}/slurm-sim-%j.out\n"
+        "# simulate (resumes from its checkpoints; skips frames already done)\n"
+        "exec {} sim {} --frames {} -q{}\n",
+        logs, quote(binary), quote(shotPath), quote(all), setArgs(opt));
+    std::string list;
+    for (const auto& c : plan.chunks) {
+        if (!list.empty()) list.push_back(' ');
+        list.append(quote(c));
+    }
+    plan.surfaceScript = fmt::format(
+        "#!/bin/bash\n#SBATCH --job-name=sphfx-surface\n#SBATCH --output={}/slurm-surface-%A_%a.out\n"
+        "#SBATCH --array=0-{}\n"
+        "# one chunk of frames per task, listed here (not derived from SLURM_ARRAY_TASK_MAX)\n"
+        "CHUNKS=({})\nexec {} surface {} --frames \"${{CHUNKS[$SLURM_ARRAY_TASK_ID]}}\" -q{}\n",
+        logs, plan.chunks.empty() ? 0 : plan.chunks.size() - 1, list, quote(binary),
+        quote(shotPath), setArgs(opt));
+    return plan;
+}
+
+std::string submitFarm(const Shot& shot, const FarmOptions& opt, const std::string& binary) {
+    const FarmPlan plan = planFarm(shot, opt, binary);
+    std::string out;
+    if (!plan.needSim && plan.chunks.empty()) return "farm: every frame is up to date; nothing submitted\n";
+    const fs::path dir = shot.outputDir / ".sphfx" / "farm";
+    const fs::path simFile = dir / "sim.sbatch", surfFile = dir / "surface.sbatch";
+    if (opt.dryRun) {
+        if (plan.needSim) out += fmt::format("# {}\n{}\n", simFile.string(), plan.simScript);
+        if (!plan.chunks.empty()) out += fmt::format("# {}\n{}\n", surfFile.string(), plan.surfaceScript);
+        out += fmt::format("# would run: {}sbatch --parsable{} {}\n", plan.needSim ? "sbatch --parsable " + simFile.string() + " && " : "",
+                           plan.needSim ? " --dependency=afterok:<sim job> --kill-on-invalid-dep=yes" : "",
+                           surfFile.string());
+        return out;
+    }
+    fs::create_directories(shot.outputDir / "logs");
+    std::string simId;
+    if (plan.needSim) {
+        writeTextAtomically(simFile, plan.simScript);
+        simId = run("sbatch --parsable " + quote(simFile.string()));
+        out += fmt::format("submitted simulation job {}\n", simId);
+    }
+    if (!plan.chunks.empty()) {
+        writeTextAtomically(surfFile, plan.surfaceScript);
+        const std::string dep =
+            simId.empty() ? "" : fmt::format(" --dependency=afterok:{} --kill-on-invalid-dep=yes", simId);
+        const std::string arr = run("sbatch --parsable" + dep + " " + quote(surfFile.string()));
+        out += fmt::format("submitted surfacing array {} ({} task(s): {})\n", arr, plan.chunks.size(),
+                           fmt::join(plan.chunks, " "));
+    }
+    return out;
+}
+
+} // namespace sphfx
