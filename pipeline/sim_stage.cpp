@@ -300,6 +300,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                    .dump()
             << '\n';
         log.flush();
+        if (!log) throw IoError(fmt::format("frame {}: cannot append to the log {} (disk full?)", f,
+                                            shot.logPath().string()));
         progress.update(res.framesWritten,
                         fmt::format("frame {} | {} substeps | {} particles | max rho err {:.2f}%", f, st.substeps,
                                     p.size(), 100.0 * st.maxDensityError));

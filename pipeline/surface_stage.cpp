@@ -171,6 +171,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                    .dump()
             << '\n';
         log.flush();
+        if (!log) throw IoError(fmt::format("frame {}: cannot append to the log {} (disk full?)", f,
+                                            shot.logPath().string()));
         progress.update(res.framesWritten, fmt::format("frame {} | {} particles | {} triangles", f, p.size(),
                                                        r.mesh.triangles.size()));
     }

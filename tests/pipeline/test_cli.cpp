@@ -1,7 +1,9 @@
 // The sphfx binary end to end: exit codes, what is (not) written, logs.
 #include <gtest/gtest.h>
 
+#include <sys/mount.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -166,5 +168,35 @@ TEST(Cli, RunStatusAndAChangedIsoResurfacesWithoutResimulating) {
     // status with the old iso now reports the surfaces stale
     st = run("status " + shot);
     EXPECT_NE(st.out.find("surface  done     0 []  stale     3 [1-3]"), std::string::npos) << st.out;
+    fs::remove_all(d);
+}
+
+TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
+    // A 600 KiB tmpfs as the output folder (needs root to mount).
+    const fs::path d = makeShot("full", "", "1-40");
+    const fs::path mnt = d / "out";
+    fs::create_directories(mnt);
+    if (::geteuid() != 0 || ::mount("tmpfs", mnt.c_str(), "tmpfs", 0, "size=600k") != 0)
+        GTEST_SKIP() << "cannot mount a small tmpfs here";
+    const CmdResult r = run("sim " + (d / "shot.yaml").string() + " -q");
+    EXPECT_EQ(r.code, 3) << r.out;
+    EXPECT_TRUE(r.out.find("No space") != std::string::npos || r.out.find("disk full") != std::string::npos ||
+                r.out.find("write failed") != std::string::npos)
+        << r.out;
+    // every cache on disk is complete, and status agrees with what is there
+    int complete = 0;
+    for (const auto& e : fs::directory_iterator(d / "out/cache")) complete += e.path().extension() == ".vdb";
+    EXPECT_GT(complete, 0);
+    EXPECT_LT(complete, 40);
+    const CmdResult st = run("status " + (d / "shot.yaml").string());
+    // status re-hashes every cache against its manifest: the frames on disk
+    // are exactly 1..complete, all valid
+    const std::string n = std::to_string(complete);
+    EXPECT_NE(st.out.find("sim      done " + std::string(5 - n.size(), ' ') + n + " [1-" + n + "]"), std::string::npos)
+        << st.out;
+    std::printf("disk full after %d frames: %s", complete, r.out.c_str());
+    for (const auto& e : fs::directory_iterator(d / "out/cache"))
+        EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
+    ::umount(mnt.c_str());
     fs::remove_all(d);
 }
