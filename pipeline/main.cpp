@@ -29,6 +29,8 @@ struct Common {
     int threads = 0;
     bool quiet = false;
     bool force = false;
+    bool verbose = false;
+    int checkpointEvery = 1, checkpointsKept = 2;
 };
 
 void addShotOptions(CLI::App* sub, Common& c, bool withFrames) {
@@ -41,6 +43,11 @@ void addShotOptions(CLI::App* sub, Common& c, bool withFrames) {
         sub->add_option("--threads", c.threads, "Worker threads (default: all cores)")->check(CLI::PositiveNumber);
         sub->add_flag("-q,--quiet", c.quiet, "No progress output");
         sub->add_flag("--force", c.force, "Recompute frames even when their manifest matches");
+        sub->add_flag("-v,--verbose", c.verbose, "Also print each frame's full log record");
+        sub->add_option("--checkpoint-every", c.checkpointEvery, "Simulation frames between checkpoints (default 1)")
+            ->check(CLI::PositiveNumber);
+        sub->add_option("--keep-checkpoints", c.checkpointsKept, "Newest checkpoints kept (default 2)")
+            ->check(CLI::PositiveNumber);
     }
 }
 
@@ -93,6 +100,7 @@ int runSurface(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
     SurfaceStageOptions opt;
     opt.quiet = c.quiet;
+    opt.verbose = c.verbose;
     opt.force = c.force;
     opt.frames = framesOption(c);
     const auto threads = threadLimit(c);
@@ -134,13 +142,17 @@ int runShot(const Common& c, const std::string& stage) {
     if (stage == "sim" || stage == "all") {
         SimStageOptions opt;
         opt.quiet = c.quiet;
+        opt.verbose = c.verbose;
         opt.force = c.force;
+        opt.checkpointEvery = c.checkpointEvery;
+        opt.checkpointsKept = c.checkpointsKept;
         opt.frames = framesOption(c);
         runSimStage(shot, opt);
     }
     if (stage == "surface" || stage == "all") {
         SurfaceStageOptions opt;
         opt.quiet = c.quiet;
+        opt.verbose = c.verbose;
         opt.force = c.force;
         opt.frames = framesOption(c);
         const SurfaceStageResult r = runSurfaceStage(shot, opt);
@@ -153,7 +165,10 @@ int runSim(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
     SimStageOptions opt;
     opt.quiet = c.quiet;
+    opt.verbose = c.verbose;
     opt.force = c.force;
+    opt.checkpointEvery = c.checkpointEvery;
+    opt.checkpointsKept = c.checkpointsKept;
     opt.frames = framesOption(c);
     const auto threads = threadLimit(c);
     const SimStageResult r = runSimStage(shot, opt);

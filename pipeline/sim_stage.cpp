@@ -279,7 +279,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                                                        .dump(2));
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
-        log << json{{"type", "frame"},
+        const std::string record = json{{"type", "frame"},
                     {"frame", f},
                     {"time", p.timeSeconds},
                     {"particles", p.size()},
@@ -297,8 +297,9 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                       {"integrate", st.phases.integrate},
                       {"write", writeSeconds}}},
                     {"cache", path.string()}}
-                   .dump()
-            << '\n';
+                   .dump();
+        log << record << '\n';
+        if (opt.verbose) fmt::print(stderr, "{}\n", record);
         log.flush();
         if (!log) throw IoError(fmt::format("frame {}: cannot append to the log {} (disk full?)", f,
                                             shot.logPath().string()));

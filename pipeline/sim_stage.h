@@ -16,6 +16,7 @@ struct SimStageOptions {
     std::optional<std::vector<int>> frames;  ///< subset of the shot's frames to write (default: all)
     bool quiet = false;
     bool force = false;         ///< recompute even frames whose manifest matches
+    bool verbose = false;  ///< also print each frame's log record to stderr
     int checkpointEvery = 1;    ///< frames between checkpoints
     int checkpointsKept = 2;    ///< older checkpoints are deleted
 };

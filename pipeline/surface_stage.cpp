@@ -155,7 +155,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                                                        .dump(2));
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
-        log << json{{"type", "frame"},
+        const std::string record = json{{"type", "frame"},
                     {"frame", f},
                     {"particles", p.size()},
                     {"triangles", r.mesh.triangles.size()},
@@ -168,8 +168,9 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                       {"write", writeSeconds}}},
                     {"mesh", shot.meshPath(f).string()},
                     {"volume", shot.volumePath(f).string()}}
-                   .dump()
-            << '\n';
+                   .dump();
+        log << record << '\n';
+        if (opt.verbose) fmt::print(stderr, "{}\n", record);
         log.flush();
         if (!log) throw IoError(fmt::format("frame {}: cannot append to the log {} (disk full?)", f,
                                             shot.logPath().string()));

@@ -15,6 +15,7 @@ struct SurfaceStageOptions {
     std::optional<std::vector<int>> frames;
     bool quiet = false;
     bool force = false;  ///< recompute frames whose manifest matches
+    bool verbose = false;  ///< also print each frame's log record to stderr
 };
 
 struct SurfaceStageResult {
