@@ -96,15 +96,30 @@ std::unique_ptr<tbb::global_control> threadLimit(const Common& c) {
     return std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, c.threads);
 }
 
-int runSurface(const Common& c) {
-    const Shot shot = loadShot(c.shot, c.sets);
+SimStageOptions simOptions(const Common& c) {
+    SimStageOptions opt;
+    opt.quiet = c.quiet;
+    opt.verbose = c.verbose;
+    opt.force = c.force;
+    opt.checkpointEvery = c.checkpointEvery;
+    opt.checkpointsKept = c.checkpointsKept;
+    opt.frames = framesOption(c);
+    return opt;
+}
+
+SurfaceStageOptions surfaceOptions(const Common& c) {
     SurfaceStageOptions opt;
     opt.quiet = c.quiet;
     opt.verbose = c.verbose;
     opt.force = c.force;
     opt.frames = framesOption(c);
+    return opt;
+}
+
+int runSurface(const Common& c) {
+    const Shot shot = loadShot(c.shot, c.sets);
     const auto threads = threadLimit(c);
-    const SurfaceStageResult r = runSurfaceStage(shot, opt);
+    const SurfaceStageResult r = runSurfaceStage(shot, surfaceOptions(c));
     if (!c.quiet)
         fmt::print(stderr, "surface: {} frame(s) written, {} up to date, {:.2f} s -> {}\n", r.framesWritten,
                    r.framesUpToDate, r.seconds, shot.meshPath(shot.firstFrame()).parent_path().string());
@@ -140,22 +155,10 @@ int runShot(const Common& c, const std::string& stage) {
     const Shot shot = loadShot(c.shot, c.sets);
     const auto threads = threadLimit(c);
     if (stage == "sim" || stage == "all") {
-        SimStageOptions opt;
-        opt.quiet = c.quiet;
-        opt.verbose = c.verbose;
-        opt.force = c.force;
-        opt.checkpointEvery = c.checkpointEvery;
-        opt.checkpointsKept = c.checkpointsKept;
-        opt.frames = framesOption(c);
-        runSimStage(shot, opt);
+        runSimStage(shot, simOptions(c));
     }
     if (stage == "surface" || stage == "all") {
-        SurfaceStageOptions opt;
-        opt.quiet = c.quiet;
-        opt.verbose = c.verbose;
-        opt.force = c.force;
-        opt.frames = framesOption(c);
-        const SurfaceStageResult r = runSurfaceStage(shot, opt);
+        const SurfaceStageResult r = runSurfaceStage(shot, surfaceOptions(c));
         if (!c.quiet) fmt::print(stderr, "surface: {} frame(s) written, {} up to date\n", r.framesWritten, r.framesUpToDate);
     }
     return 0;
@@ -163,15 +166,8 @@ int runShot(const Common& c, const std::string& stage) {
 
 int runSim(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
-    SimStageOptions opt;
-    opt.quiet = c.quiet;
-    opt.verbose = c.verbose;
-    opt.force = c.force;
-    opt.checkpointEvery = c.checkpointEvery;
-    opt.checkpointsKept = c.checkpointsKept;
-    opt.frames = framesOption(c);
     const auto threads = threadLimit(c);
-    const SimStageResult r = runSimStage(shot, opt);
+    const SimStageResult r = runSimStage(shot, simOptions(c));
     if (!c.quiet)
         fmt::print(stderr, "sim: {} frame(s) written, {} up to date{}, {} particles, {:.2f} s -> {}\n",
                    r.framesWritten, r.framesUpToDate,

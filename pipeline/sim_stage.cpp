@@ -3,6 +3,7 @@
 #include "checkpoint.h"
 #include "atomic_file.h"
 #include "errors.h"
+#include "file_lock.h"
 #include "frame_range.h"
 #include "neighbor_grid.h"
 #include "particle_cache.h"
@@ -21,9 +22,6 @@
 #include <fstream>
 #include <set>
 
-#include <fcntl.h>
-#include <sys/file.h>
-#include <unistd.h>
 
 namespace sphfx {
 
@@ -112,29 +110,6 @@ fs::path checkpointPath(const Shot& shot, int f) {
     return stateDir(shot) / "checkpoints" / fmt::format("sim.{:04d}.ckpt", f);
 }
 
-/// An exclusive advisory lock on a file; released by the kernel when the
-/// process dies, so a lock left by a killed run is never stale.
-class StageLock {
-public:
-    explicit StageLock(const fs::path& path) {
-        fs::create_directories(path.parent_path());
-        fd_ = ::open(path.c_str(), O_RDWR | O_CREAT, 0644);
-        if (fd_ < 0) throw IoError(fmt::format("{}: cannot create lock file", path.string()));
-        if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-            ::close(fd_);
-            throw LockedError(fmt::format("{} is locked: another sphfx run is simulating this shot", path.string()));
-        }
-        const std::string pid = std::to_string(::getpid()) + "\n";
-        if (::ftruncate(fd_, 0) == 0 && ::write(fd_, pid.data(), pid.size()) < 0) {
-        }
-    }
-    ~StageLock() { ::close(fd_); }
-    StageLock(const StageLock&) = delete;
-    StageLock& operator=(const StageLock&) = delete;
-
-private:
-    int fd_ = -1;
-};
 } // namespace
 
 uint64_t simParamsHash(const Shot& shot) {
@@ -165,7 +140,10 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     const std::set<int> wanted(want.begin(), want.end());
     const int last = want.empty() ? shot.firstFrame() : *wanted.rbegin();
 
-    StageLock lock(stateDir(shot) / "sim.lock");
+    const FileLock lock(stateDir(shot) / "sim.lock");
+    if (!lock.held())
+        throw LockedError(fmt::format("{} is locked: another sphfx run is simulating this shot",
+                                      (stateDir(shot) / "sim.lock").string()));
     // Temporaries of a killed earlier run (we hold the lock: nobody else
     // writes caches, manifests or checkpoints of this shot now).
     for (const fs::path& dir : {shot.particlePath(shot.firstFrame()).parent_path(), stateDir(shot) / "sim",

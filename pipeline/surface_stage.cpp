@@ -3,6 +3,7 @@
 #include "atomic_file.h"
 #include "checkpoint.h"
 #include "errors.h"
+#include "file_lock.h"
 #include "version.h"
 #include "particle_cache.h"
 #include "progress.h"
@@ -16,11 +17,9 @@
 #include <fstream>
 #include <set>
 
-#include <fcntl.h>
 #include <signal.h>
 #include <cerrno>
 #include <cstdlib>
-#include <sys/file.h>
 #include <unistd.h>
 
 namespace sphfx {
@@ -42,22 +41,6 @@ SurfaceParams paramsOf(const Shot& shot) {
     sp.velocity = shot.surface.velocity;
     return sp;
 }
-/// Non-blocking per-frame lock; false if another process holds it.
-struct FrameLock {
-    int fd = -1;
-    explicit FrameLock(const fs::path& p) {
-        fs::create_directories(p.parent_path());
-        fd = ::open(p.c_str(), O_RDWR | O_CREAT, 0644);
-        if (fd >= 0 && ::flock(fd, LOCK_EX | LOCK_NB) != 0) {
-            ::close(fd);
-            fd = -1;
-        }
-    }
-    ~FrameLock() {
-        if (fd >= 0) ::close(fd);
-    }
-    bool held() const { return fd >= 0; }
-};
 } // namespace
 
 uint64_t surfaceParamsHash(const Shot& shot) {
@@ -126,7 +109,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
             ++res.framesUpToDate;
             continue;
         }
-        FrameLock lock(manifestPath(shot, f).string() + ".lock");
+        const FileLock lock(manifestPath(shot, f).string() + ".lock");
         if (!lock.held()) {
             fmt::print(stderr, "[surface] frame {} is being surfaced by another process; skipped\n", f);
             continue;
