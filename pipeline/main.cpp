@@ -1,8 +1,9 @@
 // sphfx command line. Only this file catches errors and chooses exit codes:
 //   0 done, 2 bad input (shot file, options), 3 failed frame(s), 4 locked by
-//   another run, 1 anything else.
+//   another run or interrupted (SIGINT/SIGTERM, at a frame boundary), 1 anything else.
 #include "errors.h"
 #include "farm.h"
+#include "interrupt.h"
 #include "frame_range.h"
 #include "shot.h"
 #include "sim_stage.h"
@@ -132,20 +133,23 @@ int runStatus(const Common& c, bool asJson) {
     nlohmann::json j;
     j["shot"] = c.shot;
     for (const char* stage : {"sim", "surface"}) {
-        std::vector<int> done, stale, missing;
+        std::vector<int> done, stale, missing, failed;
         for (int f : shot.frames) {
             const bool isSim = stage[1] == 'i';
             const bool ok = isSim ? simFrameUpToDate(shot, f, simHash) : surfaceFrameUpToDate(shot, f, surfHash);
+            const bool bad = isSim ? simFrameFailed(shot, f) : surfaceFrameFailed(shot, f);
             const bool exists = isSim ? std::filesystem::exists(shot.particlePath(f))
                                       : std::filesystem::exists(shot.meshPath(f)) || std::filesystem::exists(shot.volumePath(f));
-            (ok ? done : exists ? stale : missing).push_back(f);
+            (ok ? done : bad ? failed : exists ? stale : missing).push_back(f);
         }
-        j[stage] = {{"done", formatFrameList(done)}, {"stale", formatFrameList(stale)}, {"missing", formatFrameList(missing)},
-                    {"done_count", done.size()}, {"stale_count", stale.size()}, {"missing_count", missing.size()}};
+        j[stage] = {{"done", formatFrameList(done)},       {"stale", formatFrameList(stale)},
+                    {"missing", formatFrameList(missing)}, {"failed", formatFrameList(failed)},
+                    {"done_count", done.size()},           {"stale_count", stale.size()},
+                    {"missing_count", missing.size()},     {"failed_count", failed.size()}};
         if (!asJson)
-            fmt::print("{:8} done {:>5} [{}]  stale {:>5} [{}]  missing {:>5} [{}]\n", stage, done.size(),
-                       formatFrameList(done), stale.size(), formatFrameList(stale), missing.size(),
-                       formatFrameList(missing));
+            fmt::print("{:8} done {:>5} [{}]  stale {:>5} [{}]  missing {:>5} [{}]  failed {:>5} [{}]\n", stage,
+                       done.size(), formatFrameList(done), stale.size(), formatFrameList(stale), missing.size(),
+                       formatFrameList(missing), failed.size(), formatFrameList(failed));
     }
     if (asJson) fmt::print("{}\n", j.dump(2));
     return 0;
@@ -212,6 +216,7 @@ int main(int argc, char** argv) {
         const int rc = app.exit(e);
         return rc == 0 ? 0 : 2;
     }
+    installInterruptHandlers();
     try {
         if (*check) return runCheck(c);
         if (*sim) return runSim(c);
@@ -228,6 +233,9 @@ int main(int argc, char** argv) {
     } catch (const ShotError& e) {
         fmt::print(stderr, "error: {}\n", e.what());
         return 2;
+    } catch (const Interrupted& e) {
+        fmt::print(stderr, "\n{}\n", e.what());
+        return 4;
     } catch (const LockedError& e) {
         fmt::print(stderr, "error: {}\n", e.what());
         return 4;

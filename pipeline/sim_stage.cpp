@@ -4,6 +4,7 @@
 #include "atomic_file.h"
 #include "errors.h"
 #include "file_lock.h"
+#include "interrupt.h"
 #include "frame_range.h"
 #include "neighbor_grid.h"
 #include "particle_cache.h"
@@ -30,8 +31,8 @@ using json = nlohmann::json;
 
 namespace {
 
-/// Bytes per particle while simulating: solver arrays (position, velocity,
-/// acceleration 3x12, density, pressure, id, cell key, permutation 5x4), plus
+/// Bytes per particle while simulating: the solver's state as bench_solver
+/// measures it (76-80 bytes: arrays, sort buffers, wall images, cells), plus
 /// what writing a points cache holds at once (a copy of P, v, density,
 /// pressure, id and the point index, ~40 bytes).
 constexpr double kSolverBytesPerParticle = 56.0;
@@ -106,6 +107,7 @@ ShotSummary summarizeShot(const Shot& shot) {
 namespace {
 fs::path stateDir(const Shot& shot) { return shot.outputDir / ".sphfx"; }
 fs::path manifestPath(const Shot& shot, int f) { return stateDir(shot) / "sim" / fmt::format("frame.{:04d}.json", f); }
+fs::path failedPath(const Shot& shot, int f) { return stateDir(shot) / "sim" / fmt::format("frame.{:04d}.failed", f); }
 fs::path checkpointPath(const Shot& shot, int f) {
     return stateDir(shot) / "checkpoints" / fmt::format("sim.{:04d}.ckpt", f);
 }
@@ -115,6 +117,8 @@ fs::path checkpointPath(const Shot& shot, int f) {
 uint64_t simParamsHash(const Shot& shot) {
     return hashString(paramsJson(shot).dump() + "|" + kSphfxVersion);
 }
+
+bool simFrameFailed(const Shot& shot, int f) { return fs::exists(failedPath(shot, f)); }
 
 bool simFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
     const fs::path m = manifestPath(shot, f), cache = shot.particlePath(f);
@@ -218,8 +222,15 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     for (int f : shot.frames) {
         if (f > last) break;
         if (res.resumedFromFrame >= 0 && f <= res.resumedFromFrame) continue;
+        throwIfInterrupted(f);
         const auto tf = std::chrono::steady_clock::now();
-        const FrameStats st = solver->advanceTo(shot.frameTime(f), f);
+        FrameStats st;
+        try {
+            st = solver->advanceTo(shot.frameTime(f), f);
+        } catch (const SimulationError& e) {
+            writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
+            throw;
+        }
         const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
         if (++sinceCheckpoint >= opt.checkpointEvery) {
             sinceCheckpoint = 0;
@@ -255,6 +266,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                                                         {"cache", path.string()},
                                                         {"cache_hash", hex64(hashFile(path))}}
                                                        .dump(2));
+        std::error_code ec;
+        fs::remove(failedPath(shot, f), ec);
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
         const std::string record = json{{"type", "frame"},

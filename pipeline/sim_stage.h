@@ -41,6 +41,9 @@ uint64_t simParamsHash(const Shot& shot);
 /// A frame's cache exists, its manifest names these parameters and the
 /// cache's bytes hash to what the manifest recorded.
 bool simFrameUpToDate(const Shot& shot, int frame, uint64_t paramsHash);
+/// The frame's last attempt failed (non-finite state, max_substeps); the
+/// marker goes when the frame is written.
+bool simFrameFailed(const Shot& shot, int frame);
 
 /// Resolved numbers a user checks before a long run (`sphfx check`).
 struct ShotSummary {

@@ -4,6 +4,7 @@
 #include "checkpoint.h"
 #include "errors.h"
 #include "file_lock.h"
+#include "interrupt.h"
 #include "version.h"
 #include "particle_cache.h"
 #include "progress.h"
@@ -31,6 +32,9 @@ namespace {
 fs::path manifestPath(const Shot& shot, int f) {
     return shot.outputDir / ".sphfx" / "surface" / fmt::format("frame.{:04d}.json", f);
 }
+fs::path failedPath(const Shot& shot, int f) {
+    return shot.outputDir / ".sphfx" / "surface" / fmt::format("frame.{:04d}.failed", f);
+}
 SurfaceParams paramsOf(const Shot& shot) {
     SurfaceParams sp;
     sp.voxelSize = shot.surface.voxelSize;
@@ -48,6 +52,8 @@ uint64_t surfaceParamsHash(const Shot& shot) {
     return hashString(fmt::format("voxel={} R={} iso={} smooth={} vel={}|{}", sp.voxelSize, sp.kernelRadius,
                                   resolvedIso(sp), sp.smoothingIterations, sp.velocity, kSphfxVersion));
 }
+
+bool surfaceFrameFailed(const Shot& shot, int f) { return fs::exists(failedPath(shot, f)); }
 
 bool surfaceFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
     const fs::path m = manifestPath(shot, f);
@@ -105,6 +111,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
     Progress progress("surface", int(frames.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
     SurfaceStageResult res;
     for (int f : frames) {
+        throwIfInterrupted(f);
         if (!opt.force && surfaceFrameUpToDate(shot, f, paramsHash)) {
             ++res.framesUpToDate;
             continue;
@@ -125,8 +132,13 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         const SurfaceResult r = surfaceParticles(p, sp);
         const auto tw = std::chrono::steady_clock::now();
         SurfaceMetadata meta{f, cm.timeSeconds, cache.string()};
-        writeObj(shot.meshPath(f), r.mesh, meta);
-        writeSurfaceVdb(shot.volumePath(f), r, meta);
+        try {
+            writeObj(shot.meshPath(f), r.mesh, meta);
+            writeSurfaceVdb(shot.volumePath(f), r, meta);
+        } catch (const IoError& e) {
+            writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
+            throw;
+        }
         writeTextAtomically(manifestPath(shot, f), json{{"stage", "surface"},
                                                         {"frame", f},
                                                         {"version", kSphfxVersion},
@@ -136,6 +148,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                                                         {"mesh_hash", hex64(hashFile(shot.meshPath(f)))},
                                                         {"volume_hash", hex64(hashFile(shot.volumePath(f)))}}
                                                        .dump(2));
+        std::error_code ec;
+        fs::remove(failedPath(shot, f), ec);
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
         const std::string record = json{{"type", "frame"},

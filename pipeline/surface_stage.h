@@ -29,6 +29,8 @@ uint64_t surfaceParamsHash(const Shot& shot);
 /// The frame's mesh and volume exist and match its manifest, which names
 /// these parameters and the current particle cache's content.
 bool surfaceFrameUpToDate(const Shot& shot, int frame, uint64_t paramsHash);
+/// The frame's last attempt failed (its outputs could not be written).
+bool surfaceFrameFailed(const Shot& shot, int frame);
 
 /// Frames whose outputs match their manifest are skipped. Each frame is
 /// locked while it is surfaced (a frame another process holds is skipped

@@ -1,6 +1,7 @@
 // The sphfx binary end to end: exit codes, what is (not) written, logs.
 #include <gtest/gtest.h>
 
+#include <signal.h>
 #include <sys/mount.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -126,6 +127,8 @@ TEST(Cli, FailedFrameExitsThreeAndKeepsEarlierFrames) {
     EXPECT_NE(r.out.find("frame 2"), std::string::npos) << r.out;
     EXPECT_TRUE(fs::exists(d / "out/cache/particles.0001.vdb"));   // the initial state
     EXPECT_FALSE(fs::exists(d / "out/cache/particles.0002.vdb"));  // never half-written
+    const CmdResult st = run("status " + (d / "shot.yaml").string());
+    EXPECT_NE(st.out.find("failed     1 [2]"), std::string::npos) << st.out;
     fs::remove_all(d);
 }
 
@@ -150,7 +153,7 @@ TEST(Cli, RunStatusAndAChangedIsoResurfacesWithoutResimulating) {
     const fs::path d = makeShot("run", "surface: {voxel_size: 0.0025}\n");
     const std::string shot = (d / "shot.yaml").string();
     CmdResult st = run("status " + shot);
-    EXPECT_NE(st.out.find("sim      done     0 []  stale     0 []  missing     3 [1-3]"), std::string::npos) << st.out;
+    EXPECT_NE(st.out.find("sim      done     0 []  stale     0 []  missing     3 [1-3]  failed     0 []"), std::string::npos) << st.out;
     ASSERT_EQ(run("run " + shot + " -q").code, 0);
     st = run("status " + shot + " --json");
     EXPECT_NE(st.out.find("\"done\": \"1-3\""), std::string::npos) << st.out;
@@ -198,5 +201,26 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
     for (const auto& e : fs::directory_iterator(d / "out/cache"))
         EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
     ::umount(mnt.c_str());
+    fs::remove_all(d);
+}
+
+TEST(Cli, SigtermStopsAtAFrameBoundaryWithExitFour) {
+    const fs::path d = makeShot("term", "", "1-200");
+    const pid_t pid = ::fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+        const std::string shot = (d / "shot.yaml").string();
+        ::execl(SPHFX_BINARY, SPHFX_BINARY, "sim", shot.c_str(), "-q", "--threads", "1", (char*)nullptr);
+        ::_exit(127);
+    }
+    for (int i = 0; i < 500 && !fs::exists(d / "out/cache/particles.0003.vdb"); ++i) ::usleep(10000);
+    ::kill(pid, SIGTERM);
+    int st = 0;
+    ::waitpid(pid, &st, 0);
+    ASSERT_TRUE(WIFEXITED(st));
+    EXPECT_EQ(WEXITSTATUS(st), 4);
+    // every frame on disk is complete and valid; the run resumes from there
+    const CmdResult s = run("status " + (d / "shot.yaml").string() + " --json");
+    EXPECT_NE(s.out.find("\"stale_count\": 0"), std::string::npos) << s.out;
     fs::remove_all(d);
 }
