@@ -81,7 +81,6 @@ public:
     const ParticleFrame& particles() const override { return p_; }
     float particleMass(int fluid) const override { return mass_[fluid]; }
     double bytesPerParticle() const override;
-    std::size_t ghostCount() const { return g_.size(); }
 
 private:
     double chooseDt(double remaining) const;
