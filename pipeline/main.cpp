@@ -80,6 +80,8 @@ int runCheck(const Common& c) {
                shot.volumePath(shot.firstFrame()).string());
     fmt::print("log             {}\n", shot.logPath().string());
     if (s.particles == 0) fmt::print("warning: the shot has no particles\n");
+    refuseIfTooBig(shot, s);
+    fmt::print("memory limit    {:.1f} GiB: fits\n", memoryLimitBytes() / double(1 << 30));
     return 0;
 }
 

@@ -21,7 +21,10 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <cstdlib>
+#include <limits>
 #include <set>
+#include <unistd.h>
 
 
 namespace sphfx {
@@ -133,8 +136,31 @@ bool simFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
     }
 }
 
+double memoryLimitBytes() {
+    if (const char* env = std::getenv("SPHFX_MEMORY_LIMIT")) {
+        const double v = std::strtod(env, nullptr);
+        if (v > 0) return v;
+    }
+    return 0.8 * double(::sysconf(_SC_PHYS_PAGES)) * double(::sysconf(_SC_PAGE_SIZE));
+}
+
+void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
+    if (s.particles > std::size_t(std::numeric_limits<int32_t>::max()))
+        throw ShotError(fmt::format("{}: particles: {} particles, more than the 2^31 - 1 ids a cache holds (int32 "
+                                    "`id`, as Houdini reads it); use a larger particle_spacing",
+                                    shot.file.string(), s.particles));
+    const double limit = memoryLimitBytes();
+    if (s.estimatedBytes > limit)
+        throw ShotError(fmt::format("{}: particles: the shot needs ~{:.2f} GiB ({} particles, {:.0f} grid cells), "
+                                    "more than the {:.2f} GiB limit (80% of RAM or SPHFX_MEMORY_LIMIT); use a larger "
+                                    "particle_spacing",
+                                    shot.file.string(), s.estimatedBytes / double(1 << 30), s.particles, s.gridCells,
+                                    limit / double(1 << 30)));
+}
+
 SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     const auto t0 = std::chrono::steady_clock::now();
+    refuseIfTooBig(shot, summarizeShot(shot));
     std::vector<int> want = opt.frames ? *opt.frames : shot.frames;
     const std::set<int> shotFrames(shot.frames.begin(), shot.frames.end());
     for (int f : want)

@@ -58,6 +58,13 @@ struct ShotSummary {
 };
 ShotSummary summarizeShot(const Shot& shot);
 
+/// Memory a run may use: 80 % of this machine's RAM (or `SPHFX_MEMORY_LIMIT`
+/// bytes from the environment, for farm nodes shared with other jobs).
+double memoryLimitBytes();
+/// Throw ShotError (naming the shot) if the estimate exceeds the limit:
+/// refused before anything is allocated.
+void refuseIfTooBig(const Shot& shot, const ShotSummary& s);
+
 /// Resumable: frames whose cache and manifest match are kept; the run
 /// starts from the newest valid checkpoint before the first frame to
 /// compute (bitwise the same result as an uninterrupted run), or from the

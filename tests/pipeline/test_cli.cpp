@@ -224,3 +224,20 @@ TEST(Cli, SigtermStopsAtAFrameBoundaryWithExitFour) {
     EXPECT_NE(s.out.find("\"stale_count\": 0"), std::string::npos) << s.out;
     fs::remove_all(d);
 }
+
+TEST(Cli, ShotTooBigForMemoryIsRefusedBeforeAllocating) {
+    const fs::path d = makeShot("big");
+    // 3.8e8 particles, ~45 GiB: refused by check and by sim, nothing written
+    const CmdResult c = run("check " + (d / "shot.yaml").string() + " --set particle_spacing=0.00005");
+    EXPECT_EQ(c.code, 2);
+    EXPECT_NE(c.out.find("particles: the shot needs ~"), std::string::npos) << c.out;
+    EXPECT_NE(c.out.find("GiB limit"), std::string::npos) << c.out;
+    const CmdResult s = run("sim " + (d / "shot.yaml").string() + " --set particle_spacing=0.00005");
+    EXPECT_EQ(s.code, 2);
+    EXPECT_FALSE(fs::exists(d / "out"));
+    // and a small limit from the environment applies to a normal shot
+    const CmdResult e = run("check " + (d / "shot.yaml").string() + " 2>&1; SPHFX_MEMORY_LIMIT=1000 " +
+                            std::string(SPHFX_BINARY) + " check " + (d / "shot.yaml").string());
+    EXPECT_EQ(e.code, 2) << e.out;
+    fs::remove_all(d);
+}
