@@ -18,6 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cstdio>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -243,7 +244,6 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
 
     Progress progress("sim", int(want.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
     res.particles = solver->particles().size();
-    std::vector<int> checkpoints;
     int sinceCheckpoint = 0;
     for (int f : shot.frames) {
         if (f > last) break;
@@ -261,12 +261,17 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         if (++sinceCheckpoint >= opt.checkpointEvery) {
             sinceCheckpoint = 0;
             writeCheckpoint(checkpointPath(shot, f), SimCheckpoint{solver->particles(), nextId, paramsHash});
-            checkpoints.push_back(f);
-            while (int(checkpoints.size()) > opt.checkpointsKept) {
-                std::error_code ec;
-                fs::remove(checkpointPath(shot, checkpoints.front()), ec);
-                checkpoints.erase(checkpoints.begin());
+            // keep the newest K of all checkpoints on disk (earlier runs' too)
+            std::vector<std::pair<int, fs::path>> all;
+            std::error_code ec;
+            for (fs::directory_iterator it(checkpointPath(shot, f).parent_path(), ec), end; !ec && it != end;
+                 it.increment(ec)) {
+                int frame = 0;
+                if (std::sscanf(it->path().filename().c_str(), "sim.%d.ckpt", &frame) == 1)
+                    all.emplace_back(frame, it->path());
             }
+            std::sort(all.begin(), all.end());
+            for (std::size_t i = 0; i + std::size_t(opt.checkpointsKept) < all.size(); ++i) fs::remove(all[i].second, ec);
         }
         if (!wanted.count(f)) continue;
         if (f < *firstStale) continue;  // counted above

@@ -16,6 +16,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <algorithm>
 #include <map>
 #include <random>
 #include <thread>
@@ -69,6 +70,11 @@ TEST(Resume, FromACheckpointIsBitwiseTheUninterruptedRun) {
     EXPECT_EQ(r.framesUpToDate, 4);
     EXPECT_EQ(r.framesWritten, 4);
     EXPECT_EQ(cacheHashes(shot), reference);
+    // only the newest two checkpoints are kept, across runs
+    std::vector<std::string> cps;
+    for (const auto& e : fs::directory_iterator(d / "out/.sphfx/checkpoints")) cps.push_back(e.path().filename());
+    std::sort(cps.begin(), cps.end());
+    EXPECT_EQ(cps, (std::vector<std::string>{"sim.0007.ckpt", "sim.0008.ckpt"}));
     // Nothing to do the second time.
     const SimStageResult again = runSimStage(shot, quiet());
     EXPECT_EQ(again.framesWritten, 0);
