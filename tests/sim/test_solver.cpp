@@ -349,3 +349,39 @@ TEST(Solver, WallCollisionReflectsTheNormalVelocityWithRestitution) {
         EXPECT_GE(q.px[0], 0.f);
     }
 }
+
+TEST(Solver, TwoFluidsOfDifferentDensitySeparateHeavyBelow) {
+    // Heavy (1000 kg/m^3) on top of light (500 kg/m^3) in a closed tank:
+    // Rayleigh-Taylor overturn; after 1.5 s the heavy fluid is below.
+    const float s = 0.004f;
+    SimParams p = waterIn(box(0, 0, 0, 0.06f, 0.16f, 0.012f), s, 400.f, 0.05f);
+    FluidParams light = p.fluids[0];
+    light.name = "light";
+    light.restDensity = 500.f;
+    p.fluids[0].name = "heavy";
+    p.fluids[0].boxSources.push_back(box(0, 0.06f, 0, 0.06f, 0.12f, 0.012f));
+    light.boxSources.push_back(box(0, 0, 0, 0.06f, 0.06f, 0.012f));
+    p.fluids.push_back(light);
+    ParticleFrame init = initial(p);
+    ASSERT_EQ(init.fluid.size(), init.size());
+    // seed the instability with a small sinusoidal push at the interface
+    for (std::size_t i = 0; i < init.size(); ++i) init.vy[i] = 0.05f * std::sin(2 * 3.14159265f * init.px[i] / 0.06f);
+    auto solver = makeSolver(p, init);
+    EXPECT_NE(solver->particleMass(0), solver->particleMass(1));
+    auto meanY = [&](const ParticleFrame& q, int fluid) {
+        double sum = 0;
+        int n = 0;
+        for (std::size_t i = 0; i < q.size(); ++i)
+            if (q.fluid[i] == fluid) {
+                sum += q.py[i];
+                ++n;
+            }
+        return sum / n;
+    };
+    EXPECT_GT(meanY(solver->particles(), 0), meanY(solver->particles(), 1));
+    solver->advanceTo(1.5, 1);
+    const ParticleFrame& q = solver->particles();
+    const double heavy = meanY(q, 0), light2 = meanY(q, 1);
+    std::printf("two fluids after 1.5 s: mean height heavy %.4f m, light %.4f m\n", heavy, light2);
+    EXPECT_LT(heavy, light2 - 0.01);
+}
