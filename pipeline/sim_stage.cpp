@@ -161,7 +161,8 @@ void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
 
 SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     const auto t0 = std::chrono::steady_clock::now();
-    refuseIfTooBig(shot, summarizeShot(shot));
+    const ShotSummary summary = summarizeShot(shot);
+    refuseIfTooBig(shot, summary);
     std::vector<int> want = opt.frames ? *opt.frames : shot.frames;
     const std::set<int> shotFrames(shot.frames.begin(), shot.frames.end());
     for (int f : want)
@@ -187,6 +188,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     }
     const uint64_t paramsHash = simParamsHash(shot);
     SimStageResult res;
+    res.particles = summary.particles;
     // The first requested frame that must be (re)computed.
     std::optional<int> firstStale;
     for (int f : wanted)
