@@ -3,9 +3,11 @@
 #include "errors.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <fmt/format.h>
 #include <fstream>
@@ -16,6 +18,22 @@ namespace fs = std::filesystem;
 
 fs::path temporaryPathFor(const fs::path& target) {
     return target.parent_path() / fmt::format(".{}.tmp.{}", target.filename().string(), ::getpid());
+}
+
+std::size_t removeStaleTemporaries(const fs::path& dir) {
+    std::size_t removed = 0;
+    std::error_code ec;
+    for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+        const std::string n = it->path().filename().string();
+        const auto at = n.rfind(".tmp.");
+        if (n.empty() || n[0] != '.' || at == std::string::npos) continue;
+        const long pid = std::strtol(n.c_str() + at + 5, nullptr, 10);
+        if (pid <= 0 || (::kill(pid_t(pid), 0) != 0 && errno == ESRCH)) {
+            std::error_code rm;
+            removed += fs::remove(it->path(), rm) ? 1 : 0;
+        }
+    }
+    return removed;
 }
 
 namespace {

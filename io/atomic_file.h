@@ -20,6 +20,11 @@ std::filesystem::path temporaryPathFor(const std::filesystem::path& target);
 void writeFileAtomically(const std::filesystem::path& target,
                          const std::function<void(const std::filesystem::path& tmp)>& write);
 
+/// Remove temporaries in `dir` (named as temporaryPathFor does) whose
+/// writer process is gone: what a killed run leaves. Live writers' files
+/// (another frame being surfaced right now) are kept. Returns how many.
+std::size_t removeStaleTemporaries(const std::filesystem::path& dir);
+
 /// Same for text content.
 void writeTextAtomically(const std::filesystem::path& target, const std::string& text);
 

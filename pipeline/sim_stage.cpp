@@ -176,16 +176,9 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     if (!lock.held())
         throw LockedError(fmt::format("{} is locked: another sphfx run is simulating this shot",
                                       (stateDir(shot) / "sim.lock").string()));
-    // Temporaries of a killed earlier run (we hold the lock: nobody else
-    // writes caches, manifests or checkpoints of this shot now).
     for (const fs::path& dir : {shot.particlePath(shot.firstFrame()).parent_path(), stateDir(shot) / "sim",
-                                stateDir(shot) / "checkpoints"}) {
-        std::error_code ec;
-        for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
-            const std::string name = it->path().filename().string();
-            if (name.size() > 1 && name[0] == '.' && name.find(".tmp.") != std::string::npos) fs::remove(it->path(), ec);
-        }
-    }
+                                stateDir(shot) / "checkpoints"})
+        removeStaleTemporaries(dir);
     const uint64_t paramsHash = simParamsHash(shot);
     SimStageResult res;
     res.particles = summary.particles;

@@ -18,9 +18,6 @@
 #include <fstream>
 #include <set>
 
-#include <signal.h>
-#include <cerrno>
-#include <cstdlib>
 #include <unistd.h>
 
 namespace sphfx {
@@ -82,19 +79,9 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                                         shot.file.string()));
     const SurfaceParams sp = paramsOf(shot);
     const uint64_t paramsHash = surfaceParamsHash(shot);
-    // Temporaries of killed writers: ".<name>.tmp.<pid>" whose pid is gone
-    // (other live processes may be surfacing other frames right now).
     for (const fs::path& dir : {shot.meshPath(shot.firstFrame()).parent_path(),
-                                shot.volumePath(shot.firstFrame()).parent_path(), manifestPath(shot, 0).parent_path()}) {
-        std::error_code ec;
-        for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
-            const std::string n = it->path().filename().string();
-            const auto at = n.rfind(".tmp.");
-            if (n.empty() || n[0] != '.' || at == std::string::npos) continue;
-            const long pid = std::strtol(n.c_str() + at + 5, nullptr, 10);
-            if (pid > 0 && ::kill(pid_t(pid), 0) != 0 && errno == ESRCH) fs::remove(it->path(), ec);
-        }
-    }
+                                shot.volumePath(shot.firstFrame()).parent_path(), manifestPath(shot, 0).parent_path()})
+        removeStaleTemporaries(dir);
 
     fs::create_directories(shot.surfaceLogPath().parent_path());
     std::ofstream log(shot.surfaceLogPath(), std::ios::app);
