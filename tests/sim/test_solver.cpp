@@ -129,10 +129,13 @@ TEST(Solver, HydrostaticColumnSettles) {
     EXPECT_LE(meanErr, 0.01);
     // Interior: the lower half of the column (within a few h of the free
     // surface the kernel is cut off and the clamp lowers p; see README).
-    double worst = 0;
+    double worst = 0, worstThird = 0;
     int layers = 0;
     for (auto& [L, n] : count) {
         const double pMean = pSum[L] / n, dMean = dSum[L] / n;
+        // reported, not asserted: the same measure from a third of the depth down
+        if (dMean >= topSum / 3)
+            worstThird = std::max(worstThird, std::fabs(pMean - 1000.0 * g * dMean) / (1000.0 * g * dMean));
         if (dMean < 0.5 * topSum) continue;
         ++layers;
         const double rel = std::fabs(pMean - 1000.0 * g * dMean) / (1000.0 * g * dMean);
@@ -140,8 +143,9 @@ TEST(Solver, HydrostaticColumnSettles) {
         EXPECT_LE(rel, 0.05) << "layer at y = " << L * s << " depth " << dMean << " p " << pMean;
     }
     EXPECT_GE(layers, 12);
-    std::printf("hydrostatic: mean |rho/rho0-1| %.4f, worst interior layer pressure error %.2f%%\n", meanErr,
-                100 * worst);
+    std::printf("hydrostatic: mean |rho/rho0-1| %.4f, worst layer pressure error %.2f%% (lower half), %.2f%% "
+                "(below a third of the depth)\n",
+                meanErr, 100 * worst, 100 * worstThird);
     RecordProperty("worst_layer_pressure_error", std::to_string(worst));
     RecordProperty("mean_density_error", std::to_string(meanErr));
 }
