@@ -1,6 +1,7 @@
 add_library(sphfx_sim STATIC
   analysis.cpp
   neighbor_grid.cpp
+  scene.cpp
   sources.cpp
   wcsph.cpp)
 target_include_directories(sphfx_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -25,6 +25,7 @@ struct ParticleFrame {
     std::vector<float> pressure;     ///< [Pa], optional (empty when unused)
     std::vector<uint32_t> id;        ///< stable global id
     std::vector<uint8_t> fluid;      ///< fluid index, optional (empty: all fluid 0)
+    std::vector<float> death;        ///< time of death [s], optional (only if an emitter has a lifetime)
 
     int frame = 0;          ///< frame number this state belongs to
     double timeSeconds = 0; ///< simulated time [s]
@@ -39,6 +40,7 @@ struct ParticleFrame {
         density.resize(n); id.resize(n);
         if (!pressure.empty()) pressure.resize(n);
         if (!fluid.empty()) fluid.resize(n);
+        if (!death.empty()) death.resize(n);
     }
     void reserve(std::size_t n) {
         px.reserve(n); py.reserve(n); pz.reserve(n);

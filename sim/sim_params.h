@@ -4,6 +4,7 @@
 #pragma once
 
 #include "particles.h"
+#include "scene.h"
 
 #include <string>
 #include <vector>
@@ -16,6 +17,7 @@ struct FluidParams {
     float viscosity = 0.f;       ///< dynamic viscosity mu [Pa s] (seed eq. f_visc)
     float stiffness = 1000.f;    ///< k of p = k (rho - rho0) [m^2/s^2]; sound speed c = sqrt(k)
     std::vector<Box3> boxSources;  ///< axis-aligned boxes filled with particles at t = 0
+    std::vector<FillSource> fills; ///< meshes and spheres filled at t = 0 (after the boxes)
 };
 
 enum class NegativePressure { Clamp, Allow };
@@ -40,6 +42,7 @@ struct SimParams {
     double fps = 24.0;
     std::vector<FluidParams> fluids;
     SolverParams solver;
+    SceneParams scene;  ///< colliders, emitters, forces, open faces (scene.h)
 
     float kernelRadius() const { return solver.kernelRatio * particleSpacing; }
 };

@@ -8,6 +8,7 @@
 #pragma once
 
 #include "particles.h"
+#include "scene.h"
 #include "sim_params.h"
 
 #include <limits>
@@ -31,6 +32,7 @@ struct FrameStats {
     double meanDensityError = 0;  ///< mean of |rho/rho0 - 1| at frame end
     double maxSpeed = 0;          ///< [m/s] at frame end
     PhaseSeconds phases;
+    SceneCounts scene;            ///< emitted / removed / collisions during the frame
 };
 
 /// Thrown when the state becomes non-finite or a frame needs more substeps
@@ -58,11 +60,17 @@ public:
     virtual float particleMass(int fluid) const = 0;
     /// Bytes of solver state per particle (arrays scaled by particle count).
     virtual double bytesPerParticle() const = 0;
+    /// The id the next emitted particle gets (part of the resumable state).
+    virtual uint32_t nextId() const = 0;
 };
+
+/// `nextId` for makeSolver: one past the largest id of the initial particles.
+inline constexpr uint32_t kNextIdFromParticles = ~0u;
 
 /// Create the solver named in params.solver.method. Throws
 /// std::invalid_argument for an unknown method.
-std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial);
+std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial,
+                                        uint32_t nextId = kNextIdFromParticles);
 
 /// Mass that makes a particle inside a full cubic lattice of the given
 /// spacing sum (with poly6) to exactly the rest density.

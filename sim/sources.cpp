@@ -42,9 +42,12 @@ std::size_t fillBox(const Box3& box, float spacing, uint8_t fluid, bool multiFlu
 ParticleFrame buildInitialParticles(const SimParams& params, uint32_t& nextId) {
     ParticleFrame out;
     const bool multi = params.fluids.size() > 1;
-    for (std::size_t f = 0; f < params.fluids.size(); ++f)
+    for (std::size_t f = 0; f < params.fluids.size(); ++f) {
         for (const Box3& b : params.fluids[f].boxSources)
             fillBox(b, params.particleSpacing, uint8_t(f), multi, out, nextId);
+        for (const FillSource& s : params.fluids[f].fills)
+            fillShape(s, params.domain, params.particleSpacing, uint8_t(f), multi, out, nextId);
+    }
     return out;
 }
 

@@ -20,8 +20,9 @@ std::size_t fillBox(const Box3& box, float spacing, uint8_t fluid, bool multiFlu
 
 struct SimParams;
 
-/// The particles a shot starts with: every fluid's sources, in fluid order,
-/// ids 0..N-1 in that order (the `fluid` array only when there are several).
+/// The particles a shot starts with: every fluid's sources (boxes, then
+/// filled shapes), in fluid order, ids 0..N-1 in that order (the `fluid`
+/// array only when there are several).
 ParticleFrame buildInitialParticles(const SimParams& params, uint32_t& nextId);
 
 } // namespace sphfx

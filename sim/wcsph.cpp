@@ -192,8 +192,9 @@ float latticePressureGradientScale(float spacing, float kernelRadius) {
     return float(2.0 / (G / Wsum));
 }
 
-WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial)
+WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId)
     : params_(params),
+      scene_(params),
       kern_(params.kernelRadius()),
       grid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
       ghostGrid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
@@ -214,8 +215,21 @@ WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial)
         anyViscosity_ = anyViscosity_ || f.viscosity > 0.f;
     }
     pressureScale_ = latticePressureGradientScale(params_.particleSpacing, kern_.h);
+    open_ = scene_.openFaces();
+    if (nextId == kNextIdFromParticles) {
+        nextId_ = 0;
+        for (uint32_t id : p_.id) nextId_ = std::max(nextId_, id + 1);
+    } else {
+        nextId_ = nextId;
+    }
+    if (scene_.needsDeathTimes() && p_.death.size() != p_.size())
+        p_.death.assign(p_.size(), std::numeric_limits<float>::infinity());
+    if (!scene_.needsDeathTimes()) p_.death.clear();
     p_.density.resize(p_.size());
     p_.pressure.resize(p_.size());
+    // Fluid placed inside a collider (a fill box around an obstacle) is
+    // removed, not shot out of it; the first frame's log counts it.
+    counts_.removedInCollider = scene_.removeInsideColliders(p_, p_.timeSeconds);
 }
 
 double WcsphSolver::bytesPerParticle() const {
@@ -223,7 +237,7 @@ double WcsphSolver::bytesPerParticle() const {
     auto frameBytes = [](const ParticleFrame& f) {
         return (f.px.capacity() + f.py.capacity() + f.pz.capacity() + f.vx.capacity() + f.vy.capacity() +
                 f.vz.capacity() + f.density.capacity() + f.pressure.capacity()) * 4.0 +
-               f.id.capacity() * 4.0 + f.fluid.capacity();
+               f.id.capacity() * 4.0 + f.fluid.capacity() + f.death.capacity() * 4.0;
     };
     const double bytes = frameBytes(p_) + frameBytes(g_) + (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 +
                          idScratch_.capacity() * 4.0 + fluidScratch_.capacity() + grid_.bytesHeld() +
@@ -234,6 +248,10 @@ double WcsphSolver::bytesPerParticle() const {
 bool WcsphSolver::nearWall(float x, float y, float z) const {
     const Box3& d = params_.domain;
     const float h = kern_.h;
+    if (open_)
+        return (wallClosed(0) && x - d.min[0] < h) || (wallClosed(1) && d.max[0] - x < h) ||
+               (wallClosed(2) && y - d.min[1] < h) || (wallClosed(3) && d.max[1] - y < h) ||
+               (wallClosed(4) && z - d.min[2] < h) || (wallClosed(5) && d.max[2] - z < h);
     return x - d.min[0] < h || d.max[0] - x < h || y - d.min[1] < h || d.max[1] - y < h || z - d.min[2] < h ||
            d.max[2] - z < h;
 }
@@ -255,6 +273,7 @@ void WcsphSolver::sortByCell() {
     applyPermutation(p_.vz, perm, ax_);
     applyPermutation(p_.id, perm, idScratch_);
     if (!p_.fluid.empty()) applyPermutation(p_.fluid, perm, fluidScratch_);
+    if (!p_.death.empty()) applyPermutation(p_.death, perm, ax_);
     ax_.resize(n);
     ay_.resize(n);
     az_.resize(n);
@@ -282,8 +301,10 @@ void WcsphSolver::buildGhosts() {
             // Images sit at least half a spacing behind the wall (where the
             // lattice puts them at rest), so a particle pressed onto the wall
             // never meets its own image at r = 0 and is pushed back out.
-            if (pos[a] - d.min[a] < h) mirror[a][c++] = std::min(2.f * d.min[a] - pos[a], d.min[a] - halfS);
-            if (d.max[a] - pos[a] < h) mirror[a][c++] = std::max(2.f * d.max[a] - pos[a], d.max[a] + halfS);
+            if (wallClosed(2 * a) && pos[a] - d.min[a] < h)
+                mirror[a][c++] = std::min(2.f * d.min[a] - pos[a], d.min[a] - halfS);
+            if (wallClosed(2 * a + 1) && d.max[a] - pos[a] < h)
+                mirror[a][c++] = std::max(2.f * d.max[a] - pos[a], d.max[a] + halfS);
             count[a] = c;
         }
     };
@@ -317,6 +338,7 @@ void WcsphSolver::buildGhosts() {
                 for (int bb = 0; bb < k[1]; ++bb)
                     for (int a = 0; a < k[0]; ++a) {
                         if (a == 0 && bb == 0 && c == 0) continue;
+                        // (a == 1 is the first image of the axis, whichever wall it is behind)
                         g_.px[o] = m[0][a];
                         g_.py[o] = m[1][bb];
                         g_.pz[o] = m[2][c];
@@ -388,7 +410,8 @@ bool WcsphSolver::boxNearWall(const CellBox& b) const {
     const Box3& d = params_.domain;
     const float h = kern_.h;
     for (int a = 0; a < 3; ++a)
-        if (b.lo[a] - d.min[a] < h || d.max[a] - b.hi[a] < h) return true;
+        if ((wallClosed(2 * a) && b.lo[a] - d.min[a] < h) || (wallClosed(2 * a + 1) && d.max[a] - b.hi[a] < h))
+            return true;
     return false;
 }
 
@@ -431,7 +454,8 @@ void WcsphSolver::forcePass() {
     k.cV = kern_.viscLapCoef;
     k.cAV = float(2.0 * params_.solver.artificialViscosity * soundSpeedMax_ * kern_.h) * kern_.spikyGradCoef;
     k.eps2 = 0.01f * kern_.h2;
-    const float g[3] = {params_.gravity[0], params_.gravity[1], params_.gravity[2]};
+    const auto gt = scene_.uniformAcceleration(p_.timeSeconds);  // gravity + keyframed accelerations
+    const float g[3] = {gt[0], gt[1], gt[2]};
     auto run = [&]<bool kVisc, bool kAV>() {
         forEachCell<true>([&](uint32_t i, const CellCandidates& c) {
             const ParticleI pi{p_.px[i], p_.py[i], p_.pz[i],          p_.vx[i],         p_.vy[i],
@@ -458,6 +482,7 @@ void WcsphSolver::computeForces() {
     const auto t0 = Clock::now();
     if (p_.fluid.empty()) forcePass<false>();
     else forcePass<true>();
+    scene_.addFieldAccelerations(p_, p_.timeSeconds, ax_.data(), ay_.data(), az_.data());
     const std::size_t n = p_.size();
     maxAccel_ = std::sqrt(parallelMax(n, [&](std::size_t i) {
         return ax_[i] * ax_[i] + ay_[i] * ay_[i] + az_[i] * az_[i];
@@ -497,10 +522,11 @@ bool WcsphSolver::integrate(float dt) {
             // Seed 3.4: a collision reflects the velocity component normal to
             // the wall (scaled by the restitution); the particle goes back
             // onto the wall.
-            if (x < dom.min[a]) {
+            // Open faces let the particle out (SceneDynamics::removeDead).
+            if (x < dom.min[a] && wallClosed(2 * a)) {
                 x = dom.min[a];
                 if (v < 0.f) v = -e * v;
-            } else if (x > dom.max[a]) {
+            } else if (x > dom.max[a] && wallClosed(2 * a + 1)) {
                 x = dom.max[a];
                 if (v > 0.f) v = -e * v;
             }
@@ -554,7 +580,15 @@ FrameStats WcsphSolver::advanceTo(double endSeconds, int frame) {
                                               "softer stiffness",
                                               frame, sub, p_.timeSeconds, dt),
                                   frame, sub);
+        const double t0 = p_.timeSeconds;
         p_.timeSeconds = (dt == remaining) ? endSeconds : p_.timeSeconds + dt;
+        if (scene_.hasColliders() || scene_.hasEmitters() || open_ || !p_.death.empty()) {
+            const auto ts = Clock::now();
+            counts_.collisions += scene_.collide(p_, t0, p_.timeSeconds);
+            counts_.emitted += scene_.emit(p_, t0, p_.timeSeconds, nextId_);
+            scene_.removeDead(p_, p_.timeSeconds, counts_);
+            phases_.integrate += since(ts);
+        }
         s.minDtSeconds = std::min(s.minDtSeconds, dt);
         s.maxDtSeconds = std::max(s.maxDtSeconds, dt);
         ++sub;
@@ -571,11 +605,13 @@ FrameStats WcsphSolver::advanceTo(double endSeconds, int frame) {
     }));
     measureDensityError(s);
     s.phases = phases_;
+    s.scene = counts_;
+    counts_ = {};
     return s;
 }
 
-std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial) {
-    if (params.solver.method == "wcsph") return std::make_unique<WcsphSolver>(params, std::move(initial));
+std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId) {
+    if (params.solver.method == "wcsph") return std::make_unique<WcsphSolver>(params, std::move(initial), nextId);
     throw std::invalid_argument("unknown solver method '" + params.solver.method + "' (expected: wcsph)");
 }
 

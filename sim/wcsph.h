@@ -75,12 +75,13 @@ struct CellBox {
 
 class WcsphSolver final : public FluidSolver {
 public:
-    WcsphSolver(const SimParams& params, ParticleFrame initial);
+    WcsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId = kNextIdFromParticles);
 
     FrameStats advanceTo(double endSeconds, int frame) override;
     const ParticleFrame& particles() const override { return p_; }
     float particleMass(int fluid) const override { return mass_[fluid]; }
     double bytesPerParticle() const override;
+    uint32_t nextId() const override { return nextId_; }
 
 private:
     double chooseDt(double remaining) const;
@@ -97,8 +98,10 @@ private:
     bool boxNearWall(const wcsph_internal::CellBox& b) const;
     void measureDensityError(FrameStats& s) const;
     bool nearWall(float x, float y, float z) const;
+    bool wallClosed(int face) const { return !((open_ >> face) & 1); }
 
     SimParams params_;
+    SceneDynamics scene_;
     SphKernels kern_;
     NeighborGrid grid_;       // real particles
     NeighborGrid ghostGrid_;  // wall images, same cells
@@ -116,7 +119,10 @@ private:
     bool densityValid_ = false;
     bool sorted_ = false;  // order and images match the current positions
     bool anyViscosity_ = false;
+    uint8_t open_ = 0;  // open domain faces (scene.h)
+    uint32_t nextId_ = 0;
     PhaseSeconds phases_;
+    SceneCounts counts_;  // since the last frame
 };
 
 } // namespace sphfx

@@ -1,5 +1,6 @@
 /// @file mesh.h
-/// @brief The plain triangle mesh the surfacing stage hands to io/:
+/// @brief The plain triangle mesh stages exchange (surfacing output, imported
+/// collider, source and emitter geometry):
 /// shared vertices, per-vertex normals, counter-clockwise (outward) triangles.
 #pragma once
 

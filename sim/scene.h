@@ -1,0 +1,275 @@
+/// @file scene.h
+/// @brief What a shot puts around the fluid: colliders, fill shapes,
+/// emitters and force fields, as plain parameters, plus `SceneDynamics`,
+/// which applies them inside any solver's step loop.
+///
+/// sim/ never sees a mesh file or a VDB grid: a collider or a fill shape is
+/// a `ShapeField` (a signed distance, negative inside), implemented
+/// elsewhere (surface/ builds one from a triangle mesh with OpenVDB) or here
+/// (spheres, the winding number of a triangle soup). Every query object is
+/// per thread, so nothing is shared and the result does not depend on the
+/// thread count.
+///
+/// Only what a scene has costs anything: with no colliders, emitters or
+/// force fields every hook returns before touching a particle.
+#pragma once
+
+#include "mesh.h"
+#include "particles.h"
+
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace sphfx {
+
+/// A piecewise-linear function of time (keyframes), N components. One key
+/// is a constant. Times are seconds of simulated time.
+template <int N>
+struct Track {
+    std::vector<double> times;
+    std::vector<std::array<float, N>> values;
+
+    static Track constant(const std::array<float, N>& v) { return Track{{0.0}, {v}}; }
+    bool empty() const { return times.empty(); }
+    bool animated() const { return times.size() > 1; }
+    /// Zero at every key (so zero everywhere).
+    bool alwaysZero() const {
+        for (const auto& v : values)
+            for (float c : v)
+                if (c != 0.f) return false;
+        return true;
+    }
+    std::array<float, N> at(double t) const {
+        if (times.empty()) return {};
+        if (t <= times.front()) return values.front();
+        if (t >= times.back()) return values.back();
+        std::size_t k = 1;
+        while (times[k] < t) ++k;
+        const double u = (t - times[k - 1]) / (times[k] - times[k - 1]);
+        std::array<float, N> r;
+        for (int c = 0; c < N; ++c) r[c] = float(values[k - 1][c] + u * (values[k][c] - values[k - 1][c]));
+        return r;
+    }
+};
+
+/// A rigid pose: world = R (local - pivot) + pivot + translate.
+struct Pose {
+    float R[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+    float pivot[3] = {0, 0, 0};
+    float translate[3] = {0, 0, 0};
+    void toWorld(const float l[3], float w[3]) const;
+    void toLocal(const float w[3], float l[3]) const;
+    void rotateToWorld(const float l[3], float w[3]) const;
+};
+
+/// Rotation from Euler angles in degrees, applied X then Y then Z
+/// (R = Rz Ry Rx), as Houdini's default rotate order reads them.
+void eulerDegreesToMatrix(const float deg[3], float R[3][3]);
+
+/// Keyframed rigid motion of an object relative to where its mesh was
+/// placed: translate and Euler rotation (degrees) about a pivot.
+struct RigidMotion {
+    Track<3> translate;
+    Track<3> rotateDegrees;
+    std::array<float, 3> pivot{0, 0, 0};
+    bool animated() const { return translate.animated() || rotateDegrees.animated(); }
+    Pose at(double t) const;
+};
+
+/// Signed distance to a closed shape [m], negative inside, exact within
+/// `band()` of the surface; further away only the sign is meaningful.
+class ShapeQuery {
+public:
+    virtual ~ShapeQuery() = default;
+    virtual float distance(const float p[3]) = 0;
+    /// Unit outward normal at p (gradient of the distance); zero if unknown.
+    virtual void normal(const float p[3], float n[3]) = 0;
+};
+
+class ShapeField {
+public:
+    virtual ~ShapeField() = default;
+    /// A query object for one thread (it may cache tree nodes).
+    virtual std::unique_ptr<ShapeQuery> query() const = 0;
+    /// Bounds of the shape itself (where distance can be < 0).
+    virtual Box3 bounds() const = 0;
+    /// Half-width of the band where distances are exact [m].
+    virtual float band() const = 0;
+    /// Memory held [bytes] (logs, `sphfx check`).
+    virtual double bytes() const { return 0; }
+};
+
+/// An analytic sphere (built-in source shape, tests).
+class SphereField final : public ShapeField {
+public:
+    SphereField(const std::array<float, 3>& c, float r) : c_(c), r_(r) {}
+    std::unique_ptr<ShapeQuery> query() const override;
+    Box3 bounds() const override;
+    float band() const override { return std::numeric_limits<float>::max(); }
+
+private:
+    std::array<float, 3> c_;
+    float r_;
+};
+
+/// Inside/outside of a triangle soup by its generalised winding number
+/// (Jacobson et al. 2013): -1 inside (winding > 1/2), +1 outside. For
+/// meshes that are not closed, where a distance field has no sign. Cost
+/// O(triangles) per query: meant for filling, not for colliders.
+class WindingNumberField final : public ShapeField {
+public:
+    explicit WindingNumberField(TriangleMesh mesh);
+    std::unique_ptr<ShapeQuery> query() const override;
+    Box3 bounds() const override { return bounds_; }
+    float band() const override { return 0; }
+    double windingNumber(const float p[3]) const;
+
+private:
+    TriangleMesh mesh_;
+    Box3 bounds_;
+};
+
+struct ColliderParams {
+    std::string name = "collider";
+    std::shared_ptr<const ShapeField> shape;  ///< in the collider's rest (placed) frame
+    RigidMotion motion;
+    float restitution = 0.f;  ///< normal velocity kept (reversed) on impact, [0,1]
+    float friction = 0.f;     ///< Coulomb coefficient on the tangential velocity
+};
+
+/// Particles on the lattice inside a shape, below a level (y up).
+struct FillSource {
+    std::shared_ptr<const ShapeField> shape;
+    float levelY = std::numeric_limits<float>::max();  ///< fill up to this height [m]
+};
+
+struct EmitterParams {
+    enum class Shape { Box, Disc, Mesh };
+    Shape shape = Shape::Disc;
+    uint8_t fluid = 0;                         ///< index into SimParams::fluids
+    Box3 box;                                  ///< Box
+    std::array<float, 3> center{0, 0, 0};      ///< Disc
+    std::array<float, 3> normal{0, 1, 0};      ///< Disc (unit)
+    float radius = 0.f;                        ///< Disc
+    std::shared_ptr<const TriangleMesh> mesh;  ///< Mesh: points on its surface, area-weighted
+    double rate = 0;                           ///< particles per second
+    std::array<float, 3> velocity{0, 0, 0};    ///< initial velocity [m/s]
+    float jitter = 0.f;                        ///< random velocity added, uniform in a ball [m/s]
+    double lifetime = 0;                       ///< seconds; 0 = forever
+    double startSeconds = 0, endSeconds = std::numeric_limits<double>::infinity();
+    uint64_t seed = 1;
+    /// Particles emitted by time t (a pure function of t: emission carries
+    /// no state beyond the simulated time and the id counter).
+    uint64_t emittedBy(double t) const;
+};
+
+struct ForceParams {
+    enum class Kind { Acceleration, Wind, Vortex };
+    Kind kind = Kind::Acceleration;
+    Track<3> vector;    ///< Acceleration: [m/s^2]; Wind: air velocity [m/s]
+    Track<1> strength;  ///< Wind: drag rate [1/s]; Vortex: tangential acceleration [m/s^2]
+    // Wind turbulence: a divergence-free sum of sine modes added to the air velocity.
+    float turbulence = 0.f;          ///< amplitude [m/s]
+    float turbulenceScale = 1.f;     ///< length scale [m]
+    float turbulencePeriod = 1.f;    ///< time scale [s]
+    // Vortex around an axis through `center`.
+    std::array<float, 3> center{0, 0, 0};
+    std::array<float, 3> axis{0, 1, 0};  ///< unit
+    float radius = 1.f;                  ///< falloff: full strength inside, 0 beyond (linear ramp to 2 radius)
+    float inward = 0.f;                  ///< radial pull towards the axis (spiral) [m/s^2]
+    float lift = 0.f;                    ///< along the axis [m/s^2]
+    /// Never changes anything (dropped before the run).
+    bool isZero() const;
+};
+
+/// Faces of the domain box that let fluid out (removed when it crosses).
+/// Bit 2a: the min face of axis a; bit 2a+1: the max face.
+using OpenFaces = uint8_t;
+
+struct SceneParams {
+    std::vector<ColliderParams> colliders;
+    std::vector<EmitterParams> emitters;
+    std::vector<ForceParams> forces;
+    OpenFaces openFaces = 0;
+    bool empty() const { return colliders.empty() && emitters.empty() && forces.empty() && openFaces == 0; }
+};
+
+/// Counts a frame's log reports.
+struct SceneCounts {
+    uint64_t emitted = 0;
+    uint64_t removedOutside = 0;   ///< crossed an open face
+    uint64_t removedExpired = 0;   ///< lifetime over
+    uint64_t removedInCollider = 0;  ///< started inside a collider
+    uint64_t collisions = 0;       ///< particle-substeps that hit a collider
+    void add(const SceneCounts& o) {
+        emitted += o.emitted;
+        removedOutside += o.removedOutside;
+        removedExpired += o.removedExpired;
+        removedInCollider += o.removedInCollider;
+        collisions += o.collisions;
+    }
+};
+
+struct SimParams;
+
+/// Applies a scene to a solver's particles. Holds only configuration and
+/// scratch; the particle state stays the solver's.
+class SceneDynamics {
+public:
+    SceneDynamics(const SimParams& params);
+
+    bool hasColliders() const { return !colliders_.empty(); }
+    bool hasFieldForces() const { return !fieldForces_.empty(); }
+    bool needsDeathTimes() const;
+    bool hasEmitters() const { return !emitters_.empty(); }
+    uint8_t openFaces() const { return open_; }
+    /// Closest a particle is kept to a collider's surface [m] (s / 2).
+    float colliderMargin() const { return margin_; }
+
+    /// Uniform acceleration at t: gravity plus the `acceleration` forces.
+    std::array<float, 3> uniformAcceleration(double t) const;
+    /// Add wind and vortex accelerations (no-op without such forces).
+    void addFieldAccelerations(const ParticleFrame& p, double t, float* ax, float* ay, float* az) const;
+
+    /// Collide particle positions moved over [t0, t1] (x0 = x - dt v is the
+    /// start of each path) with every collider. Per-thread queries.
+    uint64_t collide(ParticleFrame& p, double t0, double t1) const;
+    /// Remove particles inside a collider at time t (fill boxes that overlap one).
+    uint64_t removeInsideColliders(ParticleFrame& p, double t) const;
+
+    /// Append the particles emitters release in (t0, t1], advanced ballistically
+    /// from their birth time to t1. Ids from nextId.
+    uint64_t emit(ParticleFrame& p, double t0, double t1, uint32_t& nextId) const;
+    /// Remove particles past an open face or past their death time.
+    void removeDead(ParticleFrame& p, double t, SceneCounts& c) const;
+
+private:
+    struct Collider {
+        ColliderParams params;
+        Box3 bounds;  ///< rest-frame shape bounds grown by the band
+    };
+    std::vector<Collider> colliders_;
+    std::vector<EmitterParams> emitters_;
+    std::vector<std::vector<double>> emitterCdf_;  ///< per mesh emitter: cumulative triangle areas
+    std::vector<ForceParams> accelForces_, fieldForces_;
+    std::array<float, 3> gravity_;
+    std::vector<uint8_t> emitterFluid_;
+    Box3 domain_;
+    uint8_t open_ = 0;
+    float margin_ = 0;
+    bool multiFluid_ = false;
+};
+
+/// Fill every fluid's shapes (boxes, then `fills`) on the lattice; ids 0..N-1.
+/// Lattice points are those of the domain-aligned lattice at the spacing.
+std::size_t fillShape(const FillSource& f, const Box3& domain, float spacing, uint8_t fluid, bool multiFluid,
+                      ParticleFrame& out, uint32_t& nextId);
+
+/// splitmix64: the counter-based random numbers of emitters.
+uint64_t splitmix64(uint64_t x);
+
+} // namespace sphfx

@@ -1,0 +1,355 @@
+// Colliders, emitters, open faces and force fields in the WCSPH step loop,
+// with analytic shapes (the OpenVDB mesh level set is tested in
+// tests/surface/test_mesh_field.cpp).
+#include "scene.h"
+#include "solver.h"
+#include "sources.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <numbers>
+
+using namespace sphfx;
+
+namespace {
+Box3 box(float x0, float y0, float z0, float x1, float y1, float z1) {
+    Box3 b;
+    b.min[0] = x0, b.min[1] = y0, b.min[2] = z0;
+    b.max[0] = x1, b.max[1] = y1, b.max[2] = z1;
+    return b;
+}
+
+/// Exact signed distance of an axis-aligned box centred at c (rest frame).
+class BoxField final : public ShapeField {
+public:
+    BoxField(std::array<float, 3> c, std::array<float, 3> half) : c_(c), h_(half) {}
+    struct Q final : ShapeQuery {
+        std::array<float, 3> c, h;
+        float distance(const float p[3]) override {
+            float q[3], out = 0, in = -1e30f;
+            for (int a = 0; a < 3; ++a) {
+                q[a] = std::fabs(p[a] - c[a]) - h[a];
+                out += std::max(q[a], 0.f) * std::max(q[a], 0.f);
+                in = std::max(in, q[a]);
+            }
+            return std::sqrt(out) + std::min(in, 0.f);
+        }
+        void normal(const float p[3], float n[3]) override {
+            const float e = 1e-5f;
+            for (int a = 0; a < 3; ++a) {
+                float lo[3] = {p[0], p[1], p[2]}, hi[3] = {p[0], p[1], p[2]};
+                lo[a] -= e;
+                hi[a] += e;
+                n[a] = distance(hi) - distance(lo);
+            }
+            const float l = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+            for (int a = 0; a < 3; ++a) n[a] = l > 0 ? n[a] / l : 0.f;
+        }
+    };
+    std::unique_ptr<ShapeQuery> query() const override {
+        auto q = std::make_unique<Q>();
+        q->c = c_;
+        q->h = h_;
+        return q;
+    }
+    Box3 bounds() const override {
+        return box(c_[0] - h_[0], c_[1] - h_[1], c_[2] - h_[2], c_[0] + h_[0], c_[1] + h_[1], c_[2] + h_[2]);
+    }
+    float band() const override { return 1e30f; }
+
+private:
+    std::array<float, 3> c_, h_;
+};
+
+SimParams water(const Box3& domain, float spacing, float stiffness = 400.f) {
+    SimParams p;
+    p.domain = domain;
+    p.particleSpacing = spacing;
+    FluidParams f;
+    f.restDensity = 1000.f;
+    f.viscosity = 0.001f;
+    f.stiffness = stiffness;
+    p.fluids.push_back(f);
+    return p;
+}
+
+ParticleFrame initial(const SimParams& p) {
+    uint32_t id = 0;
+    return buildInitialParticles(p, id);
+}
+
+float minDistance(const ParticleFrame& p, const ColliderParams& c, double t) {
+    const Pose pose = c.motion.at(t);
+    auto q = c.shape->query();
+    float m = 1e30f;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+        const float x[3] = {p.px[i], p.py[i], p.pz[i]};
+        float l[3];
+        pose.toLocal(x, l);
+        m = std::min(m, q->distance(l));
+    }
+    return m;
+}
+} // namespace
+
+TEST(Pose, RotatesAboutPivotAndInverts) {
+    RigidMotion m;
+    m.pivot = {1, 0, 0};
+    m.rotateDegrees = Track<3>::constant({0, 90, 0});
+    m.translate = Track<3>::constant({0, 2, 0});
+    const Pose p = m.at(0);
+    const float l[3] = {2, 0, 0};
+    float w[3], back[3];
+    p.toWorld(l, w);
+    // (1,0,0) from the pivot turned 90 degrees about +y is (0,0,-1)
+    EXPECT_NEAR(w[0], 1.f, 1e-6);
+    EXPECT_NEAR(w[1], 2.f, 1e-6);
+    EXPECT_NEAR(w[2], -1.f, 1e-6);
+    p.toLocal(w, back);
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(back[a], l[a], 1e-6);
+}
+
+TEST(Track, InterpolatesLinearlyAndHoldsOutside) {
+    Track<1> t{{1.0, 3.0}, {{2.f}, {6.f}}};
+    EXPECT_FLOAT_EQ(t.at(0)[0], 2.f);
+    EXPECT_FLOAT_EQ(t.at(2)[0], 4.f);
+    EXPECT_FLOAT_EQ(t.at(5)[0], 6.f);
+}
+
+// A paddle spinning in a tank for a few hundred substeps: no particle gets
+// closer than -0.1 spacing to it (inside), none is lost after the start,
+// and the fluid is dragged round in the paddle's sense.
+TEST(Collider, SpinningPaddleNeverPenetratedAndVolumeKept) {
+    const float s = 0.005f;
+    SimParams p = water(box(0, 0, 0, 0.16f, 0.12f, 0.16f), s);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.16f, 0.07f, 0.16f));
+    ColliderParams c;
+    c.shape = std::make_shared<BoxField>(std::array<float, 3>{0.08f, 0.05f, 0.08f},
+                                         std::array<float, 3>{0.05f, 0.04f, 0.006f});
+    c.motion.pivot = {0.08f, 0.05f, 0.08f};
+    c.motion.rotateDegrees = Track<3>{{0.0, 1.0}, {{0, 0, 0}, {0, 720, 0}}};  // 2 turns per second about +y
+    c.friction = 0.2f;
+    p.scene.colliders.push_back(c);
+    auto solver = makeSolver(p, initial(p));
+    const std::size_t n0 = solver->particles().size();
+    float worst = 1e30f;
+    int substeps = 0;
+    uint64_t hits = 0, removedAtStart = 0;
+    for (int k = 1; k <= 150; ++k) {
+        const FrameStats st = solver->advanceTo(k * 1e-3, k);
+        substeps += st.substeps;
+        hits += st.scene.collisions;
+        if (k == 1) removedAtStart = st.scene.removedInCollider;
+        worst = std::min(worst, minDistance(solver->particles(), c, k * 1e-3));
+    }
+    const ParticleFrame& f = solver->particles();
+    std::printf("paddle: %zu particles (%llu removed inside at t=0), %d substeps, %llu collisions, min distance %.3f s\n",
+                f.size(), (unsigned long long)removedAtStart, substeps, (unsigned long long)hits, worst / s);
+    EXPECT_GT(removedAtStart, 0u);  // the fill box overlapped the paddle
+    EXPECT_EQ(f.size(), n0);
+    EXPECT_GE(substeps, 300);
+    EXPECT_GT(hits, 1000u);
+    EXPECT_GE(worst, -0.1f * s);
+    // angular momentum about the axis: the paddle turns +y (x -> -z)
+    double L = 0;
+    for (std::size_t i = 0; i < f.size(); ++i) {
+        const double rx = f.px[i] - 0.08, rz = f.pz[i] - 0.08;
+        L += rz * f.vx[i] - rx * f.vz[i];
+    }
+    EXPECT_GT(L, 0.0);
+}
+
+// Fast water onto a slanted plate thinner than the distance a particle
+// covers in one substep: the swept path keeps every particle on top.
+TEST(Collider, ThinSlantedPlateHitByFastWaterDoesNotLeak) {
+    const float s = 0.004f;
+    SimParams p = water(box(-0.1f, -0.1f, -0.05f, 0.1f, 0.1f, 0.05f), s, 100.f);
+    p.gravity[1] = -9.81f;
+    p.solver.cfl = 1.0;
+    p.scene.openFaces = 0x3f;  // everything that misses the plate leaves
+    ColliderParams c;
+    const std::array<float, 3> half{0.06f, 0.125f * s, 0.04f};  // a quarter-spacing thick
+    c.shape = std::make_shared<BoxField>(std::array<float, 3>{0, 0, 0}, half);
+    c.motion.rotateDegrees = Track<3>::constant({0, 0, 30});
+    p.scene.colliders.push_back(c);
+    EmitterParams e;
+    e.shape = EmitterParams::Shape::Disc;
+    e.center = {0.f, 0.06f, 0.f};
+    e.normal = {0, -1, 0};
+    e.radius = 0.015f;
+    e.rate = 20000;
+    const float speed = 20.f;  // ~ 1.3 spacings per substep at cfl 1
+    e.velocity = {0, -speed, 0};
+    e.endSeconds = 0.02;
+    p.scene.emitters.push_back(e);
+    auto solver = makeSolver(p, ParticleFrame{});
+    const Pose pose = c.motion.at(0);
+    int below = 0, checks = 0;
+    double maxStep = 0;
+    uint64_t emitted = 0, hits = 0;
+    for (int k = 1; k <= 20; ++k) {
+        const FrameStats st = solver->advanceTo(k * 2e-3, k);
+        emitted += st.scene.emitted;
+        hits += st.scene.collisions;
+        // the distance an arriving particle covers across the plate in one substep
+        maxStep = std::max(maxStep, st.maxDtSeconds * speed * std::cos(30 * std::numbers::pi / 180));
+        const ParticleFrame& f = solver->particles();
+        for (std::size_t i = 0; i < f.size(); ++i) {
+            const float x[3] = {f.px[i], f.py[i], f.pz[i]};
+            float l[3];
+            pose.toLocal(x, l);
+            ++checks;
+            if (std::fabs(l[0]) < half[0] - s && std::fabs(l[2]) < half[2] - s && l[1] < 0.f) ++below;
+        }
+    }
+    std::printf("thin plate: %llu emitted, %llu collisions, normal step up to %.2f s (plate %.2f s thick), %d checks\n",
+                (unsigned long long)emitted, (unsigned long long)hits, maxStep / s, 2 * half[1] / s, checks);
+    EXPECT_EQ(emitted, 400u);
+    EXPECT_GT(hits, 100u);
+    // the test does exercise steps longer than the plate and the margin on both sides
+    EXPECT_GT(maxStep, 2 * half[1] + 2 * 0.5 * s);
+    EXPECT_EQ(below, 0);
+}
+
+TEST(Emitter, CountEqualsRateTimesTimeAndSameSeedSameParticles) {
+    SimParams p = water(box(0, 0, 0, 0.2f, 0.2f, 0.2f), 0.005f);
+    EmitterParams e;
+    e.shape = EmitterParams::Shape::Box;
+    e.box = box(0.05f, 0.1f, 0.05f, 0.15f, 0.15f, 0.15f);
+    e.rate = 3000;
+    e.startSeconds = 0.01;
+    e.jitter = 0.1f;
+    e.seed = 7;
+    p.scene.emitters.push_back(e);
+    auto run = [&](uint64_t seed) {
+        SimParams q = p;
+        q.scene.emitters[0].seed = seed;
+        auto solver = makeSolver(q, ParticleFrame{});
+        uint64_t emitted = 0;
+        for (int k = 1; k <= 5; ++k) emitted += solver->advanceTo(k * 0.01, k).scene.emitted;
+        EXPECT_EQ(emitted, solver->particles().size());
+        return solver->particles();
+    };
+    const ParticleFrame a = run(7), b = run(7), c = run(8);
+    // 3000/s over 0.04 s
+    EXPECT_NEAR(double(a.size()), 120.0, 1.0);
+    EXPECT_EQ(a.px, b.px);
+    EXPECT_EQ(a.vy, b.vy);
+    EXPECT_EQ(a.id, b.id);
+    EXPECT_NE(a.px, c.px);
+}
+
+TEST(Emitter, LifetimeKillsOnSchedule) {
+    SimParams p = water(box(0, 0, 0, 0.2f, 0.2f, 0.2f), 0.005f);
+    p.gravity[1] = 0;
+    EmitterParams e;
+    e.shape = EmitterParams::Shape::Disc;
+    e.center = {0.1f, 0.1f, 0.1f};
+    e.radius = 0.05f;
+    e.rate = 1000;
+    e.lifetime = 0.02;
+    p.scene.emitters.push_back(e);
+    auto solver = makeSolver(p, ParticleFrame{});
+    uint64_t expired = 0, emitted = 0;
+    for (int k = 1; k <= 10; ++k) {
+        const FrameStats st = solver->advanceTo(k * 0.005, k);
+        expired += st.scene.removedExpired;
+        emitted += st.scene.emitted;
+        const double t = k * 0.005;
+        // alive: born in (t - 0.02, t]
+        EXPECT_NEAR(double(solver->particles().size()), std::min(t, 0.02) * 1000.0, 1.0) << "t = " << t;
+        for (float d : solver->particles().death) EXPECT_GT(d, float(t));
+    }
+    EXPECT_EQ(emitted, 50u);
+    EXPECT_NEAR(double(expired), 30.0, 1.0);
+}
+
+TEST(OpenFaces, ParticlesLeavingAreRemovedAndCounted) {
+    SimParams p = water(box(0, 0, 0, 0.05f, 0.05f, 0.05f), 0.005f);
+    p.fluids[0].boxSources.push_back(box(0, 0.02f, 0, 0.05f, 0.05f, 0.05f));
+    p.scene.openFaces = 1 << 2;  // the floor
+    auto solver = makeSolver(p, initial(p));
+    const std::size_t n0 = solver->particles().size();
+    uint64_t out = 0;
+    for (int k = 1; k <= 12; ++k) out += solver->advanceTo(k / 48.0, k).scene.removedOutside;
+    const ParticleFrame& f = solver->particles();
+    EXPECT_EQ(out + f.size(), n0);
+    EXPECT_GT(out, n0 / 2);  // 0.25 s: a 3 cm block falls 30 cm
+    for (float y : f.py) EXPECT_TRUE(std::isfinite(y) && y >= 0.f);
+}
+
+TEST(Forces, KeyframedAccelerationIntegratesExactly) {
+    SimParams p = water(box(-0.3f, -0.3f, -0.3f, 0.3f, 0.3f, 0.3f), 0.01f);
+    p.gravity[1] = 0;
+    ForceParams f;
+    f.kind = ForceParams::Kind::Acceleration;
+    f.vector = Track<3>{{0.0, 1.0}, {{0, 0, 0}, {2, 0, 0}}};  // a = 2t
+    p.scene.forces.push_back(f);
+    ParticleFrame one;
+    one.resize(1);
+    one.px[0] = one.py[0] = one.pz[0] = 0;
+    one.vx[0] = one.vy[0] = one.vz[0] = 0;
+    one.id[0] = 0;
+    auto solver = makeSolver(p, one);
+    solver->advanceTo(0.5, 1);
+    // v = t^2 = 0.25 (symplectic Euler with the force taken at the substep start: first order)
+    EXPECT_NEAR(solver->particles().vx[0], 0.25, 0.01);
+    EXPECT_EQ(solver->particles().vy[0], 0.f);
+}
+
+TEST(Forces, VortexTurnsTheFluidAndWindDragsIt) {
+    SimParams p = water(box(-0.05f, 0, -0.05f, 0.05f, 0.05f, 0.05f), 0.005f);
+    p.fluids[0].boxSources.push_back(box(-0.05f, 0, -0.05f, 0.05f, 0.03f, 0.05f));
+    ForceParams v;
+    v.kind = ForceParams::Kind::Vortex;
+    v.strength = Track<1>::constant({3.f});
+    v.radius = 0.04f;
+    p.scene.forces.push_back(v);
+    ForceParams zero;  // strength 0: dropped
+    zero.kind = ForceParams::Kind::Wind;
+    zero.strength = Track<1>::constant({0.f});
+    zero.vector = Track<3>::constant({100, 0, 0});
+    p.scene.forces.push_back(zero);
+    EXPECT_TRUE(SceneDynamics(p).hasFieldForces());
+    auto solver = makeSolver(p, initial(p));
+    solver->advanceTo(0.1, 1);
+    const ParticleFrame& f = solver->particles();
+    double L = 0, px = 0;
+    for (std::size_t i = 0; i < f.size(); ++i) {
+        L += f.pz[i] * f.vx[i] - f.px[i] * f.vz[i];  // about +y
+        px += f.vx[i];
+    }
+    // axis +y, tangent = y x r: at +x it points to -z, so L_y > 0
+    EXPECT_GT(L / f.size(), 1e-4);
+    EXPECT_NEAR(px / f.size(), 0.0, 0.01);  // the zero-strength wind did nothing
+    SimParams w = p;
+    w.scene.forces = {zero};
+    EXPECT_FALSE(SceneDynamics(w).hasFieldForces());
+    w.scene.forces[0].strength = Track<1>::constant({5.f});
+    w.scene.forces[0].vector = Track<3>::constant({0.5f, 0, 0});
+    auto ws = makeSolver(w, initial(w));
+    ws->advanceTo(0.1, 1);
+    double mean = 0;
+    for (float x : ws->particles().vx) mean += x;
+    mean /= double(ws->particles().size());
+    // dv/dt = 5 (0.5 - v): v(0.1) = 0.5 (1 - e^-0.5) = 0.197 for free particles; walls hold some back
+    EXPECT_GT(mean, 0.05);
+    EXPECT_LT(mean, 0.2);
+}
+
+TEST(Fill, SphereFillHoldsItsVolume) {
+    const float s = 0.004f;
+    SimParams p = water(box(0, 0, 0, 0.2f, 0.2f, 0.2f), s);
+    FillSource f;
+    f.shape = std::make_shared<SphereField>(std::array<float, 3>{0.1f, 0.1f, 0.1f}, 0.05f);
+    p.fluids[0].fills.push_back(f);
+    f.levelY = 0.1f;  // half full
+    SimParams half = p;
+    half.fluids[0].fills = {f};
+    const double V = 4.0 / 3.0 * std::numbers::pi * 0.05 * 0.05 * 0.05;
+    const double full = double(initial(p).size()) * s * s * s, h = double(initial(half).size()) * s * s * s;
+    EXPECT_NEAR(full / V, 1.0, 0.02);
+    EXPECT_NEAR(h / (0.5 * V), 1.0, 0.03);
+}
