@@ -37,6 +37,8 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(fmt REQUIRED)
 find_library(XXHASH_LIB xxhash REQUIRED)
+find_package(assimp REQUIRED)
+find_package(CGAL REQUIRED)
 
 add_subdirectory(sim)
 add_subdirectory(surface)

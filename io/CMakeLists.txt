@@ -2,6 +2,8 @@ add_library(sphfx_io STATIC
   atomic_file.cpp
   checkpoint.cpp
   frame_range.cpp
+  mesh_check.cpp
+  mesh_import.cpp
   particle_cache.cpp
   shot.cpp
   surface_io.cpp
@@ -9,4 +11,4 @@ add_library(sphfx_io STATIC
 target_include_directories(sphfx_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sphfx_io
   PUBLIC sphfx_sim sphfx_surface
-  PRIVATE OpenVDB::openvdb yaml-cpp fmt::fmt ${XXHASH_LIB} sphfx_warnings)
+  PRIVATE OpenVDB::openvdb yaml-cpp fmt::fmt ${XXHASH_LIB} assimp::assimp CGAL::CGAL sphfx_warnings)

@@ -1,0 +1,95 @@
+#include "mesh_field.h"
+
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/MeshToVolume.h>
+
+#include <chrono>
+#include <cmath>
+
+namespace sphfx {
+
+namespace {
+
+class LevelSetQuery final : public ShapeQuery {
+public:
+    LevelSetQuery(const openvdb::FloatGrid& g, float voxel, const openvdb::Vec3d& origin)
+        : acc_(g.tree()), inv_(1.0f / voxel), voxel_(voxel), origin_(origin) {}
+    float distance(const float p[3]) override {
+        const openvdb::Vec3R ijk((p[0] - origin_[0]) * inv_, (p[1] - origin_[1]) * inv_, (p[2] - origin_[2]) * inv_);
+        return openvdb::tools::BoxSampler::sample(acc_, ijk);
+    }
+    void normal(const float p[3], float n[3]) override {
+        const float e = 0.5f * voxel_;
+        float l = 0;
+        for (int a = 0; a < 3; ++a) {
+            float lo[3] = {p[0], p[1], p[2]}, hi[3] = {p[0], p[1], p[2]};
+            lo[a] -= e;
+            hi[a] += e;
+            n[a] = distance(hi) - distance(lo);
+            l += n[a] * n[a];
+        }
+        l = std::sqrt(l);
+        for (int a = 0; a < 3; ++a) n[a] = l > 0 ? n[a] / l : 0.f;
+    }
+
+private:
+    openvdb::FloatGrid::ConstUnsafeAccessor acc_;
+    float inv_, voxel_;
+    openvdb::Vec3d origin_;
+};
+
+class MeshLevelSet final : public ShapeField {
+public:
+    MeshLevelSet(openvdb::FloatGrid::Ptr g, float voxel, float band, Box3 bounds)
+        : grid_(std::move(g)), voxel_(voxel), band_(band), bounds_(bounds) {}
+    std::unique_ptr<ShapeQuery> query() const override {
+        // meshToLevelSet puts voxel centres at integer index coordinates.
+        return std::make_unique<LevelSetQuery>(*grid_, voxel_, openvdb::Vec3d(0, 0, 0));
+    }
+    Box3 bounds() const override { return bounds_; }
+    float band() const override { return band_; }
+    double bytes() const override { return double(grid_->memUsage()); }
+
+private:
+    openvdb::FloatGrid::Ptr grid_;
+    float voxel_, band_;
+    Box3 bounds_;
+};
+
+} // namespace
+
+std::shared_ptr<const ShapeField> makeMeshLevelSet(const TriangleMesh& mesh, float voxelSize, float bandWidth,
+                                                   MeshFieldInfo* info) {
+    openvdb::initialize();
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto xform = openvdb::math::Transform::createLinearTransform(voxelSize);
+    std::vector<openvdb::Vec3s> points;
+    points.reserve(mesh.vertices.size());
+    Box3 b;
+    for (int a = 0; a < 3; ++a) {
+        b.min[a] = std::numeric_limits<float>::max();
+        b.max[a] = -std::numeric_limits<float>::max();
+    }
+    for (const auto& v : mesh.vertices) {
+        points.emplace_back(v[0] / voxelSize, v[1] / voxelSize, v[2] / voxelSize);  // index space
+        for (int a = 0; a < 3; ++a) {
+            b.min[a] = std::min(b.min[a], v[a]);
+            b.max[a] = std::max(b.max[a], v[a]);
+        }
+    }
+    std::vector<openvdb::Vec3I> tris;
+    tris.reserve(mesh.triangles.size());
+    for (const auto& t : mesh.triangles) tris.emplace_back(t[0], t[1], t[2]);
+    const float halfWidth = std::max(3.f, std::ceil(bandWidth / voxelSize));
+    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> adapter(points, tris);
+    auto grid = openvdb::tools::meshToVolume<openvdb::FloatGrid>(adapter, *xform, halfWidth, halfWidth);
+    if (info) {
+        info->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        info->bytes = double(grid->memUsage());
+        info->activeVoxels = grid->activeVoxelCount();
+    }
+    return std::make_shared<MeshLevelSet>(grid, voxelSize, (halfWidth - 1) * voxelSize, b);
+}
+
+} // namespace sphfx
