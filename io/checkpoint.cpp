@@ -16,7 +16,7 @@ namespace sphfx {
 namespace fs = std::filesystem;
 
 namespace {
-constexpr char kMagic[8] = {'S', 'P', 'H', 'F', 'X', 'C', 'K', '1'};
+constexpr char kMagic[8] = {'S', 'P', 'H', 'F', 'X', 'C', 'K', '2'};  // 2: + death times
 
 template <class T>
 void put(std::string& b, const T& v) {
@@ -84,6 +84,7 @@ void writeCheckpoint(const fs::path& path, const SimCheckpoint& c) {
     for (const auto* a : {&p.px, &p.py, &p.pz, &p.vx, &p.vy, &p.vz}) putArray(b, *a);
     putArray(b, p.id);
     putArray(b, p.fluid);
+    putArray(b, p.death);
     put(b, XXH64(b.data(), b.size(), 0));
     writeTextAtomically(path, b);
 }
@@ -109,6 +110,7 @@ SimCheckpoint readCheckpoint(const fs::path& path) {
     for (auto* a : {&p.px, &p.py, &p.pz, &p.vx, &p.vy, &p.vz}) r.getArray(*a, n);
     r.getArray(p.id, n);
     r.getArray(p.fluid, n);
+    r.getArray(p.death, n);
     p.density.assign(n, 0.f);
     return c;
 }

@@ -1,11 +1,15 @@
 #include "shot.h"
 
+#include "checkpoint.h"
 #include "errors.h"
 #include "frame_range.h"
+#include "mesh_field.h"
+#include "mesh_import.h"
 
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -145,8 +149,8 @@ public:
         for (int a = 0; a < 3; ++a) out[a] = float(number(n[a], fmt::format("{}[{}]", path, a)));
     }
 
-    Box3 box(const YAML::Node& n, const std::string& path) const {
-        expectMap(n, path, {"min", "max"});
+    Box3 box(const YAML::Node& n, const std::string& path, bool checkKeys = true) const {
+        if (checkKeys) expectMap(n, path, {"min", "max"});
         Box3 b;
         vec3(required(n, path, "min"), path + ".min", b.min);
         vec3(required(n, path, "max"), path + ".max", b.max);
@@ -156,6 +160,64 @@ public:
                      fmt::format("box is empty along {} (got min {} and max {}, expected max > min)", "xyz"[a],
                                  b.min[a], b.max[a]));
         return b;
+    }
+
+    std::array<float, 3> vec3(const YAML::Node& map, const std::string& path, const char* key,
+                              std::array<float, 3> dflt) const {
+        YAML::Node n = map[key];
+        if (!n.IsDefined() || n.IsNull()) return dflt;
+        std::array<float, 3> v;
+        vec3(n, join(path, key), v.data());
+        return v;
+    }
+
+    /// A constant (number or [x, y, z]) or keyframes: a list of
+    /// {frame: F, value: V}, frames increasing; frames become seconds.
+    template <int N>
+    Track<N> track(const YAML::Node& n, const std::string& path, double fps, int firstFrame) const {
+        auto value = [&](const YAML::Node& v, const std::string& p) {
+            std::array<float, N> a;
+            if constexpr (N == 1) a[0] = float(number(v, p));
+            else vec3(v, p, a.data());
+            return a;
+        };
+        Track<N> t;
+        const bool keyed = n.IsSequence() && n.size() > 0 && n[0].IsMap();
+        if (!keyed) return Track<N>::constant(value(n, path));
+        for (std::size_t k = 0; k < n.size(); ++k) {
+            const std::string p = fmt::format("{}[{}]", path, k);
+            expectMap(n[k], p, {"frame", "value"});
+            const double f = number(required(n[k], p, "frame"), p + ".frame");
+            const double time = (f - firstFrame) / fps;
+            if (!t.times.empty() && !(time > t.times.back()))
+                fail(n[k]["frame"], p + ".frame", fmt::format("keyframes must have increasing frames (got {} after {})",
+                                                              f, t.times.back() * fps + firstFrame));
+            t.times.push_back(time);
+            t.values.push_back(value(required(n[k], p, "value"), p + ".value"));
+        }
+        if (t.times.empty()) fail(n, path, "no keyframes (expected a value or a list of {frame, value})");
+        return t;
+    }
+
+    MeshTransform transform(const YAML::Node& map, const std::string& path) const {
+        MeshTransform t;
+        YAML::Node n = map["transform"];
+        if (!n.IsDefined() || n.IsNull()) return t;
+        const std::string p = path + ".transform";
+        expectMap(n, p, {"translate", "rotate", "scale"});
+        t.translate = vec3(n, p, "translate", t.translate);
+        t.rotateDegrees = vec3(n, p, "rotate", t.rotateDegrees);
+        if (YAML::Node sc = n["scale"]; sc.IsDefined() && !sc.IsNull()) {
+            if (sc.IsScalar()) {
+                const float k = float(number(sc, p + ".scale"));
+                t.scale = {k, k, k};
+            } else {
+                vec3(sc, p + ".scale", t.scale.data());
+            }
+            for (float k : t.scale)
+                if (k == 0.f) fail(sc, p + ".scale", "a zero scale flattens the mesh (expected non-zero factors)");
+        }
+        return t;
     }
 
 private:
@@ -220,7 +282,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
            const std::map<std::string, std::string>& overridePaths) {
     Reader r(name, overridePaths);
     r.expectMap(root, "", {"frames", "fps", "output", "domain", "gravity", "particle_spacing", "fluids", "solver",
-                           "surface", "outputs"});
+                           "surface", "outputs", "colliders", "forces"});
     Shot shot;
     shot.file = name;
 
@@ -240,7 +302,24 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
     if (out.empty()) r.fail(root["output"], "output", "empty output folder (expected a path)");
     shot.outputDir = fs::absolute(baseDir / out).lexically_normal();
 
-    sim.domain = r.box(r.required(root, "", "domain"), "domain");
+    {
+        const YAML::Node d = r.required(root, "", "domain");
+        r.expectMap(d, "domain", {"min", "max", "open"});
+        sim.domain = r.box(d, "domain", false);
+        if (YAML::Node o = d["open"]; o.IsDefined() && !o.IsNull()) {
+            if (!o.IsSequence()) r.fail(o, "domain.open", fmt::format("wrong type (got {}, expected a list of faces such as [y-, x+])", Reader::show(o)));
+            const char* names[6] = {"x-", "x+", "y-", "y+", "z-", "z+"};
+            for (std::size_t k = 0; k < o.size(); ++k) {
+                const std::string face = o[k].IsScalar() ? o[k].Scalar() : "";
+                int bit = -1;
+                for (int b = 0; b < 6; ++b)
+                    if (face == names[b]) bit = b;
+                if (bit < 0)
+                    r.fail(o[k], fmt::format("domain.open[{}]", k), fmt::format("unknown face (got {}, expected one of x-, x+, y-, y+, z-, z+)", Reader::show(o[k])));
+                sim.scene.openFaces |= uint8_t(1u << bit);
+            }
+        }
+    }
     if (root["gravity"]) r.vec3(root["gravity"], "gravity", sim.gravity);
     sim.particleSpacing = float(r.number(root, "", "particle_spacing", 0, 0.0, HUGE_VAL, true, true));
 
@@ -267,6 +346,50 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
         else r.fail(s["negative_pressure"], "solver.negative_pressure", fmt::format("unknown mode (got '{}', expected clamp or allow)", np));
     }
 
+    const float spacing = sim.particleSpacing;
+    const int firstFrame = shot.frames.front();
+    YAML::Emitter sceneText;  // canonical scene blocks + mesh hashes -> sceneKey
+    sceneText << YAML::Flow << YAML::BeginSeq << (root["domain"]["open"] ? root["domain"]["open"] : YAML::Node());
+    // Import a mesh named by map[key] (a file path, relative to the shot).
+    auto loadMesh = [&](const YAML::Node& map, const std::string& path, const char* key) {
+        const std::string file = r.string(map, path, key, "", true);
+        const fs::path abs = fs::absolute(baseDir / file).lexically_normal();
+        ImportedMesh m;
+        try {
+            m = importMesh(abs, r.transform(map, path));
+        } catch (const MeshError& e) {
+            r.fail(map[key], Reader::join(path, key), e.what());
+        }
+        ShotMeshInfo info;
+        info.key = Reader::join(path, key);
+        info.file = abs.string();
+        info.fileHash = hex64(hashFile(abs));
+        info.triangles = m.report.triangles;
+        info.degenerateDropped = m.report.degenerateDropped;
+        info.boundaryEdges = m.report.boundaryEdges;
+        info.nonManifoldEdges = m.report.nonManifoldEdges;
+        info.closed = m.report.closed;
+        info.reversed = m.report.reversed;
+        info.volume = m.report.volume;
+        sceneText << info.fileHash;
+        const std::string where = r.where(map[key], info.key);
+        if (m.report.degenerateDropped)
+            shot.warnings.push_back(fmt::format("{}: {}: {}: dropped {} zero-area triangle(s)", where, info.key, file,
+                                                m.report.degenerateDropped));
+        if (m.report.reversed)
+            shot.warnings.push_back(fmt::format("{}: {}: {}: the mesh was inside-out; its faces were reversed", where,
+                                                info.key, file));
+        shot.meshes.push_back(info);
+        return m;
+    };
+    auto levelSet = [&](const TriangleMesh& mesh, float voxel, float band) {
+        MeshFieldInfo fi;
+        auto f = makeMeshLevelSet(mesh, voxel, band, &fi);
+        shot.meshes.back().fieldSeconds = fi.seconds;
+        shot.meshes.back().fieldBytes = fi.bytes;
+        return f;
+    };
+
     const YAML::Node fluids = r.required(root, "", "fluids");
     if (!fluids.IsSequence() || fluids.size() == 0)
         r.fail(fluids, "fluids", fmt::format("wrong type (got {}, expected a list of at least one fluid)", Reader::show(fluids)));
@@ -275,7 +398,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
     for (std::size_t i = 0; i < fluids.size(); ++i) {
         const std::string p = fmt::format("fluids[{}]", i);
         const YAML::Node f = fluids[i];
-        r.expectMap(f, p, {"name", "rest_density", "viscosity", "stiffness", "sources"});
+        r.expectMap(f, p, {"name", "rest_density", "viscosity", "stiffness", "sources", "emitters"});
         FluidParams fp;
         fp.name = r.string(f, p, "name", fmt::format("fluid{}", i));
         if (!names.insert(fp.name).second) r.fail(f["name"], p + ".name", fmt::format("duplicate fluid name (got '{}')", fp.name));
@@ -287,8 +410,56 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
             if (!src.IsSequence()) r.fail(src, p + ".sources", fmt::format("wrong type (got {}, expected a list)", Reader::show(src)));
             for (std::size_t k = 0; k < src.size(); ++k) {
                 const std::string sp = fmt::format("{}.sources[{}]", p, k);
-                r.expectMap(src[k], sp, {"box"});
-                if (!src[k]["box"]) r.fail(src[k], sp, "missing source shape (expected box)");
+                r.expectMap(src[k], sp, {"box", "sphere", "mesh"});
+                if (src[k].size() != 1)
+                    r.fail(src[k], sp, "expected exactly one source shape (box, sphere or mesh)");
+                sceneText << src[k];
+                if (YAML::Node sph = src[k]["sphere"]) {
+                    const std::string q = sp + ".sphere";
+                    r.expectMap(sph, q, {"center", "radius"});
+                    std::array<float, 3> c;
+                    r.vec3(r.required(sph, q, "center"), q + ".center", c.data());
+                    const float rad = float(r.number(sph, q, "radius", 0, 0.0, HUGE_VAL, true, true));
+                    FillSource fs{std::make_shared<SphereField>(c, rad)};
+                    fs.volume = 4.0 / 3.0 * 3.14159265358979 * rad * rad * rad;
+                    fp.fills.push_back(fs);
+                    continue;
+                }
+                if (YAML::Node mn = src[k]["mesh"]) {
+                    const std::string q = sp + ".mesh";
+                    r.expectMap(mn, q, {"file", "transform", "level", "height", "winding_number"});
+                    const bool winding = r.boolean(mn, q, "winding_number", false);
+                    ImportedMesh m = loadMesh(mn, q, "file");
+                    if (!m.report.closed && !winding)
+                        r.fail(mn["file"], q + ".file",
+                               fmt::format("{}: the mesh is not closed ({} boundary edge(s), {} non-manifold edge(s)), so "
+                                           "it has no inside to fill; close it, or set winding_number: true to fill "
+                                           "where its generalised winding number exceeds 1/2",
+                                           mn["file"].Scalar(), m.report.boundaryEdges, m.report.nonManifoldEdges));
+                    if (mn["level"] && mn["height"])
+                        r.fail(mn, q, "give either level (a fraction of the mesh's height) or height (metres), not both");
+                    float lo = 1e30f, hi = -1e30f;
+                    for (const auto& v : m.mesh.vertices) lo = std::min(lo, v[1]), hi = std::max(hi, v[1]);
+                    const double level = r.number(mn, q, "level", 1.0, 0.0, 1.0, false);
+                    FillSource fs;
+                    fs.levelY = mn["height"] ? float(r.number(mn, q, "height", 0, -HUGE_VAL, HUGE_VAL, false))
+                                             : float(lo + level * (hi - lo));
+                    double bboxVolume = 1;
+                    for (int a = 0; a < 3; ++a) {
+                        float l = 1e30f, h = -1e30f;
+                        for (const auto& v : m.mesh.vertices) l = std::min(l, v[a]), h = std::max(h, v[a]);
+                        bboxVolume *= double(h - l);
+                    }
+                    // an open mesh's volume is not defined: its box bounds it
+                    fs.volume = (m.report.closed ? m.report.volume : bboxVolume) *
+                                std::clamp(double(fs.levelY - lo) / double(hi - lo), 0.0, 1.0);
+                    if (winding)
+                        fs.shape = std::make_shared<WindingNumberField>(std::move(m.mesh));
+                    else
+                        fs.shape = levelSet(m.mesh, 0.5f * spacing, 2.f * spacing);
+                    fp.fills.push_back(fs);
+                    continue;
+                }
                 const Box3 b = r.box(src[k]["box"], sp + ".box");
                 for (int a = 0; a < 3; ++a)
                     if (b.min[a] < sim.domain.min[a] || b.max[a] > sim.domain.max[a])
@@ -298,8 +469,137 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                 fp.boxSources.push_back(b);
             }
         }
+        const YAML::Node ems = f["emitters"];
+        if (ems.IsDefined() && !ems.IsNull()) {
+            if (!ems.IsSequence()) r.fail(ems, p + ".emitters", fmt::format("wrong type (got {}, expected a list)", Reader::show(ems)));
+            for (std::size_t k = 0; k < ems.size(); ++k) {
+                const std::string q = fmt::format("{}.emitters[{}]", p, k);
+                const YAML::Node en = ems[k];
+                r.expectMap(en, q, {"shape", "center", "normal", "radius", "box", "mesh", "transform", "rate", "velocity",
+                                    "jitter", "lifetime", "start_frame", "end_frame", "seed"});
+                sceneText << en;
+                EmitterParams e;
+                e.fluid = uint8_t(i);
+                const std::string shape = r.string(en, q, "shape", "", true);
+                if (shape == "disc") {
+                    e.shape = EmitterParams::Shape::Disc;
+                    r.vec3(r.required(en, q, "center"), q + ".center", e.center.data());
+                    e.normal = r.vec3(en, q, "normal", e.normal);
+                    const float l = std::sqrt(e.normal[0] * e.normal[0] + e.normal[1] * e.normal[1] + e.normal[2] * e.normal[2]);
+                    if (!(l > 0)) r.fail(en["normal"], q + ".normal", "zero vector (expected the disc's normal direction)");
+                    for (float& c : e.normal) c /= l;
+                    e.radius = float(r.number(en, q, "radius", 0, 0.0, HUGE_VAL, true, true));
+                } else if (shape == "box") {
+                    e.shape = EmitterParams::Shape::Box;
+                    e.box = r.box(r.required(en, q, "box"), q + ".box");
+                } else if (shape == "mesh") {
+                    e.shape = EmitterParams::Shape::Mesh;
+                    ImportedMesh m = loadMesh(en, q, "mesh");
+                    e.mesh = std::make_shared<TriangleMesh>(std::move(m.mesh));
+                } else {
+                    r.fail(en["shape"], q + ".shape", fmt::format("unknown emitter shape (got '{}', expected disc, box or mesh)", shape));
+                }
+                if (shape != "mesh" && en["transform"])
+                    r.fail(en["transform"], q + ".transform", "only a mesh emitter has a transform");
+                e.rate = r.number(en, q, "rate", 0, 0.0, 1e12, false, true);
+                e.velocity = r.vec3(en, q, "velocity", e.velocity);
+                e.jitter = float(r.number(en, q, "jitter", 0, 0.0, HUGE_VAL, false));
+                e.lifetime = r.number(en, q, "lifetime", 0, 0.0, HUGE_VAL, false);
+                const double sf = r.number(en, q, "start_frame", firstFrame, -HUGE_VAL, HUGE_VAL, false);
+                e.startSeconds = (sf - firstFrame) / sim.fps;
+                if (en["end_frame"]) {
+                    const double ef = r.number(en, q, "end_frame", 0, -HUGE_VAL, HUGE_VAL, false);
+                    if (!(ef > sf)) r.fail(en["end_frame"], q + ".end_frame", fmt::format("not after start_frame (got {}, start_frame {})", ef, sf));
+                    e.endSeconds = (ef - firstFrame) / sim.fps;
+                }
+                e.seed = uint64_t(r.integer(en, q, "seed", 1, 0, std::numeric_limits<int>::max()));
+                sim.scene.emitters.push_back(e);
+            }
+        }
         sim.fluids.push_back(fp);
     }
+
+    // colliders
+    if (YAML::Node cs = root["colliders"]; cs.IsDefined() && !cs.IsNull()) {
+        if (!cs.IsSequence()) r.fail(cs, "colliders", fmt::format("wrong type (got {}, expected a list)", Reader::show(cs)));
+        for (std::size_t k = 0; k < cs.size(); ++k) {
+            const std::string q = fmt::format("colliders[{}]", k);
+            const YAML::Node cn = cs[k];
+            r.expectMap(cn, q, {"name", "mesh", "transform", "motion", "restitution", "friction", "voxel_size"});
+            sceneText << cn;
+            ColliderParams c;
+            c.name = r.string(cn, q, "name", fmt::format("collider{}", k));
+            ImportedMesh m = loadMesh(cn, q, "mesh");
+            if (!m.report.closed)
+                shot.warnings.push_back(fmt::format(
+                    "{}: {}.mesh: the collider mesh is not closed ({} boundary edge(s), {} non-manifold edge(s)); its "
+                    "inside may be wrong, but fluid is still kept on the side it comes from",
+                    r.where(cn["mesh"], q + ".mesh"), q, m.report.boundaryEdges, m.report.nonManifoldEdges));
+            c.restitution = float(r.number(cn, q, "restitution", 0, 0.0, 1.0, false));
+            c.friction = float(r.number(cn, q, "friction", 0, 0.0, HUGE_VAL, false));
+            const float voxel = float(r.number(cn, q, "voxel_size", 0.5 * spacing, 0.0, HUGE_VAL, true));
+            if (voxel > spacing)
+                r.fail(cn["voxel_size"], q + ".voxel_size", fmt::format("coarser than the particle spacing (got {} m, expected <= {} m): thin parts would vanish", voxel, spacing));
+            // exact distances over a substep's reach: margin (s/2) + h + a voxel
+            c.shape = levelSet(m.mesh, voxel, 0.5f * spacing + sim.kernelRadius() + voxel);
+            if (YAML::Node mo = cn["motion"]; mo.IsDefined() && !mo.IsNull()) {
+                const std::string mq = q + ".motion";
+                r.expectMap(mo, mq, {"pivot", "translate", "rotate"});
+                c.motion.pivot = r.vec3(mo, mq, "pivot", c.motion.pivot);
+                if (mo["translate"]) c.motion.translate = r.track<3>(mo["translate"], mq + ".translate", sim.fps, firstFrame);
+                if (mo["rotate"]) c.motion.rotateDegrees = r.track<3>(mo["rotate"], mq + ".rotate", sim.fps, firstFrame);
+            }
+            sim.scene.colliders.push_back(c);
+        }
+    }
+
+    // forces
+    if (YAML::Node fs = root["forces"]; fs.IsDefined() && !fs.IsNull()) {
+        if (!fs.IsSequence()) r.fail(fs, "forces", fmt::format("wrong type (got {}, expected a list)", Reader::show(fs)));
+        for (std::size_t k = 0; k < fs.size(); ++k) {
+            const std::string q = fmt::format("forces[{}]", k);
+            const YAML::Node fn = fs[k];
+            sceneText << fn;
+            const std::string type = fn.IsMap() ? r.string(fn, q, "type", "", true) : "";
+            ForceParams f;
+            if (type == "acceleration") {
+                r.expectMap(fn, q, {"type", "value"});
+                f.kind = ForceParams::Kind::Acceleration;
+                f.vector = r.track<3>(r.required(fn, q, "value"), q + ".value", sim.fps, firstFrame);
+            } else if (type == "wind") {
+                r.expectMap(fn, q, {"type", "velocity", "drag", "turbulence"});
+                f.kind = ForceParams::Kind::Wind;
+                f.vector = r.track<3>(r.required(fn, q, "velocity"), q + ".velocity", sim.fps, firstFrame);
+                f.strength = r.track<1>(r.required(fn, q, "drag"), q + ".drag", sim.fps, firstFrame);
+                if (YAML::Node t = fn["turbulence"]; t.IsDefined() && !t.IsNull()) {
+                    const std::string tq = q + ".turbulence";
+                    r.expectMap(t, tq, {"amplitude", "scale", "period"});
+                    f.turbulence = float(r.number(t, tq, "amplitude", 0, 0.0, HUGE_VAL, false, true));
+                    f.turbulenceScale = float(r.number(t, tq, "scale", 0, 0.0, HUGE_VAL, true, true));
+                    f.turbulencePeriod = float(r.number(t, tq, "period", 1.0, 0.0, HUGE_VAL, true));
+                }
+            } else if (type == "vortex") {
+                r.expectMap(fn, q, {"type", "center", "axis", "strength", "radius", "inward", "lift"});
+                f.kind = ForceParams::Kind::Vortex;
+                r.vec3(r.required(fn, q, "center"), q + ".center", f.center.data());
+                f.axis = r.vec3(fn, q, "axis", f.axis);
+                const float l = std::sqrt(f.axis[0] * f.axis[0] + f.axis[1] * f.axis[1] + f.axis[2] * f.axis[2]);
+                if (!(l > 0)) r.fail(fn["axis"], q + ".axis", "zero vector (expected the vortex axis direction)");
+                for (float& c : f.axis) c /= l;
+                f.strength = r.track<1>(r.required(fn, q, "strength"), q + ".strength", sim.fps, firstFrame);
+                f.radius = float(r.number(fn, q, "radius", 0, 0.0, HUGE_VAL, true, true));
+                f.inward = float(r.number(fn, q, "inward", 0, -HUGE_VAL, HUGE_VAL, false));
+                f.lift = float(r.number(fn, q, "lift", 0, -HUGE_VAL, HUGE_VAL, false));
+            } else {
+                r.fail(fn.IsMap() ? fn["type"] : fn, q + ".type",
+                       fmt::format("unknown force (got {}, expected acceleration, wind or vortex)",
+                                   fn.IsMap() ? Reader::show(fn["type"]) : Reader::show(fn)));
+            }
+            sim.scene.forces.push_back(f);
+        }
+    }
+    sceneText << YAML::EndSeq;
+    shot.sceneKey = sceneText.c_str();
 
     {  // surface
         const float s = sim.particleSpacing;

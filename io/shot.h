@@ -33,6 +33,17 @@ struct ShotSurface {
     bool velocity = false;    ///< write a `vel` grid
 };
 
+/// What the shot reader learnt about one mesh (the frame log records it).
+struct ShotMeshInfo {
+    std::string key;      ///< e.g. "colliders[0].mesh"
+    std::string file;     ///< absolute path
+    std::string fileHash; ///< xxHash64 of its bytes
+    std::size_t triangles = 0, degenerateDropped = 0, boundaryEdges = 0, nonManifoldEdges = 0;
+    bool closed = false, reversed = false;
+    double volume = 0;
+    double fieldSeconds = 0, fieldBytes = 0;  ///< level set build
+};
+
 struct Shot {
     std::filesystem::path file;        ///< the shot file as given
     std::filesystem::path outputDir;   ///< absolute output folder
@@ -41,6 +52,12 @@ struct Shot {
     SimParams sim;
     ShotSurface surface;
     ShotOutputs outputs;
+    std::vector<std::string> warnings;    ///< shown by every command, logged by the sim stage
+    std::vector<ShotMeshInfo> meshes;
+    /// Canonical text of the scene blocks (colliders, sources, emitters,
+    /// forces, open faces) and the hashes of the mesh files they read:
+    /// part of the simulation's parameter hash.
+    std::string sceneKey;
 
     int firstFrame() const { return frames.front(); }
     int lastFrame() const { return frames.back(); }

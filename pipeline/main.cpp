@@ -67,6 +67,19 @@ int runCheck(const Common& c) {
                    f.name, s.particlesPerFluid[i], s.massPerFluid[i], f.restDensity, f.viscosity, f.stiffness,
                    std::sqrt(f.stiffness));
     }
+    if (s.emittedMax)
+        fmt::print("  emitters      {} emitter(s), up to {} particles alive at once\n", shot.sim.scene.emitters.size(),
+                   s.emittedMax);
+    for (const auto& m : shot.meshes)
+        fmt::print("mesh            {}: {} ({} triangles, {}{}, volume {:.6g} m^3, level set {:.2f} s, {:.1f} MiB)\n", m.key,
+                   m.file, m.triangles, m.closed ? "closed" : fmt::format("open: {} boundary edges", m.boundaryEdges),
+                   m.degenerateDropped ? fmt::format(", {} zero-area dropped", m.degenerateDropped) : "", m.volume,
+                   m.fieldSeconds, m.fieldBytes / (1024.0 * 1024.0));
+    for (const auto& c : shot.sim.scene.colliders)
+        fmt::print("collider        '{}'{}, restitution {}, friction {}\n", c.name,
+                   c.motion.animated() ? " (animated)" : "", c.restitution, c.friction);
+    if (!shot.sim.scene.forces.empty()) fmt::print("forces          {}\n", shot.sim.scene.forces.size());
+    if (shot.sim.scene.openFaces) fmt::print("open faces      mask {:#04x}: fluid crossing them is removed\n", shot.sim.scene.openFaces);
     fmt::print("spacing         {} m\n", shot.sim.particleSpacing);
     fmt::print("kernel radius   {:.6g} m ({} x spacing)\n", s.kernelRadius, shot.sim.solver.kernelRatio);
     fmt::print("time step       ~{:.4g} s at rest (~{:.1f} substeps per frame)\n", s.estimatedDtSeconds,
@@ -79,7 +92,8 @@ int runCheck(const Common& c) {
     fmt::print("mesh / volume   {} / {}\n", shot.meshPath(shot.firstFrame()).string(),
                shot.volumePath(shot.firstFrame()).string());
     fmt::print("log             {}\n", shot.logPath().string());
-    if (s.particles == 0) fmt::print("warning: the shot has no particles\n");
+    if (s.particles == 0 && s.emittedMax == 0) fmt::print("warning: the shot has no particles\n");
+    for (const auto& w : shot.warnings) fmt::print("warning: {}\n", w);
     refuseIfTooBig(shot, s);
     fmt::print("memory limit    {:.1f} GiB: fits\n", memoryLimitBytes() / double(1 << 30));
     return 0;

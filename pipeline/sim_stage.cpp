@@ -68,7 +68,31 @@ json paramsJson(const Shot& shot) {
               {"artificial_viscosity", s.solver.artificialViscosity},
               {"wall_ghosts", s.solver.wallGhosts},
               {"negative_pressure", s.solver.negativePressure == NegativePressure::Clamp ? "clamp" : "allow"}}},
-            {"fluids", fluids}};
+            {"fluids", fluids},
+            {"open_faces", s.scene.openFaces},
+            {"colliders", s.scene.colliders.size()},
+            {"emitters", s.scene.emitters.size()},
+            {"forces", s.scene.forces.size()},
+            // the scene blocks as written and the hashes of the meshes they read
+            {"scene_hash", hex64(hashString(shot.sceneKey))}};
+}
+
+json meshesJson(const Shot& shot) {
+    json a = json::array();
+    for (const auto& m : shot.meshes)
+        a.push_back({{"key", m.key},
+                     {"file", m.file},
+                     {"hash", m.fileHash},
+                     {"triangles", m.triangles},
+                     {"degenerate_dropped", m.degenerateDropped},
+                     {"boundary_edges", m.boundaryEdges},
+                     {"non_manifold_edges", m.nonManifoldEdges},
+                     {"closed", m.closed},
+                     {"reversed", m.reversed},
+                     {"volume", m.volume},
+                     {"level_set_seconds", m.fieldSeconds},
+                     {"level_set_bytes", m.fieldBytes}});
+    return a;
 }
 
 } // namespace
@@ -84,6 +108,8 @@ ShotSummary summarizeShot(const Shot& shot) {
             for (int a = 0; a < 3; ++a) c *= std::size_t(latticeCount(double(b.max[a]) - b.min[a], p.particleSpacing));
             n += c;
         }
+        const double s3 = double(p.particleSpacing) * p.particleSpacing * p.particleSpacing;
+        for (const auto& fill : f.fills) n += std::size_t(std::llround(fill.volume / s3));
         s.particlesPerFluid.push_back(n);
         s.particles += n;
         s.massPerFluid.push_back(latticeParticleMass(f.restDensity, p.particleSpacing, s.kernelRadius));
@@ -94,6 +120,13 @@ ShotSummary summarizeShot(const Shot& shot) {
         if (f.viscosity > 0)
             dt = std::min(dt, p.solver.viscousFactor * double(s.kernelRadius) * s.kernelRadius /
                                   (15.0 * f.viscosity / f.restDensity));
+    // Emitters: at most rate x min(duration, lifetime) alive at once.
+    const double shotSeconds = shot.frameTime(shot.lastFrame());
+    for (const auto& e : p.scene.emitters) {
+        double alive = std::max(0.0, std::min(shotSeconds, e.endSeconds) - e.startSeconds);
+        if (e.lifetime > 0) alive = std::min(alive, e.lifetime);
+        s.emittedMax += std::size_t(std::ceil(e.rate * alive));
+    }
     s.estimatedDtSeconds = dt;
     s.substepsPerFrame = 1.0 / (p.fps * dt);
     s.gridCells = NeighborGrid::cellCountFor(p.domain, s.kernelRadius);
@@ -103,8 +136,9 @@ ShotSummary summarizeShot(const Shot& shot) {
     sp.iso = shot.surface.iso;
     sp.particleSpacing = p.particleSpacing;
     s.loneParticleRadius = loneParticleRadius(sp);
-    s.estimatedBytes =
-        double(s.particles) * (kSolverBytesPerParticle + kCacheWriteBytesPerParticle) + s.gridCells * 4.0;
+    s.estimatedBytes = double(s.particles + s.emittedMax) * (kSolverBytesPerParticle + kCacheWriteBytesPerParticle) +
+                       s.gridCells * 4.0;
+    for (const auto& c : p.scene.colliders) s.estimatedBytes += c.shape ? c.shape->bytes() : 0.0;
     return s;
 }
 
@@ -146,10 +180,10 @@ double memoryLimitBytes() {
 }
 
 void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
-    if (s.particles > std::size_t(std::numeric_limits<int32_t>::max()))
+    if (s.particles + s.emittedMax > std::size_t(std::numeric_limits<int32_t>::max()))
         throw ShotError(fmt::format("{}: particles: {} particles, more than the 2^31 - 1 ids a cache holds (int32 "
                                     "`id`, as Houdini reads it); use a larger particle_spacing",
-                                    shot.file.string(), s.particles));
+                                    shot.file.string(), s.particles + s.emittedMax));
     const double limit = memoryLimitBytes();
     if (s.estimatedBytes > limit)
         throw ShotError(fmt::format("{}: particles: the shot needs ~{:.2f} GiB ({} particles, {:.0f} grid cells), "
@@ -199,6 +233,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     // Resume from the newest valid checkpoint before it.
     uint32_t nextId = 0;
     ParticleFrame init;
+    for (const auto& w : shot.warnings)
+        if (!opt.quiet) fmt::print(stderr, "warning: {}\n", w);
     for (auto it = shot.frames.rbegin(); it != shot.frames.rend(); ++it) {
         if (*it >= *firstStale || opt.force) continue;
         const fs::path cp = checkpointPath(shot, *it);
@@ -219,7 +255,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         init.frame = shot.firstFrame();
         init.timeSeconds = 0;
     }
-    auto solver = makeSolver(shot.sim, std::move(init));
+    auto solver = makeSolver(shot.sim, std::move(init), nextId);
 
     fs::create_directories(shot.logPath().parent_path());
     std::ofstream log(shot.logPath(), std::ios::app);
@@ -232,7 +268,9 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                 {"first_stale", *firstStale},
                 {"resumed_from_frame", res.resumedFromFrame},
                 {"params_hash", hex64(paramsHash)},
-                {"params", paramsJson(shot)}}
+                {"params", paramsJson(shot)},
+                {"meshes", meshesJson(shot)},
+                {"warnings", shot.warnings}}
                .dump()
         << '\n';
     log.flush();
@@ -255,7 +293,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
         if (++sinceCheckpoint >= opt.checkpointEvery) {
             sinceCheckpoint = 0;
-            writeCheckpoint(checkpointPath(shot, f), SimCheckpoint{solver->particles(), nextId, paramsHash});
+            writeCheckpoint(checkpointPath(shot, f), SimCheckpoint{solver->particles(), solver->nextId(), paramsHash});
             // keep the newest K of all checkpoints on disk (earlier runs' too)
             std::vector<std::pair<int, fs::path>> all;
             std::error_code ec;
@@ -306,6 +344,11 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"max_density_error", st.maxDensityError},
                     {"mean_density_error", st.meanDensityError},
                     {"max_speed", st.maxSpeed},
+                    {"emitted", st.scene.emitted},
+                    {"removed_outside", st.scene.removedOutside},
+                    {"removed_expired", st.scene.removedExpired},
+                    {"removed_inside_collider", st.scene.removedInCollider},
+                    {"collisions", st.scene.collisions},
                     {"seconds", simSeconds + writeSeconds},
                     {"seconds_phases",
                      {{"sort", st.phases.sort},

@@ -47,7 +47,8 @@ bool simFrameFailed(const Shot& shot, int frame);
 
 /// Resolved numbers a user checks before a long run (`sphfx check`).
 struct ShotSummary {
-    std::size_t particles = 0;
+    std::size_t particles = 0;    ///< at the start (boxes and fills)
+    std::size_t emittedMax = 0;   ///< most emitted particles alive at once (bound)
     std::vector<std::size_t> particlesPerFluid;
     std::vector<float> massPerFluid;
     float kernelRadius = 0, soundSpeed = 0;

@@ -145,6 +145,7 @@ struct ColliderParams {
 struct FillSource {
     std::shared_ptr<const ShapeField> shape;
     float levelY = std::numeric_limits<float>::max();  ///< fill up to this height [m]
+    double volume = 0;  ///< estimated filled volume [m^3] (`sphfx check`, memory estimate)
 };
 
 struct EmitterParams {

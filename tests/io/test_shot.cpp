@@ -150,3 +150,112 @@ TEST(Shot, ShippedConfigsValidate) {
             EXPECT_NO_THROW(loadShot(entry.path())) << entry.path();
         }
 }
+
+namespace {
+// A shot folder with meshes: a closed cube, an open one, a degenerate one.
+std::filesystem::path sceneDir() {
+    const auto d = std::filesystem::temp_directory_path() / ("sphfx_shot_scene_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(d);
+    const std::string v = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n";
+    const std::string f = "f 1 4 3\nf 1 3 2\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\nf 1 5 8\nf 1 8 4\n";
+    std::ofstream(d / "open.obj") << v << f;
+    std::ofstream(d / "cube.obj") << v << f << "f 2 3 7\nf 2 7 6\n";
+    std::ofstream(d / "degenerate.obj") << v << f << "f 2 3 7\nf 2 7 6\nf 1 1 2\n";
+    std::ofstream(d / "garbage.stl") << std::string("\x01\x02\x03 definitely not a mesh \xff", 28);
+    return d;
+}
+std::string sceneShot(const std::string& extra, const std::string& sources = "") {
+    std::string s = kGood;
+    const std::string at = "      - box: {min: [0, 0, 0], max: [0.2, 0.4, 0.5]}\n";
+    s.replace(s.find(at), at.size(), at + sources);
+    return s + extra;
+}
+std::string sceneError(const std::string& yaml) {
+    try {
+        loadShotFromString(yaml, "shot.yaml", sceneDir());
+    } catch (const ShotError& e) {
+        return e.what();
+    }
+    return "";
+}
+} // namespace
+
+TEST(ShotScene, CollidersSourcesEmittersAndForcesParse) {
+    const std::string yaml = sceneShot(R"(domain_unused: 0
+)", "");
+    EXPECT_NE(sceneError(yaml).find("domain_unused: unknown key"), std::string::npos);
+    const Shot s = loadShotFromString(sceneShot(R"(colliders:
+  - name: paddle
+    mesh: cube.obj
+    transform: {scale: 0.1, translate: [0.5, 0.2, 0.2]}
+    motion:
+      pivot: [0.55, 0.25, 0.25]
+      rotate: [{frame: 1, value: [0, 0, 0]}, {frame: 25, value: [0, 90, 0]}]
+    friction: 0.3
+forces:
+  - {type: acceleration, value: [{frame: 1, value: [0, 0, 0]}, {frame: 49, value: [1, 0, 0]}]}
+  - {type: wind, velocity: [2, 0, 0], drag: 0.5, turbulence: {amplitude: 0.3, scale: 0.2}}
+  - {type: vortex, center: [0.5, 0, 0.25], axis: [0, 2, 0], strength: 1.5, radius: 0.2}
+)", R"(      - sphere: {center: [0.6, 0.6, 0.25], radius: 0.1}
+      - mesh: {file: cube.obj, transform: {scale: 0.2, translate: [0.7, 0.1, 0.1]}, level: 0.5}
+    emitters:
+      - {shape: disc, center: [0.5, 0.9, 0.25], normal: [0, -1, 0], radius: 0.05, rate: 500,
+         velocity: [0, -1, 0], lifetime: 1.5, start_frame: 5, end_frame: 29, seed: 3}
+)"), "shot.yaml", sceneDir());
+    ASSERT_EQ(s.sim.scene.colliders.size(), 1u);
+    const auto& c = s.sim.scene.colliders[0];
+    EXPECT_EQ(c.name, "paddle");
+    EXPECT_TRUE(c.motion.animated());
+    EXPECT_DOUBLE_EQ(c.motion.rotateDegrees.times[1], 1.0);  // frame 25 at 24 fps, first frame 1
+    EXPECT_FLOAT_EQ(c.friction, 0.3f);
+    EXPECT_NEAR(c.shape->bounds().max[0], 0.6f, 1e-6);
+    ASSERT_EQ(s.sim.fluids[0].fills.size(), 2u);
+    EXPECT_NEAR(s.sim.fluids[0].fills[1].levelY, 0.2f, 1e-6);  // half of [0.1, 0.3]
+    EXPECT_NEAR(s.sim.fluids[0].fills[1].volume, 0.004, 1e-6);
+    ASSERT_EQ(s.sim.scene.emitters.size(), 1u);
+    const auto& e = s.sim.scene.emitters[0];
+    EXPECT_DOUBLE_EQ(e.startSeconds, 4.0 / 24);
+    EXPECT_DOUBLE_EQ(e.endSeconds, 28.0 / 24);
+    EXPECT_EQ(e.seed, 3u);
+    ASSERT_EQ(s.sim.scene.forces.size(), 3u);
+    EXPECT_NEAR(s.sim.scene.forces[2].axis[1], 1.f, 1e-6);  // normalised
+    EXPECT_EQ(s.meshes.size(), 2u);
+    EXPECT_TRUE(s.warnings.empty());
+    // The scene key changes with the scene (so the params hash does).
+    const Shot t = loadShotFromString(sceneShot("colliders:\n  - {mesh: cube.obj, friction: 0.2}\n"), "shot.yaml", sceneDir());
+    const Shot u = loadShotFromString(sceneShot("colliders:\n  - {mesh: cube.obj, friction: 0.3}\n"), "shot.yaml", sceneDir());
+    EXPECT_NE(t.sceneKey, u.sceneKey);
+}
+
+TEST(ShotScene, BadGeometryNamesTheShotLineTheKeyAndTheFile) {
+    auto err = [](const std::string& extra, const std::string& sources = "") { return sceneError(sceneShot(extra, sources)); };
+    const std::string missing = err("colliders:\n  - mesh: nothere.obj\n");
+    EXPECT_NE(missing.find("shot.yaml:22:11: "), std::string::npos) << missing;
+    EXPECT_NE(missing.find("colliders[0].mesh: "), std::string::npos) << missing;
+    EXPECT_NE(missing.find("nothere.obj: cannot open mesh file"), std::string::npos) << missing;
+    const std::string garbage = err("colliders:\n  - mesh: garbage.stl\n");
+    EXPECT_NE(garbage.find("garbage.stl: the mesh importer (assimp) cannot read it"), std::string::npos) << garbage;
+    const std::string open = err("", "      - mesh: {file: open.obj}\n");
+    EXPECT_NE(open.find("fluids[0].sources[1].mesh.file: open.obj: the mesh is not closed (4 boundary edge(s)"),
+              std::string::npos)
+        << open;
+    EXPECT_NE(open.find("winding_number: true"), std::string::npos);
+    // the explicit winding-number fill takes the open mesh
+    const Shot w = loadShotFromString(sceneShot("", "      - mesh: {file: open.obj, winding_number: true}\n"), "shot.yaml", sceneDir());
+    EXPECT_EQ(w.sim.fluids[0].fills.size(), 1u);
+    // an open collider and dropped degenerate triangles are warnings, with the line
+    const Shot d = loadShotFromString(sceneShot("colliders:\n  - mesh: open.obj\n  - mesh: degenerate.obj\n"), "shot.yaml", sceneDir());
+    ASSERT_EQ(d.warnings.size(), 2u);
+    EXPECT_NE(d.warnings[0].find("shot.yaml:22:11: "), std::string::npos) << d.warnings[0];
+    EXPECT_NE(d.warnings[0].find("not closed (4 boundary edge(s)"), std::string::npos) << d.warnings[0];
+    EXPECT_NE(d.warnings[1].find("dropped 1 zero-area triangle(s)"), std::string::npos) << d.warnings[1];
+    EXPECT_NE(err("forces:\n  - {type: gust}\n").find("forces[0].type: unknown force (got 'gust'"), std::string::npos);
+    EXPECT_NE(err("forces:\n  - {type: acceleration, value: [{frame: 5, value: [0,0,0]}, {frame: 2, value: [1,0,0]}]}\n")
+                  .find("keyframes must have increasing frames"),
+              std::string::npos);
+    EXPECT_NE(err("", "    emitters:\n      - {shape: cone, rate: 1}\n").find("unknown emitter shape (got 'cone'"),
+              std::string::npos);
+    EXPECT_NE(err("", "    emitters:\n      - {shape: disc, center: [0,0,0], radius: 0.1}\n").find("rate: missing required key"),
+              std::string::npos);
+    EXPECT_NE(err("colliders:\n  - {mesh: cube.obj, transform: {scale: 0}}\n").find("zero scale"), std::string::npos);
+}
