@@ -30,6 +30,7 @@ target_link_libraries(test_surface PRIVATE sphfx_surface CGAL::CGAL)
 sphfx_test(test_surface_io surface/test_surface_io.cpp)
 target_link_libraries(test_surface_io PRIVATE sphfx_surface OpenVDB::openvdb)
 sphfx_test(test_resume pipeline/test_resume.cpp)
+sphfx_test(test_scene_shots pipeline/test_scene_shots.cpp)
 add_dependencies(test_resume sphfx)
 
 # A real Slurm started by the test (as root; installs slurmctld/slurmd/munge

@@ -1,0 +1,141 @@
+// Whole shots with colliders, emitters and forces through the sim stage:
+// the shipped torus_box (coarse), resume with an emitter and a moving
+// collider, and mesh edits invalidating frames.
+#include "checkpoint.h"
+#include "particle_cache.h"
+#include "shot.h"
+#include "sim_stage.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+
+using namespace sphfx;
+namespace fs = std::filesystem;
+
+namespace {
+SimStageOptions quiet() {
+    SimStageOptions o;
+    o.quiet = true;
+    return o;
+}
+std::map<int, uint64_t> cacheHashes(const Shot& s) {
+    std::map<int, uint64_t> h;
+    for (int f : s.frames) h[f] = hashFile(s.particlePath(f));
+    return h;
+}
+} // namespace
+
+// configs/torus_box.yaml at 3 cm spacing: no cached particle is ever inside
+// the torus (analytic distance, tilted and moved as in the shot), none is lost.
+TEST(SceneShots, TorusBoxKeepsTheWaterOutOfTheTorus) {
+    const fs::path out = fs::temp_directory_path() / ("sphfx_torus_" + std::to_string(::getpid()));
+    const float s = 0.03f;
+    const Shot shot = loadShot(fs::path(SPHFX_CONFIGS_DIR) / "torus_box.yaml",
+                               {"particle_spacing=0.03", "frames=1-19", "output=" + out.string(), "fluids.water.stiffness=600"});
+    runSimStage(shot, quiet());
+    float R[3][3];
+    const float rot[3] = {15, 0, 0};
+    eulerDegreesToMatrix(rot, R);
+    std::size_t n0 = 0;
+    double worst = 1e9;
+    uint64_t contacts = 0;
+    for (int f : shot.frames) {
+        const ParticleFrame p = readParticleCache(shot.particlePath(f));
+        if (f == 1) n0 = p.size();
+        EXPECT_EQ(p.size(), n0) << "frame " << f;
+        for (std::size_t i = 0; i < p.size(); ++i) {
+            const float d[3] = {p.px[i] - 0.5f, p.py[i] - 0.3f, p.pz[i] - 0.5f};
+            float l[3];  // R^T d
+            for (int a = 0; a < 3; ++a) l[a] = R[0][a] * d[0] + R[1][a] * d[1] + R[2][a] * d[2];
+            const double ring = std::sqrt(double(l[0]) * l[0] + double(l[2]) * l[2]) - 0.25;
+            const double dist = std::sqrt(ring * ring + double(l[1]) * l[1]) - 0.08;
+            worst = std::min(worst, dist);
+            contacts += dist < 0.6 * s;
+        }
+    }
+    std::printf("torus_box at 3 cm: %zu particles, min distance to the torus %.3f spacings, %llu particle-frames in contact\n",
+                n0, worst / s, (unsigned long long)contacts);
+    EXPECT_GT(contacts, 100u);       // the water did reach the torus
+    EXPECT_GE(worst, -0.1 * s);      // and never went in (facets: < 0.03 s off the analytic torus)
+    // the log records collisions
+    std::ifstream log(shot.logPath());
+    std::string all((std::istreambuf_iterator<char>(log)), {});
+    EXPECT_NE(all.find("\"collisions\":"), std::string::npos);
+    fs::remove_all(out);
+}
+
+namespace {
+fs::path emitterShot(const std::string& name) {
+    const fs::path dir = fs::temp_directory_path() / ("sphfx_scene_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    std::ofstream(dir / "paddle.obj") << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+                                         "f 1 4 3\nf 1 3 2\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\n"
+                                         "f 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n";
+    std::ofstream(dir / "shot.yaml") << R"(frames: 1-10
+fps: 60
+output: out
+domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.04], open: [x+]}
+particle_spacing: 0.004
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 300
+    sources:
+      - box: {min: [0, 0, 0], max: [0.04, 0.03, 0.04]}
+    emitters:
+      - {shape: disc, center: [0.02, 0.08, 0.02], normal: [0, -1, 0], radius: 0.01, rate: 4000,
+         velocity: [0.5, -0.5, 0], jitter: 0.05, lifetime: 0.1, seed: 11}
+colliders:
+  - name: paddle
+    mesh: paddle.obj
+    transform: {scale: [0.01, 0.04, 0.03], translate: [0.06, 0.0, 0.005]}
+    motion:
+      translate: [{frame: 1, value: [0, 0, 0]}, {frame: 10, value: [-0.03, 0, 0]}]
+forces:
+  - {type: vortex, center: [0.06, 0, 0.02], axis: [0, 1, 0], strength: 2, radius: 0.03}
+)";
+    return dir;
+}
+} // namespace
+
+TEST(SceneShots, EmitterAndMovingColliderResumeBitwise) {
+    const fs::path d = emitterShot("resume");
+    const Shot shot = loadShot(d / "shot.yaml");
+    runSimStage(shot, quiet());
+    const auto reference = cacheHashes(shot);
+    const ParticleFrame last = readParticleCache(shot.particlePath(10));
+    fs::remove_all(d / "out");
+    SimStageOptions part = quiet();
+    part.frames = std::vector<int>{1, 2, 3, 4, 5, 6};
+    runSimStage(shot, part);
+    const SimStageResult r = runSimStage(shot, quiet());
+    EXPECT_EQ(r.resumedFromFrame, 6);
+    EXPECT_EQ(cacheHashes(shot), reference);
+    // emitted particles are alive, with ids past the box's
+    uint32_t maxId = 0;
+    for (uint32_t id : last.id) maxId = std::max(maxId, id);
+    EXPECT_GT(maxId, 1000u);
+    // the log has the emitter and lifetime counts
+    std::ifstream log(shot.logPath());
+    std::string all((std::istreambuf_iterator<char>(log)), {});
+    EXPECT_NE(all.find("\"emitted\":"), std::string::npos);
+    EXPECT_NE(all.find("\"removed_expired\":"), std::string::npos);
+    fs::remove_all(d);
+}
+
+TEST(SceneShots, EditingAMeshFileInvalidatesTheFrames) {
+    const fs::path d = emitterShot("meshedit");
+    const Shot shot = loadShot(d / "shot.yaml");
+    runSimStage(shot, quiet());
+    EXPECT_TRUE(simFrameUpToDate(shot, 3, simParamsHash(shot)));
+    std::ofstream(d / "paddle.obj", std::ios::app) << "v 2 2 2\n";  // same faces, new file bytes
+    const Shot edited = loadShot(d / "shot.yaml");
+    EXPECT_FALSE(simFrameUpToDate(edited, 3, simParamsHash(edited)));
+    fs::remove_all(d);
+}
