@@ -5,3 +5,7 @@ target_link_libraries(bench_surface PRIVATE sphfx_surface sphfx_sim OpenVDB::ope
 add_executable(validate_dam_break validate_dam_break.cpp)
 target_link_libraries(validate_dam_break PRIVATE sphfx_pipeline sphfx_warnings sphfx_opt)
 target_compile_definitions(validate_dam_break PRIVATE SPHFX_VALIDATION_DIR="${PROJECT_SOURCE_DIR}/tests/data/validation")
+# CGAL's AABB tree only here: the exact-distance collider it is measured against.
+add_executable(bench_scene bench_scene.cpp)
+target_link_libraries(bench_scene PRIVATE sphfx_pipeline CGAL::CGAL TBB::tbb sphfx_warnings sphfx_opt)
+target_compile_definitions(bench_scene PRIVATE SPHFX_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs")
