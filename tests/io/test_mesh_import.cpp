@@ -82,7 +82,7 @@ TEST(MeshImport, ReadsObjStlPlyAsTheSameClosedCube) {
     }
 }
 
-TEST(MeshImport, ReadsGltfWithItsNodeTransform) {
+TEST(MeshImport, ReadsGltfAndGlbWithTheNodeTransform) {
     // one triangle-list cube in a glTF whose node scales it by 2: the
     // importer bakes node transforms in.
     const float v[8][3] = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}};
@@ -101,6 +101,25 @@ TEST(MeshImport, ReadsGltfWithItsNodeTransform) {
     const ImportedMesh m = importMesh(write("cube.gltf", gltf));
     EXPECT_TRUE(m.report.closed);
     EXPECT_NEAR(m.report.volume, 8.0, 1e-5);
+    // the same as binary glTF (GLB): header, JSON chunk, BIN chunk
+    std::string json = gltf;
+    json.replace(json.find(R"("uri":"cube.bin",)"), std::string(R"("uri":"cube.bin",)").size(), "");
+    while (json.size() % 4) json += ' ';
+    while (bin.size() % 4) bin += '\0';
+    std::string glb;
+    auto u32 = [&](uint32_t v) { glb.append(reinterpret_cast<const char*>(&v), 4); };
+    u32(0x46546C67);
+    u32(2);
+    u32(uint32_t(12 + 8 + json.size() + 8 + bin.size()));
+    u32(uint32_t(json.size()));
+    u32(0x4E4F534A);
+    glb += json;
+    u32(uint32_t(bin.size()));
+    u32(0x004E4942);
+    glb += bin;
+    const ImportedMesh g = importMesh(write("cube.glb", glb));
+    EXPECT_TRUE(g.report.closed);
+    EXPECT_NEAR(g.report.volume, 8.0, 1e-5);
 }
 
 TEST(MeshImport, ShotTransformScalesRotatesTranslates) {

@@ -1,6 +1,7 @@
 // Colliders, emitters, open faces and force fields in the WCSPH step loop,
 // with analytic shapes (the OpenVDB mesh level set is tested in
 // tests/surface/test_mesh_field.cpp).
+#include "mesh_field.h"
 #include "scene.h"
 #include "solver.h"
 #include "sources.h"
@@ -161,17 +162,15 @@ TEST(Collider, SpinningPaddleNeverPenetratedAndVolumeKept) {
     EXPECT_GT(L, 0.0);
 }
 
-// Fast water onto a slanted plate thinner than the distance a particle
-// covers in one substep: the swept path keeps every particle on top.
-TEST(Collider, ThinSlantedPlateHitByFastWaterDoesNotLeak) {
-    const float s = 0.004f;
+namespace {
+/// Fast water onto a slanted plate thinner than the distance a particle
+/// covers in one substep; returns the particles found under the plate.
+int thinPlateLeaks(std::shared_ptr<const ShapeField> plate, std::array<float, 3> half, float s, const char* what) {
     SimParams p = water(box(-0.1f, -0.1f, -0.05f, 0.1f, 0.1f, 0.05f), s, 100.f);
-    p.gravity[1] = -9.81f;
     p.solver.cfl = 1.0;
     p.scene.openFaces = 0x3f;  // everything that misses the plate leaves
     ColliderParams c;
-    const std::array<float, 3> half{0.06f, 0.125f * s, 0.04f};  // a quarter-spacing thick
-    c.shape = std::make_shared<BoxField>(std::array<float, 3>{0, 0, 0}, half);
+    c.shape = std::move(plate);
     c.motion.rotateDegrees = Track<3>::constant({0, 0, 30});
     p.scene.colliders.push_back(c);
     EmitterParams e;
@@ -204,13 +203,63 @@ TEST(Collider, ThinSlantedPlateHitByFastWaterDoesNotLeak) {
             if (std::fabs(l[0]) < half[0] - s && std::fabs(l[2]) < half[2] - s && l[1] < 0.f) ++below;
         }
     }
-    std::printf("thin plate: %llu emitted, %llu collisions, normal step up to %.2f s (plate %.2f s thick), %d checks\n",
-                (unsigned long long)emitted, (unsigned long long)hits, maxStep / s, 2 * half[1] / s, checks);
+    std::printf("thin plate (%s): %llu emitted, %llu collisions, normal step up to %.2f s (plate %.2f s thick), %d checks\n",
+                what, (unsigned long long)emitted, (unsigned long long)hits, maxStep / s, 2 * half[1] / s, checks);
     EXPECT_EQ(emitted, 400u);
     EXPECT_GT(hits, 100u);
     // the test does exercise steps longer than the plate and the margin on both sides
     EXPECT_GT(maxStep, 2 * half[1] + 2 * 0.5 * s);
-    EXPECT_EQ(below, 0);
+    return below;
+}
+} // namespace
+
+TEST(Collider, ThinSlantedPlateHitByFastWaterDoesNotLeak) {
+    const float s = 0.004f;
+    const std::array<float, 3> half{0.06f, 0.125f * s, 0.04f};  // a quarter-spacing thick
+    EXPECT_EQ(thinPlateLeaks(std::make_shared<BoxField>(std::array<float, 3>{0, 0, 0}, half), half, s, "exact"), 0);
+}
+
+// The same with the plate as a mesh level set one voxel (s/2) thick.
+TEST(Collider, OneVoxelLevelSetPlateDoesNotLeak) {
+    const float s = 0.004f, voxel = 0.5f * s;
+    const std::array<float, 3> half{0.06f, 0.5f * voxel, 0.04f};
+    TriangleMesh m;
+    for (int c = 0; c < 8; ++c)
+        m.vertices.push_back({c & 1 ? half[0] : -half[0], c & 2 ? half[1] : -half[1], c & 4 ? half[2] : -half[2]});
+    m.triangles = {{0, 2, 3}, {0, 3, 1}, {4, 5, 7}, {4, 7, 6}, {0, 1, 5}, {0, 5, 4},
+                   {2, 6, 7}, {2, 7, 3}, {0, 4, 6}, {0, 6, 2}, {1, 3, 7}, {1, 7, 5}};
+    auto plate = makeMeshLevelSet(m, voxel, 0.5f * s + 2 * s + voxel);
+    EXPECT_EQ(thinPlateLeaks(plate, half, s, "level set"), 0);
+}
+
+TEST(Emitter, EmitsAndFillsIntoItsOwnFluid) {
+    SimParams p = water(box(0, 0, 0, 0.1f, 0.1f, 0.1f), 0.005f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.1f, 0.02f, 0.1f));
+    FluidParams oil = p.fluids[0];
+    oil.restDensity = 800;
+    oil.boxSources.clear();
+    oil.fills.push_back(FillSource{std::make_shared<SphereField>(std::array<float, 3>{0.05f, 0.04f, 0.05f}, 0.01f)});
+    p.fluids.push_back(oil);
+    const ParticleFrame start = initial(p);
+    std::size_t filled = 0;
+    for (uint8_t k : start.fluid) filled += k == 1;
+    EXPECT_GT(filled, 20u);  // the sphere's lattice points, all oil
+    EXPECT_EQ(filled, start.size() - 20 * 4 * 20);
+    EmitterParams e;
+    e.shape = EmitterParams::Shape::Box;
+    e.box = box(0.02f, 0.06f, 0.02f, 0.08f, 0.08f, 0.08f);
+    e.rate = 2000;
+    e.fluid = 1;
+    p.scene.emitters.push_back(e);
+    auto solver = makeSolver(p, initial(p));
+    const std::size_t n0 = solver->particles().size();
+    solver->advanceTo(0.05, 1);
+    const ParticleFrame& f = solver->particles();
+    ASSERT_EQ(f.fluid.size(), f.size());
+    std::size_t oilCount = 0;
+    for (uint8_t k : f.fluid) oilCount += k == 1;
+    EXPECT_EQ(oilCount, f.size() - n0 + filled);
+    EXPECT_NEAR(double(oilCount - filled), 100.0, 1.0);
 }
 
 TEST(Emitter, CountEqualsRateTimesTimeAndSameSeedSameParticles) {
