@@ -20,7 +20,7 @@ sphfx_test(test_frame_range io/test_frame_range.cpp)
 sphfx_test(test_shot io/test_shot.cpp)
 sphfx_test(test_particle_cache io/test_particle_cache.cpp)
 sphfx_test(test_mesh_import io/test_mesh_import.cpp)
-target_link_libraries(test_mesh_import PRIVATE sphfx_surface)
+target_link_libraries(test_mesh_import PRIVATE sphfx_surface assimp::assimp)
 sphfx_test(test_cli pipeline/test_cli.cpp)
 add_dependencies(test_cli sphfx)
 

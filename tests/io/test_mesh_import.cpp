@@ -4,6 +4,10 @@
 #include "mesh_import.h"
 #include "scene.h"
 
+#include <assimp/Exporter.hpp>
+#include <assimp/Importer.hpp>
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -120,6 +124,26 @@ TEST(MeshImport, ReadsGltfAndGlbWithTheNodeTransform) {
     const ImportedMesh g = importMesh(write("cube.glb", glb));
     EXPECT_TRUE(g.report.closed);
     EXPECT_NEAR(g.report.volume, 8.0, 1e-5);
+}
+
+// FBX (and Collada) written by assimp's own exporter from the OBJ cube.
+// ASCII FBX: Debian's assimp 5.2.5 writes binary FBX that its own importer
+// rejects ("FBX-Tokenize ... block offset is out of range"; the exporter's
+// padding bug, assimp/assimp#4686), so a binary FBX round trip cannot be
+// made here; binary FBX from Houdini/Maya goes through the same importer.
+TEST(MeshImport, ReadsFbxAndColladaWrittenByAssimp) {
+    Assimp::Importer in;
+    const aiScene* sc = in.ReadFile(write("cube_src.obj", cubeObj()).string(), aiProcess_Triangulate);
+    ASSERT_NE(sc, nullptr);
+    Assimp::Exporter out;
+    for (const auto& [id, ext] : std::vector<std::pair<std::string, std::string>>{{"fbxa", "fbx"}, {"collada", "dae"}}) {
+        const fs::path p = tmpDir() / ("cube_export." + ext);
+        ASSERT_EQ(out.Export(sc, id, p.string()), AI_SUCCESS) << id << ": " << out.GetErrorString();
+        const ImportedMesh m = importMesh(p);
+        EXPECT_TRUE(m.report.closed) << ext;
+        EXPECT_EQ(m.report.triangles, 12u) << ext;
+        EXPECT_NEAR(std::fabs(m.report.volume), 1.0, 1e-4) << ext;  // FBX may carry a unit scale; a cube of 1 m here
+    }
 }
 
 TEST(MeshImport, ShotTransformScalesRotatesTranslates) {
