@@ -7,6 +7,7 @@ add_library(sphfx_pipeline STATIC
   progress.cpp
   validation.cpp
   sim_stage.cpp
+  study.cpp
   surface_stage.cpp)
 target_include_directories(sphfx_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(sphfx_pipeline
@@ -16,3 +17,5 @@ target_link_libraries(sphfx_pipeline
 add_executable(sphfx main.cpp)
 target_link_libraries(sphfx PRIVATE sphfx_pipeline CLI11::CLI11 fmt::fmt TBB::tbb sphfx_warnings)
 set_target_properties(sphfx PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+target_compile_definitions(sphfx_pipeline PRIVATE SPHFX_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
+target_link_libraries(sphfx_pipeline PRIVATE yaml-cpp)

@@ -7,6 +7,7 @@
 #include "frame_range.h"
 #include "shot.h"
 #include "sim_stage.h"
+#include "study.h"
 #include "surface_stage.h"
 #include "solver.h"
 #include "version.h"
@@ -226,6 +227,13 @@ int main(int argc, char** argv) {
     submit->add_flag("--dry-run", fo.dryRun, "Print the job scripts and commands, submit nothing");
     CLI::App* check = app.add_subcommand("check", "Validate a shot and print its resolved parameters");
     addShotOptions(check, c, false);
+    CLI::App* study = app.add_subcommand("study", "Run a reference scene over a grid of settings: CSV + Pareto plot");
+    std::string studyFile;
+    long studyPoint = -1;
+    study->add_option("STUDY", studyFile, "Study file (YAML)")->required()->check(CLI::ExistingFile);
+    study->add_option("--point", studyPoint, "Run only this grid point and print its result as JSON (internal)");
+    study->add_option("--threads", c.threads, "Worker threads per run (default: all cores)")->check(CLI::PositiveNumber);
+    study->add_flag("-q,--quiet", c.quiet, "No progress output");
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -235,6 +243,19 @@ int main(int argc, char** argv) {
     installInterruptHandlers();
     try {
         if (*check) return runCheck(c);
+        if (*study) {
+            const StudySpec spec = loadStudy(studyFile);
+            if (studyPoint >= 0) {
+                const auto threads = threadLimit(c);
+                fmt::print("{}\n", runStudyPoint(spec, std::size_t(studyPoint)));
+                return 0;
+            }
+            StudyOptions so;
+            so.quiet = c.quiet;
+            so.threads = c.threads;
+            so.self = std::filesystem::canonical("/proc/self/exe").string();
+            return runStudy(spec, so) == 0 ? 0 : 3;
+        }
         if (*sim) return runSim(c);
         if (*surface) return runSurface(c);
         if (*run) return runShot(c, stage);

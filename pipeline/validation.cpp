@@ -10,7 +10,9 @@
 #include <cmath>
 #include <fmt/format.h>
 #include <fstream>
+#include <map>
 #include <sstream>
+#include <stdexcept>
 
 namespace sphfx {
 
@@ -89,6 +91,144 @@ FitError compareFront(const SeriesTZ& sim, const SeriesTZ& exp, double maxT, dou
     }
     e.rms = e.points ? std::sqrt(sum / e.points) : 0;
     return e;
+}
+
+namespace {
+double g3(const float g[3]) { return std::sqrt(double(g[0]) * g[0] + double(g[1]) * g[1] + double(g[2]) * g[2]); }
+} // namespace
+
+HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
+    SimParams p = d.base;
+    const double s = p.particleSpacing;
+    if (p.fluids.empty()) p.fluids.push_back(FluidParams{});
+    p.fluids.resize(1);
+    p.fluids[0].viscosity = std::max(p.fluids[0].viscosity, float(d.minViscosity));
+    p.fluids[0].fills.clear();
+    p.scene = {};
+    const double thick = 6 * s;
+    p.domain.min[0] = p.domain.min[1] = p.domain.min[2] = 0.f;
+    p.domain.max[0] = float(d.width);
+    p.domain.max[1] = float(d.depth * 1.6);
+    p.domain.max[2] = float(thick);
+    Box3 col = p.domain;
+    col.max[1] = float(d.depth);
+    p.fluids[0].boxSources = {col};
+    uint32_t id = 0;
+    auto solver = makeSolver(p, buildInitialParticles(p, id));
+    const double rho0 = p.fluids[0].restDensity, g = g3(p.gravity);
+    HydrostaticResult r;
+    r.particles = solver->particles().size();
+    const auto t0 = std::chrono::steady_clock::now();
+    double t = d.settleSeconds;
+    r.substeps += solver->advanceTo(t, 0).substeps;
+    std::map<int, double> pSum, dSum;
+    std::map<int, int> count;
+    const int snaps = std::max(1, int(std::lround(d.averageSeconds / 0.02)));
+    for (int k = 0; k < snaps; ++k) {
+        t += 0.02;
+        r.substeps += solver->advanceTo(t, 0).substeps;
+        const ParticleFrame& q = solver->particles();
+        double top = 0, err = 0;
+        for (std::size_t i = 0; i < q.size(); ++i) {
+            const double e = std::fabs(q.density[i] / rho0 - 1.0);
+            err += e;
+            r.maxDensityError = std::max(r.maxDensityError, e);
+            top = std::max(top, double(q.py[i]));
+        }
+        r.meanDensityError += q.size() ? err / double(q.size()) / snaps : 0.0;
+        const double H = top + 0.5 * s;  // free surface: top particle + half a spacing
+        for (std::size_t i = 0; i < q.size(); ++i) {
+            const int L = int(q.py[i] / s);
+            pSum[L] += q.pressure[i];
+            dSum[L] += H - q.py[i];
+            ++count[L];
+        }
+    }
+    r.wallSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    // Lower half of the column (near the free surface the kernel is cut
+    // off and the clamp lowers p: see README).
+    double sum2 = 0;
+    int layers = 0;
+    for (auto& [L, n] : count) {
+        const double pMean = pSum[L] / n, dMean = dSum[L] / n;
+        if (dMean < 0.5 * d.depth) continue;
+        const double rel = (pMean - rho0 * g * dMean) / (rho0 * g * dMean);
+        sum2 += rel * rel;
+        r.pressureMaxError = std::max(r.pressureMaxError, std::fabs(rel));
+        ++layers;
+    }
+    r.pressureRmsError = layers ? std::sqrt(sum2 / layers) : 0.0;
+    return r;
+}
+
+double couetteExact(double y, double t, double H, double U, double nu) {
+    double u = U * y / H;
+    const double pi = 3.14159265358979323846;
+    for (int n = 1; n <= 400; ++n) {
+        const double decay = std::exp(-n * n * pi * pi * nu * t / (H * H));
+        if (decay < 1e-16) break;
+        u += 2 * U * ((n % 2) ? -1.0 : 1.0) / (n * pi) * std::sin(n * pi * y / H) * decay;
+    }
+    return u;
+}
+
+CouetteResult runCouette(const CouetteSetup& d) {
+    SimParams p = d.base;
+    const double s = p.particleSpacing, H = d.gap, U = d.wallSpeed;
+    if (p.fluids.empty()) p.fluids.push_back(FluidParams{});
+    p.fluids.resize(1);
+    p.fluids[0].fills.clear();
+    const double nu = p.fluids[0].viscosity / p.fluids[0].restDensity;
+    if (!(nu > 0)) throw std::invalid_argument("Couette flow needs a viscosity > 0");
+    p.gravity[0] = p.gravity[1] = p.gravity[2] = 0.f;
+    p.scene = {};
+    // periodic in x and z over at least 2 h + a spacing
+    const double L = std::max(4.0 * p.kernelRadius(), 10 * s);
+    const int nL = int(std::ceil(L / s));
+    p.domain.min[0] = p.domain.min[1] = p.domain.min[2] = 0.f;
+    p.domain.max[0] = p.domain.max[2] = float(nL * s);
+    p.domain.max[1] = float(H);
+    p.scene.periodicAxes = 0b101;
+    p.scene.noSlipFaces = (1 << 2) | (1 << 3);
+    p.scene.wallVelocity[3] = {float(U), 0.f, 0.f};
+    p.fluids[0].boxSources = {p.domain};
+    uint32_t id = 0;
+    auto solver = makeSolver(p, buildInitialParticles(p, id));
+    CouetteResult r;
+    r.particles = solver->particles().size();
+    const int layers = latticeCount(H, s);
+    for (int k = 0; k < layers; ++k) r.layerY.push_back((k + 0.5) * H / layers);
+    const double tau = H * H / nu;
+    const auto t0 = std::chrono::steady_clock::now();
+    double sum2 = 0;
+    int n = 0;
+    for (double f : d.sampleFractions) {
+        r.substeps += solver->advanceTo(f * tau, 0).substeps;
+        const ParticleFrame& q = solver->particles();
+        std::vector<double> u(layers, 0.0), yMean(layers, 0.0);
+        std::vector<int> c(layers, 0);
+        for (std::size_t i = 0; i < q.size(); ++i) {
+            const int k = std::clamp(int(q.py[i] / H * layers), 0, layers - 1);
+            u[k] += q.vx[i];
+            yMean[k] += q.py[i];
+            ++c[k];
+        }
+        std::vector<double> sim(layers), ex(layers);
+        for (int k = 0; k < layers; ++k) {
+            if (!c[k]) continue;
+            sim[k] = u[k] / c[k] / U;
+            ex[k] = couetteExact(yMean[k] / c[k], f * tau, H, U, nu) / U;
+            const double e = sim[k] - ex[k];
+            sum2 += e * e;
+            r.maxError = std::max(r.maxError, std::fabs(e));
+            ++n;
+        }
+        r.simulated.push_back(sim);
+        r.exact.push_back(ex);
+    }
+    r.wallSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    r.rmsError = n ? std::sqrt(sum2 / n) : 0.0;
+    return r;
 }
 
 } // namespace sphfx

@@ -1,6 +1,8 @@
 /// @file validation.h
-/// @brief Reference scenes measured against experiment: the Martin & Moyce
-/// (1952) dam break, n^2 = 2. Used by the tests and (later) `sphfx study`.
+/// @brief Reference scenes with error measures, used by the tests and by
+/// `sphfx study`: the Martin & Moyce (1952) dam break (n^2 = 2, experiment),
+/// a hydrostatic column (analytic p = rho0 g d) and Couette start-up flow
+/// between a fixed and a sliding no-slip wall (analytic series solution).
 #pragma once
 
 #include "sim_params.h"
@@ -48,5 +50,48 @@ struct FitError {
 /// experiment's points with T in (0, maxT] (simulation linearly
 /// interpolated; `shiftT` is added to simulated T).
 FitError compareFront(const SeriesTZ& sim, const SeriesTZ& exp, double maxT, double shiftT = 0);
+
+/// Hydrostatic column at rest: depth `depth`, settled `settleSeconds`, then
+/// averaged over `averageSeconds` (snapshots every 0.02 s). Fluid 0 of
+/// `base` (its viscosity is raised to at least `minViscosity` to damp the
+/// start-up bounce).
+struct HydrostaticSetup {
+    double depth = 0.12, width = 0.06, spacingDepthLayers = 0;  ///< layers: 0 = base spacing
+    double settleSeconds = 0.5, averageSeconds = 0.4;
+    double minViscosity = 0.5;
+    SimParams base;
+};
+struct HydrostaticResult {
+    double meanDensityError = 0;   ///< mean over particles and snapshots of |rho/rho0 - 1|
+    double maxDensityError = 0;    ///< max over particles and snapshots
+    double pressureRmsError = 0;   ///< layers in the lower half: RMS of (p - rho0 g d) / (rho0 g d)
+    double pressureMaxError = 0;   ///< the same, worst layer
+    std::size_t particles = 0;
+    long substeps = 0;
+    double wallSeconds = 0;
+};
+HydrostaticResult runHydrostatic(const HydrostaticSetup& setup);
+
+/// Couette start-up: fluid at rest between no-slip walls y = 0 (fixed) and
+/// y = H (sliding at U along x from t = 0), periodic in x and z. Analytic:
+/// u(y,t) = U y/H + sum_n 2U(-1)^n/(n pi) sin(n pi y/H) exp(-n^2 pi^2 nu t/H^2).
+/// Profiles compared by layer at t = fractions of the diffusion time H^2/nu.
+struct CouetteSetup {
+    double gap = 0.02;        ///< H [m]
+    double wallSpeed = 0.02;  ///< U [m/s]
+    std::vector<double> sampleFractions{0.02, 0.05, 0.1, 0.2, 0.5};
+    SimParams base;           ///< fluid 0 (viscosity must be > 0), solver, spacing
+};
+struct CouetteResult {
+    double rmsError = 0;  ///< RMS over layers and sample times of (u - u_exact)/U
+    double maxError = 0;
+    std::vector<std::vector<double>> simulated, exact;  ///< [sample][layer] u/U
+    std::vector<double> layerY;                          ///< [m]
+    std::size_t particles = 0;
+    long substeps = 0;
+    double wallSeconds = 0;
+};
+double couetteExact(double y, double t, double H, double U, double nu);
+CouetteResult runCouette(const CouetteSetup& setup);
 
 } // namespace sphfx

@@ -196,6 +196,13 @@ struct SceneParams {
     std::vector<EmitterParams> emitters;
     std::vector<ForceParams> forces;
     OpenFaces openFaces = 0;
+    /// Domain walls that hold the fluid (faces not open, axes not periodic):
+    /// free slip unless the face is in `noSlipFaces` (same bit layout), where
+    /// the fluid sticks to the wall, which may slide at `wallVelocity[face]`.
+    uint8_t noSlipFaces = 0;
+    std::array<std::array<float, 3>, 6> wallVelocity{};
+    /// Bit a: axis a wraps round (both faces); needs an extent >= 2 h.
+    uint8_t periodicAxes = 0;
     bool empty() const { return colliders.empty() && emitters.empty() && forces.empty() && openFaces == 0; }
 };
 

@@ -293,19 +293,46 @@ void WcsphSolver::buildGhosts() {
     const Box3& d = params_.domain;
     const float h = kern_.h;
     const float halfS = 0.5f * params_.particleSpacing;
-    auto options = [&](std::size_t i, float mirror[3][3], int count[3]) {
+    const uint8_t periodic = params_.scene.periodicAxes;
+    // options: per axis the particle's own coordinate plus up to two images;
+    // face[a][c] says what image c is: -1 itself, 0..5 the mirror in that
+    // face, 6 a periodic copy.
+    auto options = [&](std::size_t i, float mirror[3][3], int count[3], int face[3][3]) {
         const float pos[3] = {p_.px[i], p_.py[i], p_.pz[i]};
         for (int a = 0; a < 3; ++a) {
             int c = 0;
+            face[a][c] = -1;
             mirror[a][c++] = pos[a];
+            if ((periodic >> a) & 1) {
+                // the fluid continues on the other side: a copy shifted by the extent
+                const float L = d.max[a] - d.min[a];
+                if (pos[a] - d.min[a] < h) face[a][c] = 6, mirror[a][c++] = pos[a] + L;
+                if (d.max[a] - pos[a] < h) face[a][c] = 6, mirror[a][c++] = pos[a] - L;
+                count[a] = c;
+                continue;
+            }
             // Images sit at least half a spacing behind the wall (where the
             // lattice puts them at rest), so a particle pressed onto the wall
             // never meets its own image at r = 0 and is pushed back out.
             if (wallClosed(2 * a) && pos[a] - d.min[a] < h)
-                mirror[a][c++] = std::min(2.f * d.min[a] - pos[a], d.min[a] - halfS);
+                face[a][c] = 2 * a, mirror[a][c++] = std::min(2.f * d.min[a] - pos[a], d.min[a] - halfS);
             if (wallClosed(2 * a + 1) && d.max[a] - pos[a] < h)
-                mirror[a][c++] = std::max(2.f * d.max[a] - pos[a], d.max[a] + halfS);
+                face[a][c] = 2 * a + 1, mirror[a][c++] = std::max(2.f * d.max[a] - pos[a], d.max[a] + halfS);
             count[a] = c;
+        }
+    };
+    const uint8_t noSlip = params_.scene.noSlipFaces;
+    const auto& wallV = params_.scene.wallVelocity;
+    // Image velocity: free slip reverses the normal component; no slip
+    // reflects the whole velocity about the wall's (2 u_wall - v), so the
+    // viscous sum sees the wall's velocity at the wall; a periodic copy
+    // keeps it. Corners compose the walls in axis order.
+    auto reflect = [&](float v[3], int f) {  // one axis's image: f = face, or 6, or -1
+        if (f < 0 || f == 6) return;
+        if ((noSlip >> f) & 1) {
+            for (int q = 0; q < 3; ++q) v[q] = 2.f * wallV[std::size_t(f)][std::size_t(q)] - v[q];
+        } else {
+            v[f / 2] = -v[f / 2];
         }
     };
     std::vector<std::size_t> offset(blocks + 1, 0);
@@ -314,8 +341,8 @@ void WcsphSolver::buildGhosts() {
         for (std::size_t i = b * kGhostBlock, e = std::min(n, i + kGhostBlock); i < e; ++i) {
             if (!nearWall(p_.px[i], p_.py[i], p_.pz[i])) continue;
             float m[3][3];
-            int k[3];
-            options(i, m, k);
+            int k[3], fc[3][3];
+            options(i, m, k, fc);
             c += std::size_t(k[0] * k[1] * k[2] - 1);
         }
         offset[b + 1] = c;
@@ -331,8 +358,8 @@ void WcsphSolver::buildGhosts() {
         for (std::size_t i = b * kGhostBlock, e = std::min(n, i + kGhostBlock); i < e; ++i) {
             if (!nearWall(p_.px[i], p_.py[i], p_.pz[i])) continue;
             float m[3][3];
-            int k[3];
-            options(i, m, k);
+            int k[3], fc[3][3];
+            options(i, m, k, fc);
             const float v[3] = {p_.vx[i], p_.vy[i], p_.vz[i]};
             for (int c = 0; c < k[2]; ++c)
                 for (int bb = 0; bb < k[1]; ++bb)
@@ -342,10 +369,13 @@ void WcsphSolver::buildGhosts() {
                         g_.px[o] = m[0][a];
                         g_.py[o] = m[1][bb];
                         g_.pz[o] = m[2][c];
-                        // free slip: the reflected components reverse
-                        g_.vx[o] = a ? -v[0] : v[0];
-                        g_.vy[o] = bb ? -v[1] : v[1];
-                        g_.vz[o] = c ? -v[2] : v[2];
+                        float w[3] = {v[0], v[1], v[2]};
+                        reflect(w, fc[0][a]);
+                        reflect(w, fc[1][bb]);
+                        reflect(w, fc[2][c]);
+                        g_.vx[o] = w[0];
+                        g_.vy[o] = w[1];
+                        g_.vz[o] = w[2];
                         g_.id[o] = uint32_t(i);
                         if (multi) g_.fluid[o] = p_.fluid[i];
                         ++o;
@@ -511,6 +541,7 @@ bool WcsphSolver::integrate(float dt) {
     const auto t0 = Clock::now();
     const Box3& dom = params_.domain;
     const float e = params_.solver.restitution;
+    const uint8_t periodic = params_.scene.periodicAxes;
     float* pos[3] = {p_.px.data(), p_.py.data(), p_.pz.data()};
     float* vel[3] = {p_.vx.data(), p_.vy.data(), p_.vz.data()};
     const float* acc[3] = {ax_.data(), ay_.data(), az_.data()};
@@ -522,8 +553,13 @@ bool WcsphSolver::integrate(float dt) {
             // Seed 3.4: a collision reflects the velocity component normal to
             // the wall (scaled by the restitution); the particle goes back
             // onto the wall.
-            // Open faces let the particle out (SceneDynamics::removeDead).
-            if (x < dom.min[a] && wallClosed(2 * a)) {
+            // Open faces let the particle out (SceneDynamics::removeDead);
+            // periodic axes wrap it round.
+            if ((periodic >> a) & 1) {
+                const float L = dom.max[a] - dom.min[a];
+                if (x < dom.min[a]) x += L;
+                else if (x >= dom.max[a]) x -= L;
+            } else if (x < dom.min[a] && wallClosed(2 * a)) {
                 x = dom.min[a];
                 if (v < 0.f) v = -e * v;
             } else if (x > dom.max[a] && wallClosed(2 * a + 1)) {

@@ -1,0 +1,338 @@
+#include "study.h"
+
+#include "atomic_file.h"
+#include "errors.h"
+#include "progress.h"
+#include "shot.h"
+#include "solver.h"
+#include "validation.h"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <yaml-cpp/yaml.h>
+
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+namespace sphfx {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+[[noreturn]] void fail(const fs::path& file, const YAML::Node& n, const std::string& key, const std::string& what) {
+    const YAML::Mark m = n.Mark();
+    if (m.is_null()) throw ShotError(fmt::format("{}: {}: {}", file.string(), key, what));
+    throw ShotError(fmt::format("{}:{}:{}: {}: {}", file.string(), m.line + 1, m.column + 1, key, what));
+}
+
+std::string scalarText(const YAML::Node& n) {
+    if (n.IsScalar()) return n.Scalar();
+    YAML::Emitter e;
+    e << YAML::Flow << n;
+    return e.c_str();
+}
+
+const char* kScenes[] = {"dam_break", "hydrostatic", "couette"};
+
+std::string errorMeasure(const std::string& scene) {
+    if (scene == "dam_break")
+        return "surge front Z(T), T <= 3: RMS relative error, mean of the 3 Martin & Moyce digitisations";
+    if (scene == "hydrostatic") return "pressure vs rho0 g d, lower half: RMS relative error";
+    return "Couette start-up velocity profile: RMS error / U over layers and 5 times";
+}
+
+} // namespace
+
+std::vector<std::vector<std::string>> StudySpec::points() const {
+    std::vector<std::vector<std::string>> out{{}};
+    for (const auto& [key, values] : vary) {
+        std::vector<std::vector<std::string>> next;
+        for (const auto& p : out)
+            for (const auto& v : values) {
+                auto q = p;
+                q.push_back(key + "=" + v);
+                next.push_back(q);
+            }
+        out = next;
+    }
+    return out;
+}
+
+StudySpec loadStudy(const fs::path& file) {
+    YAML::Node root;
+    try {
+        root = YAML::LoadFile(file.string());
+    } catch (const YAML::BadFile&) {
+        throw ShotError(fmt::format("{}: cannot open study file", file.string()));
+    } catch (const YAML::ParserException& e) {
+        throw ShotError(fmt::format("{}:{}:{}: YAML syntax error: {}", file.string(), e.mark.line + 1, e.mark.column + 1, e.msg));
+    }
+    if (!root.IsMap()) throw ShotError(fmt::format("{}: expected a map with scene, base, vary, output", file.string()));
+    const std::set<std::string> allowed{"name", "scene", "base", "set", "vary", "output", "validation"};
+    for (auto it = root.begin(); it != root.end(); ++it)
+        if (!allowed.count(it->first.as<std::string>()))
+            fail(file, it->first, it->first.as<std::string>(),
+                 "unknown key (expected one of: name, scene, base, set, vary, output, validation)");
+    StudySpec s;
+    s.file = file;
+    const fs::path dir = fs::absolute(file).parent_path();
+    s.name = root["name"] ? root["name"].as<std::string>() : file.stem().string();
+    if (!root["scene"]) fail(file, root, "scene", "missing required key");
+    s.scene = root["scene"].as<std::string>();
+    bool known = false;
+    for (const char* k : kScenes) known = known || s.scene == k;
+    if (!known) fail(file, root["scene"], "scene", fmt::format("unknown scene (got '{}', expected dam_break, hydrostatic or couette)", s.scene));
+    if (!root["base"]) fail(file, root, "base", "missing required key (the shot whose fluid and solver are varied)");
+    s.baseShot = (dir / root["base"].as<std::string>()).lexically_normal();
+    if (!fs::exists(s.baseShot)) fail(file, root["base"], "base", fmt::format("no such shot file ({})", s.baseShot.string()));
+    if (YAML::Node st = root["set"]) {
+        if (!st.IsSequence()) fail(file, st, "set", "wrong type (expected a list of key.path=value)");
+        for (std::size_t i = 0; i < st.size(); ++i) s.sets.push_back(st[i].as<std::string>());
+    }
+    const YAML::Node vary = root["vary"];
+    if (!vary || !vary.IsMap() || vary.size() == 0)
+        fail(file, vary ? vary : root, "vary", "expected a map of key.path: [values, ...]");
+    for (auto it = vary.begin(); it != vary.end(); ++it) {
+        const std::string key = it->first.as<std::string>();
+        if (!it->second.IsSequence() || it->second.size() == 0)
+            fail(file, it->second, "vary." + key, "expected a non-empty list of values");
+        std::vector<std::string> values;
+        const YAML::Node seq = it->second;
+        for (std::size_t i = 0; i < seq.size(); ++i) values.push_back(scalarText(seq[i]));
+        s.vary.emplace_back(key, values);
+    }
+    if (!root["output"]) fail(file, root, "output", "missing required key");
+    s.outputDir = (dir / root["output"].as<std::string>()).lexically_normal();
+    s.validationDir = (dir / (root["validation"] ? root["validation"].as<std::string>() : "../../tests/data/validation"))
+                          .lexically_normal();
+    // Every point must make a valid shot: check them all before running any.
+    const auto pts = s.points();
+    for (const auto& p : pts) {
+        std::vector<std::string> sets = s.sets;
+        sets.insert(sets.end(), p.begin(), p.end());
+        loadShot(s.baseShot, sets);
+    }
+    return s;
+}
+
+std::string runStudyPoint(const StudySpec& spec, std::size_t k) {
+    const auto pts = spec.points();
+    if (k >= pts.size()) throw ShotError(fmt::format("--point {}: the study has {} points", k, pts.size()));
+    std::vector<std::string> sets = spec.sets;
+    sets.insert(sets.end(), pts[k].begin(), pts[k].end());
+    const Shot shot = loadShot(spec.baseShot, sets);
+    json r;
+    r["error_measure"] = errorMeasure(spec.scene);
+    if (spec.scene == "dam_break") {
+        DamBreakSetup d;
+        d.base = shot.sim;
+        d.spacing = shot.sim.particleSpacing;
+        const DamBreakResult res = runDamBreak(d);
+        double sumShift = 0, sumRaw = 0;
+        int n = 0;
+        for (const char* name : {"martin_moyce_1952_run1.csv", "martin_moyce_1952_run2.csv", "martin_moyce_1952_run3.csv"}) {
+            const fs::path f = spec.validationDir / name;
+            if (!fs::exists(f)) continue;
+            const SeriesTZ exp = readMartinMoyceCsv(f);
+            const FitError shifted = compareFront(res.front, exp, 3.0, 0.175), raw = compareFront(res.front, exp, 3.0);
+            const std::string tag = fs::path(name).stem().string().substr(std::string("martin_moyce_1952_").size());
+            r["rms_" + tag] = shifted.rms;
+            r["max_" + tag] = shifted.max;
+            sumShift += shifted.rms;
+            sumRaw += raw.rms;
+            ++n;
+        }
+        if (n == 0) throw IoError(fmt::format("{}: no Martin & Moyce CSVs found", spec.validationDir.string()));
+        r["error"] = sumShift / n;
+        r["rms_unshifted"] = sumRaw / n;
+        r["particles"] = res.particles;
+        r["substeps"] = res.substeps;
+        r["wall_seconds"] = res.wallSeconds;
+    } else if (spec.scene == "hydrostatic") {
+        HydrostaticSetup h;
+        h.base = shot.sim;
+        const HydrostaticResult res = runHydrostatic(h);
+        r["error"] = res.pressureRmsError;
+        r["pressure_max"] = res.pressureMaxError;
+        r["density_mean"] = res.meanDensityError;
+        r["density_max"] = res.maxDensityError;
+        r["particles"] = res.particles;
+        r["substeps"] = res.substeps;
+        r["wall_seconds"] = res.wallSeconds;
+    } else {
+        CouetteSetup c;
+        c.base = shot.sim;
+        const CouetteResult res = runCouette(c);
+        r["error"] = res.rmsError;
+        r["max"] = res.maxError;
+        r["particles"] = res.particles;
+        r["substeps"] = res.substeps;
+        r["wall_seconds"] = res.wallSeconds;
+    }
+    if (!std::isfinite(r["error"].get<double>())) throw SimulationError("error measure is not finite", 0, 0);
+    return r.dump();
+}
+
+std::vector<bool> paretoFront(const std::vector<double>& t, const std::vector<double>& e) {
+    std::vector<bool> front(t.size(), false);
+    for (std::size_t i = 0; i < t.size(); ++i) {
+        if (!std::isfinite(t[i]) || !std::isfinite(e[i])) continue;
+        bool dominated = false;
+        for (std::size_t j = 0; j < t.size() && !dominated; ++j)
+            dominated = j != i && std::isfinite(t[j]) && std::isfinite(e[j]) && t[j] <= t[i] && e[j] <= e[i] &&
+                        (t[j] < t[i] || e[j] < e[i]);
+        front[i] = !dominated;
+    }
+    return front;
+}
+
+namespace {
+struct ChildResult {
+    int status = -1;
+    std::string out, err;
+    double maxRssBytes = 0;
+};
+
+ChildResult runChild(const std::string& self, const fs::path& study, std::size_t point, int threads) {
+    const fs::path errFile = fs::temp_directory_path() / fmt::format("sphfx_study_{}_{}.err", ::getpid(), point);
+    int fd[2];
+    if (::pipe(fd) != 0) throw IoError("cannot create a pipe for a study point");
+    const pid_t pid = ::fork();  // before any TBB work in this (parent) process
+    if (pid == 0) {
+        ::dup2(fd[1], 1);
+        ::close(fd[0]);
+        ::close(fd[1]);
+        std::FILE* e = std::freopen(errFile.c_str(), "w", stderr);
+        (void)e;
+        const std::string k = std::to_string(point);
+        const std::string t = std::to_string(threads);
+        if (threads > 0)
+            ::execl(self.c_str(), self.c_str(), "study", study.c_str(), "--point", k.c_str(), "--threads", t.c_str(),
+                    (char*)nullptr);
+        else
+            ::execl(self.c_str(), self.c_str(), "study", study.c_str(), "--point", k.c_str(), (char*)nullptr);
+        std::_Exit(127);
+    }
+    ::close(fd[1]);
+    ChildResult r;
+    char buf[4096];
+    for (ssize_t n; (n = ::read(fd[0], buf, sizeof buf)) > 0;) r.out.append(buf, std::size_t(n));
+    ::close(fd[0]);
+    int st = 0;
+    struct rusage ru {};
+    ::wait4(pid, &st, 0, &ru);
+    r.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+    r.maxRssBytes = double(ru.ru_maxrss) * 1024.0;  // kilobytes on Linux
+    std::ifstream in(errFile);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    r.err = ss.str();
+    std::error_code ec;
+    fs::remove(errFile, ec);
+    return r;
+}
+
+std::string csvField(const std::string& s) {
+    if (s.find_first_of(",\"\n") == std::string::npos) return s;
+    std::string q = "\"";
+    for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return q + "\"";
+}
+} // namespace
+
+int runStudy(const StudySpec& spec, const StudyOptions& opt) {
+    const auto pts = spec.points();
+    fs::create_directories(spec.outputDir);
+    std::vector<json> rows;
+    std::vector<double> secs, errs;
+    Progress progress("study", int(pts.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
+    int failed = 0;
+    for (std::size_t k = 0; k < pts.size(); ++k) {
+        const ChildResult c = runChild(opt.self, fs::absolute(spec.file), k, opt.threads);
+        json row;
+        try {
+            row = json::parse(c.out);
+        } catch (const std::exception&) {
+            row = json::object();
+        }
+        if (c.status != 0 || !row.contains("error")) {
+            ++failed;
+            std::string why = c.err;
+            while (!why.empty() && (why.back() == '\n' || why.back() == ' ')) why.pop_back();
+            const auto nl = why.rfind('\n');
+            row["status"] = fmt::format("failed (exit {}): {}", c.status, nl == std::string::npos ? why : why.substr(nl + 1));
+            row["error"] = NAN;
+            row["wall_seconds"] = NAN;
+        } else {
+            row["status"] = "ok";
+        }
+        row["peak_rss_mib"] = c.maxRssBytes / (1024.0 * 1024.0);
+        rows.push_back(row);
+        secs.push_back(row["wall_seconds"].is_number() ? row["wall_seconds"].get<double>() : NAN);
+        errs.push_back(row["error"].is_number() ? row["error"].get<double>() : NAN);
+        progress.update(int(k + 1), fmt::format("{} -> {}", fmt::join(pts[k], " "),
+                                                row["status"] == "ok" ? fmt::format("error {:.4f}, {:.2f} s", errs.back(), secs.back())
+                                                                      : row["status"].get<std::string>()));
+    }
+    progress.finish();
+    const std::vector<bool> front = paretoFront(secs, errs);
+    // Columns: settings, fixed measures, then the scene's own measures.
+    std::vector<std::string> extra;
+    for (const auto& r : rows)
+        for (auto it = r.begin(); it != r.end(); ++it) {
+            const std::string& key = it.key();
+            static const std::set<std::string> fixed{"status", "particles", "substeps", "wall_seconds", "peak_rss_mib",
+                                                     "error", "error_measure"};
+            if (!fixed.count(key) && std::find(extra.begin(), extra.end(), key) == extra.end()) extra.push_back(key);
+        }
+    // (appended piecewise: GCC 12 warns falsely on chains of string + string)
+    std::string csv = "study,scene";
+    auto cell = [&csv](const std::string& v) {
+        csv += ',';
+        csv += csvField(v);
+    };
+    for (const auto& kv : spec.vary) cell(kv.first);
+    csv += ",status,particles,substeps,wall_seconds,peak_rss_mib,error";
+    for (const auto& e : extra) cell(e);
+    csv += ",pareto,error_measure\n";
+    auto num = [](const json& j, const std::string& key) {
+        if (!j.contains(key) || !j[key].is_number()) return std::string();
+        return fmt::format("{:.6g}", j[key].get<double>());
+    };
+    for (std::size_t k = 0; k < rows.size(); ++k) {
+        const json& r = rows[k];
+        csv += csvField(spec.name);
+        cell(spec.scene);
+        for (const auto& s : pts[k]) cell(s.substr(s.find('=') + 1));
+        cell(r["status"].get<std::string>());
+        for (const char* key : {"particles", "substeps", "wall_seconds", "peak_rss_mib", "error"}) cell(num(r, key));
+        for (const auto& e : extra) cell(num(r, e));
+        cell(front[k] ? "1" : "0");
+        cell(errorMeasure(spec.scene));
+        csv += '\n';
+    }
+    const fs::path csvPath = spec.outputDir / "study.csv", png = spec.outputDir / "study.png";
+    writeTextAtomically(csvPath, csv);
+    if (!opt.quiet) fmt::print(stderr, "study: {} point(s), {} failed -> {}\n", rows.size(), failed, csvPath.string());
+    // The plot: Debian's python3 + matplotlib (scripts/plot_study.py).
+    const fs::path plotter = fs::path(SPHFX_SCRIPTS_DIR) / "plot_study.py";
+    const std::string cmd = fmt::format("/usr/bin/python3 '{}' '{}' '{}' > /dev/null 2>&1", plotter.string(),
+                                        csvPath.string(), png.string());
+    if (std::system(cmd.c_str()) != 0)
+        fmt::print(stderr,
+                   "warning: no plot: `{}` failed (needs Debian's python3-matplotlib; the CSV is complete)\n", cmd);
+    else if (!opt.quiet)
+        fmt::print(stderr, "study: plot -> {}\n", png.string());
+    return failed;
+}
+
+} // namespace sphfx

@@ -1,0 +1,86 @@
+// `sphfx study`: grid expansion, child runs, CSV rows, failed points,
+// Pareto front, the plot.
+#include "study.h"
+
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+using namespace sphfx;
+namespace fs = std::filesystem;
+
+TEST(Study, ParetoFrontKeepsOnlyUndominatedRuns) {
+    //            fast+bad  slow+good  dominated  tie-on-time-better  nan
+    const std::vector<double> t{1, 10, 12, 10, NAN}, e{0.5, 0.1, 0.2, 0.05, 0.01};
+    const auto f = paretoFront(t, e);
+    EXPECT_EQ(f, (std::vector<bool>{true, false, false, true, false}));
+}
+
+TEST(Study, RunsEveryPointInAChildAndWritesCsvAndPlot) {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_study_" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    std::ofstream(d / "study.yaml") << "name: tiny\nscene: couette\nbase: " << SPHFX_CONFIGS_DIR << R"(/dam_break.yaml
+set: [fluids.water.viscosity=1, fluids.water.stiffness=1, particle_spacing=0.002]
+vary:
+  solver.kernel_ratio: [2, 3]
+  solver.max_substeps: [100000, 50]
+output: out
+validation: )" << SPHFX_VALIDATION_DIR << "\n";
+    const StudySpec spec = loadStudy(d / "study.yaml");
+    ASSERT_EQ(spec.points().size(), 4u);
+    EXPECT_EQ(spec.points()[1], (std::vector<std::string>{"solver.kernel_ratio=2", "solver.max_substeps=50"}));
+    const std::string cmd = std::string(SPHFX_BINARY) + " study -q " + (d / "study.yaml").string() + " 2>&1";
+    const int st = std::system(cmd.c_str());
+    EXPECT_EQ(WEXITSTATUS(st), 3);  // two points fail (max_substeps 50): the study says so
+    std::ifstream in(d / "out/study.csv");
+    std::vector<std::string> lines;
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+    ASSERT_EQ(lines.size(), 5u);
+    EXPECT_EQ(lines[0].rfind("study,scene,solver.kernel_ratio,solver.max_substeps,status,particles,substeps,"
+                             "wall_seconds,peak_rss_mib,error,",
+                             0),
+              0u)
+        << lines[0];
+    EXPECT_NE(lines[1].find(",ok,"), std::string::npos) << lines[1];
+    EXPECT_NE(lines[2].find("failed (exit 3)"), std::string::npos) << lines[2];
+    EXPECT_NE(lines[2].find("max_substeps = 50"), std::string::npos) << lines[2];
+    // the measured error is a real number well below 1 (U) for the ok rows
+    std::stringstream row(lines[1]);
+    std::vector<std::string> cells;
+    for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
+    const double err = std::stod(cells[9]);
+    EXPECT_GT(err, 0.0);
+    EXPECT_LT(err, 0.05);
+    EXPECT_GT(std::stod(cells[8]), 1.0);  // peak RSS of the child, MiB
+    EXPECT_TRUE(fs::exists(d / "out/study.png"));
+    EXPECT_GT(fs::file_size(d / "out/study.png"), 10000u);
+    fs::remove_all(d);
+}
+
+TEST(Study, BadStudyFileNamesLineAndKey) {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_study_bad_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    std::ofstream(d / "s.yaml") << "scene: tsunami\nbase: x.yaml\nvary: {a: [1]}\noutput: o\n";
+    try {
+        loadStudy(d / "s.yaml");
+        FAIL();
+    } catch (const std::exception& e) {
+        EXPECT_NE(std::string(e.what()).find("s.yaml:1:8: scene: unknown scene (got 'tsunami'"), std::string::npos)
+            << e.what();
+    }
+    std::ofstream(d / "t.yaml") << "scene: couette\nbase: " << SPHFX_CONFIGS_DIR
+                                << "/dam_break.yaml\nvary: {solver.cfll: [1]}\noutput: o\n";
+    try {
+        loadStudy(d / "t.yaml");
+        FAIL();
+    } catch (const std::exception& e) {
+        EXPECT_NE(std::string(e.what()).find("solver.cfll: unknown key"), std::string::npos) << e.what();
+    }
+    fs::remove_all(d);
+}
