@@ -326,8 +326,9 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
     // solver (read before fluids: the kernel ratio bounds nothing there, but
     // keeps the order of messages the order of the file's usual layout)
     if (YAML::Node s = root["solver"]; s.IsDefined() && !s.IsNull()) {
-        r.expectMap(s, "solver", {"method", "cfl", "max_substeps", "kernel_ratio", "restitution", "wall_ghosts",
-                                  "negative_pressure", "force_factor", "viscous_factor", "artificial_viscosity"});
+        r.expectMap(s, "solver", {"method", "cfl", "max_substeps", "max_substeps_policy", "kernel_ratio", "restitution",
+                                  "wall_ghosts", "negative_pressure", "force_factor", "viscous_factor",
+                                  "artificial_viscosity"});
         SolverParams& sp = sim.solver;
         sp.method = r.string(s, "solver", "method", sp.method);
         if (sp.method != "wcsph")
@@ -340,6 +341,11 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
         sp.kernelRatio = float(r.number(s, "solver", "kernel_ratio", sp.kernelRatio, 1.0, 4.0, false));
         sp.restitution = float(r.number(s, "solver", "restitution", sp.restitution, 0.0, 1.0, false));
         sp.wallGhosts = r.boolean(s, "solver", "wall_ghosts", sp.wallGhosts);
+        const std::string pol = r.string(s, "solver", "max_substeps_policy", "error");
+        if (pol == "stretch") sp.stretchSubsteps = true;
+        else if (pol != "error")
+            r.fail(s["max_substeps_policy"], "solver.max_substeps_policy",
+                   fmt::format("unknown policy (got '{}', expected error or stretch)", pol));
         const std::string np = r.string(s, "solver", "negative_pressure", "clamp");
         if (np == "clamp") sp.negativePressure = NegativePressure::Clamp;
         else if (np == "allow") sp.negativePressure = NegativePressure::Allow;

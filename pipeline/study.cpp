@@ -15,6 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -139,19 +140,26 @@ std::string runStudyPoint(const StudySpec& spec, std::size_t k) {
         const DamBreakResult res = runDamBreak(d);
         double sumShift = 0, sumRaw = 0;
         int n = 0;
-        for (const char* name : {"martin_moyce_1952_run1.csv", "martin_moyce_1952_run2.csv", "martin_moyce_1952_run3.csv"}) {
-            const fs::path f = spec.validationDir / name;
-            if (!fs::exists(f)) continue;
+        // every digitisation in the folder (mm1952_n2_2_*.csv), in name order
+        std::vector<fs::path> files;
+        std::error_code ec;
+        for (fs::directory_iterator it(spec.validationDir, ec), end; !ec && it != end; it.increment(ec))
+            if (it->path().extension() == ".csv" && it->path().filename().string().rfind("mm1952_n2_2_", 0) == 0)
+                files.push_back(it->path());
+        std::sort(files.begin(), files.end());
+        for (const fs::path& f : files) {
             const SeriesTZ exp = readMartinMoyceCsv(f);
             const FitError shifted = compareFront(res.front, exp, 3.0, 0.175), raw = compareFront(res.front, exp, 3.0);
-            const std::string tag = fs::path(name).stem().string().substr(std::string("martin_moyce_1952_").size());
+            const std::string tag = f.stem().string().substr(std::string("mm1952_n2_2_").size());
             r["rms_" + tag] = shifted.rms;
             r["max_" + tag] = shifted.max;
             sumShift += shifted.rms;
             sumRaw += raw.rms;
             ++n;
         }
-        if (n == 0) throw IoError(fmt::format("{}: no Martin & Moyce CSVs found", spec.validationDir.string()));
+        if (n == 0)
+            throw IoError(fmt::format("{}: no Martin & Moyce digitisations (mm1952_n2_2_*.csv) found",
+                                      spec.validationDir.string()));
         r["error"] = sumShift / n;
         r["rms_unshifted"] = sumRaw / n;
         r["particles"] = res.particles;

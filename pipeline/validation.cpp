@@ -130,11 +130,14 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
         const ParticleFrame& q = solver->particles();
         double top = 0, err = 0;
         for (std::size_t i = 0; i < q.size(); ++i) {
-            const double e = std::fabs(q.density[i] / rho0 - 1.0);
-            err += e;
-            r.maxDensityError = std::max(r.maxDensityError, e);
+            err += std::fabs(q.density[i] / rho0 - 1.0);
             top = std::max(top, double(q.py[i]));
         }
+        // the max over the interior: within h of the free surface the
+        // kernel is cut off and the density is low by construction
+        const double h = p.kernelRadius();
+        for (std::size_t i = 0; i < q.size(); ++i)
+            if (top - q.py[i] > h) r.maxDensityError = std::max(r.maxDensityError, std::fabs(q.density[i] / rho0 - 1.0));
         r.meanDensityError += q.size() ? err / double(q.size()) / snaps : 0.0;
         const double H = top + 0.5 * s;  // free surface: top particle + half a spacing
         for (std::size_t i = 0; i < q.size(); ++i) {

@@ -63,7 +63,7 @@ struct HydrostaticSetup {
 };
 struct HydrostaticResult {
     double meanDensityError = 0;   ///< mean over particles and snapshots of |rho/rho0 - 1|
-    double maxDensityError = 0;    ///< max over particles and snapshots
+    double maxDensityError = 0;    ///< max over particles deeper than h and snapshots
     double pressureRmsError = 0;   ///< layers in the lower half: RMS of (p - rho0 g d) / (rho0 g d)
     double pressureMaxError = 0;   ///< the same, worst layer
     std::size_t particles = 0;

@@ -27,7 +27,12 @@ struct SolverParams {
     double cfl = 0.4;               ///< dt <= cfl * h / (c + |v|max)
     double forceFactor = 0.25;      ///< dt <= forceFactor * sqrt(h / |a|max)
     double viscousFactor = 0.5;     ///< dt <= viscousFactor * h^2 / (15 nu)  (see wcsph.cpp)
-    int maxSubsteps = 20000;        ///< per frame; exceeding it is an error
+    int maxSubsteps = 20000;        ///< per frame; exceeding it is an error unless stretchSubsteps
+    /// Opt-in (`max_substeps_policy: stretch`): never more than maxSubsteps
+    /// per advance; steps are lengthened to (advance length)/maxSubsteps
+    /// even where that breaks the CFL and force limits, and FrameStats
+    /// counts those steps. Off: the run stops with an error naming the frame.
+    bool stretchSubsteps = false;
     float restitution = 0.f;        ///< normal-velocity restitution at the domain walls, [0,1]
     float kernelRatio = 2.f;        ///< h = kernelRatio * particle spacing
     double artificialViscosity = 0.05;  ///< Monaghan alpha (wcsph.cpp); 0 = the seed's equations only

@@ -33,6 +33,8 @@ struct FrameStats {
     double maxSpeed = 0;          ///< [m/s] at frame end
     PhaseSeconds phases;
     SceneCounts scene;            ///< emitted / removed / collisions during the frame
+    int stretchedSubsteps = 0;    ///< steps longer than the stability limits allow (opt-in policy)
+    double maxStretch = 0;        ///< largest dt / (stable dt) among them
 };
 
 /// Thrown when the state becomes non-finite or a frame needs more substeps

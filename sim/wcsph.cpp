@@ -599,8 +599,10 @@ FrameStats WcsphSolver::advanceTo(double endSeconds, int frame) {
     FrameStats s;
     phases_ = {};
     int sub = 0;
+    const bool stretch = params_.solver.stretchSubsteps;
+    const double minDt = (endSeconds - p_.timeSeconds) / params_.solver.maxSubsteps;
     while (p_.timeSeconds < endSeconds) {
-        if (sub >= params_.solver.maxSubsteps)
+        if (sub >= params_.solver.maxSubsteps + (stretch ? 2 : 0))  // (+2: rounding of the last steps)
             throw SimulationError(fmt::format("frame {}: needed more than max_substeps = {} substeps (t = {:.6g} s "
                                               "of {:.6g} s); raise solver.max_substeps or soften the fluid",
                                               frame, params_.solver.maxSubsteps, p_.timeSeconds, endSeconds),
@@ -609,7 +611,13 @@ FrameStats WcsphSolver::advanceTo(double endSeconds, int frame) {
         computeDensity();
         computeForces();
         const double remaining = endSeconds - p_.timeSeconds;
-        const double dt = chooseDt(remaining);
+        double dt = chooseDt(remaining);
+        if (stretch && dt < minDt && dt < remaining) {
+            const double stable = dt;
+            dt = std::min(minDt, remaining);
+            ++s.stretchedSubsteps;
+            s.maxStretch = std::max(s.maxStretch, dt / stable);
+        }
         if (!integrate(float(dt)))
             throw SimulationError(fmt::format("frame {} substep {}: particle state became non-finite (NaN/inf) at "
                                               "t = {:.6g} s, dt = {:.3g} s; consider a smaller solver.cfl or a "

@@ -84,3 +84,23 @@ TEST(Study, BadStudyFileNamesLineAndKey) {
     }
     fs::remove_all(d);
 }
+
+// The dam-break scene reads all three digitisations (a study once failed
+// every point because it looked for other file names).
+TEST(Study, DamBreakPointComparesAgainstAllThreeDigitisations) {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_study_db_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    std::ofstream(d / "study.yaml") << "scene: dam_break\nbase: " << SPHFX_CONFIGS_DIR
+                                    << "/dam_break.yaml\nset: [solver.max_substeps=100000]\nvary: {particle_spacing: [0.005]}\n"
+                                    << "output: out\nvalidation: " << SPHFX_VALIDATION_DIR << "\n";
+    const std::string json = runStudyPoint(loadStudy(d / "study.yaml"), 0);
+    for (const char* key : {"\"rms_a1125in_pysph\":", "\"rms_a225in_pysph\":", "\"rms_lethe\":", "\"rms_unshifted\":"})
+        EXPECT_NE(json.find(key), std::string::npos) << key << " in " << json;
+    const auto at = json.find("\"error\":");
+    ASSERT_NE(at, std::string::npos);
+    const double err = std::stod(json.substr(at + 8));
+    std::printf("dam break at 5 mm (800 particles): mean RMS %.4f\n", err);
+    EXPECT_GT(err, 0.0);
+    EXPECT_LT(err, 0.15);  // coarse (10 particles across the column), still within 15 %
+    fs::remove_all(d);
+}

@@ -2,6 +2,7 @@
 // finite, inside the box, with bounded speed and density, or be refused.
 // Small counts (~600 particles) so the matrix runs in CI.
 #include "analysis.h"
+#include "scene.h"
 #include "solver.h"
 #include "sources.h"
 
@@ -130,4 +131,117 @@ TEST(Extremes, OverlappingParticlesStartStable) {
     std::printf("overlapping start: max speed %.2f m/s, finite %d\n", o.maxSpeed, o.finite);
     EXPECT_TRUE(o.finite);
     EXPECT_LT(o.maxSpeed, std::sqrt(400.0) * 2);  // bounded by ~ the sound speed
+}
+
+// A column too stiff for its max_substeps: by default the frame fails with
+// its number; with the opt-in stretch policy it completes in max_substeps,
+// and the stretched steps are counted (the run is then the user's risk).
+TEST(Extremes, MaxSubstepsStopsNamingTheFrameUnlessStretchIsChosen) {
+    SimParams p = column(0.02, 0.002, 1e4f, 0.001f);  // sound speed 100 m/s: ~2600 substeps per 1/24 s
+    p.solver.maxSubsteps = 40;
+    {
+        uint32_t id = 0;
+        auto solver = makeSolver(p, buildInitialParticles(p, id));
+        try {
+            solver->advanceTo(1.0 / 24, 7);
+            FAIL() << "expected max_substeps to stop the frame";
+        } catch (const SimulationError& e) {
+            EXPECT_EQ(e.frame(), 7);
+            EXPECT_NE(std::string(e.what()).find("frame 7: needed more than max_substeps = 40"), std::string::npos);
+        }
+    }
+    SimParams free = p;
+    free.solver.maxSubsteps = 100000;
+    uint32_t id0 = 0;
+    const int needed = makeSolver(free, buildInitialParticles(free, id0))->advanceTo(1.0 / 24, 1).substeps;
+    // a cap a fifth below what the limits ask for
+    p.solver.maxSubsteps = int(0.8 * needed);
+    p.solver.stretchSubsteps = true;
+    uint32_t id = 0;
+    auto solver = makeSolver(p, buildInitialParticles(p, id));
+    const FrameStats st = solver->advanceTo(1.0 / 24, 1);
+    std::printf("stretch: %d substeps needed, cap %d: %d substeps, %d stretched, up to %.2f x the stable step, "
+                "max speed %.2f m/s\n",
+                needed, p.solver.maxSubsteps, st.substeps, st.stretchedSubsteps, st.maxStretch, st.maxSpeed);
+    EXPECT_LE(st.substeps, p.solver.maxSubsteps + 2);
+    EXPECT_GT(st.stretchedSubsteps, 0);
+    EXPECT_GT(st.maxStretch, 1.0);
+}
+
+TEST(Extremes, OneParticleAndZeroParticles) {
+    SimParams p = column(0.02, 0.002, 400.f, 0.001f);
+    ParticleFrame one;
+    one.resize(1);
+    one.px[0] = 0.04f, one.py[0] = 0.05f, one.pz[0] = 0.003f;
+    one.vx[0] = one.vy[0] = one.vz[0] = 0;
+    one.id[0] = 0;
+    auto solver = makeSolver(p, one);
+    solver->advanceTo(0.5, 1);
+    const ParticleFrame& q = solver->particles();
+    ASSERT_EQ(q.size(), 1u);
+    EXPECT_TRUE(std::isfinite(q.py[0]));
+    EXPECT_NEAR(q.py[0], 0.f, 1e-6);  // fell 5 cm and rests on the floor (restitution 0)
+    EXPECT_LT(q.density[0], 1000.f);   // alone: its own kernel only, no pressure
+    auto none = makeSolver(p, ParticleFrame{});
+    const FrameStats st = none->advanceTo(0.1, 1);
+    EXPECT_EQ(none->particles().size(), 0u);
+    EXPECT_EQ(st.maxSpeed, 0.0);
+}
+
+namespace {
+/// A box collider for the extremes below (exact distance).
+class Block final : public ShapeField {
+public:
+    Box3 b;
+    struct Q final : ShapeQuery {
+        Box3 b;
+        float distance(const float p[3]) override {
+            float out = 0, in = -1e30f;
+            for (int a = 0; a < 3; ++a) {
+                const float c = 0.5f * (b.min[a] + b.max[a]), h = 0.5f * (b.max[a] - b.min[a]);
+                const float q = std::fabs(p[a] - c) - h;
+                out += std::max(q, 0.f) * std::max(q, 0.f);
+                in = std::max(in, q);
+            }
+            return std::sqrt(out) + std::min(in, 0.f);
+        }
+        void normal(const float p[3], float n[3]) override {
+            for (int a = 0; a < 3; ++a) {
+                float lo[3] = {p[0], p[1], p[2]}, hi[3] = {p[0], p[1], p[2]};
+                lo[a] -= 1e-5f, hi[a] += 1e-5f;
+                n[a] = distance(hi) - distance(lo);
+            }
+            const float l = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+            for (int a = 0; a < 3; ++a) n[a] = l > 0 ? n[a] / l : 0.f;
+        }
+    };
+    std::unique_ptr<ShapeQuery> query() const override {
+        auto q = std::make_unique<Q>();
+        q->b = b;
+        return q;
+    }
+    Box3 bounds() const override { return b; }
+    float band() const override { return 1e30f; }
+};
+} // namespace
+
+// Fluid that starts inside a collider is removed (and counted) before the
+// first step, never shot out of it; the rest runs stable.
+TEST(Extremes, ParticlesStartingInsideAColliderAreRemoved) {
+    const double a = 0.02;
+    SimParams p = column(a, 0.002, 400.f, 0.001f);
+    auto block = std::make_shared<Block>();
+    block->b.min[0] = 0.004f, block->b.min[1] = 0.004f, block->b.min[2] = -1.f;  // off the lattice sites
+    block->b.max[0] = 0.016f, block->b.max[1] = 0.020f, block->b.max[2] = 1.f;
+    ColliderParams c;
+    c.shape = block;
+    p.scene.colliders.push_back(c);
+    uint32_t id = 0;
+    auto solver = makeSolver(p, buildInitialParticles(p, id));
+    const std::size_t all = id, kept = solver->particles().size();
+    const Outcome o = runFor(p, 0.1);
+    expectStable(o, a, "column overlapping a collider");
+    std::printf("  %zu of %zu particles started inside the block and were removed\n", all - kept, all);
+    // the lattice sites 0.005..0.015 (6) x 0.005..0.019 (8) x 3 layers
+    EXPECT_EQ(all - kept, std::size_t(6 * 8 * 3));
 }
