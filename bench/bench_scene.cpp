@@ -15,9 +15,11 @@
 //   wind_turb     wind with turbulence over the whole tank
 //   emitter       a disc emitter (1000 particles/s)
 //   inviscid      viscosity 0 (the viscosity term is compiled out)
+// and the cache write with and without the optional `fluid` attribute.
 // Also the accuracy of the level set against the exact distance at the
 // particles near the torus at the end of the run.
 #include "mesh_import.h"
+#include "particle_cache.h"
 #include "shot.h"
 #include "solver.h"
 #include "sources.h"
@@ -201,5 +203,30 @@ int main(int argc, char** argv) {
     std::printf("level set vs exact at %zu particles within 2 spacings: mean |error| %.4f s, max %.4f s "
                 "(voxel %.2f s)\n",
                 near, near ? sum / near / s : 0.0, worst / s, 0.5);
+    // Optional cache attributes: the `fluid` index is written only with
+    // several fluids. Same particles, best of 5 writes each.
+    {
+        ParticleFrame f = lsEnd;
+        f.pressure.assign(f.size(), 0.f);
+        ParticleFrame g = f;
+        g.fluid.assign(g.size(), 0);
+        const std::filesystem::path tmp = std::filesystem::temp_directory_path() / "sphfx_bench_cache.vdb";
+        auto best = [&](const ParticleFrame& q) {
+            double b = 1e30;
+            for (int k = 0; k < 5; ++k) {
+                const auto t0 = std::chrono::steady_clock::now();
+                writeParticleCache(tmp, q, base.kernelRadius(), CacheMetadata{});
+                b = std::min(b, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+            }
+            return b;
+        };
+        const double plain = best(f), withFluid = best(g);
+        const double a = double(std::filesystem::file_size(tmp));
+        best(f);
+        const double b = double(std::filesystem::file_size(tmp));
+        std::printf("cache write, %zu particles: %.4f s without `fluid`, %.4f s with it (ratio %.3f); %.0f vs %.0f bytes\n",
+                    f.size(), plain, withFluid, withFluid / plain, b, a);
+        std::filesystem::remove(tmp);
+    }
     return 0;
 }

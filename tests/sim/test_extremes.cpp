@@ -2,6 +2,8 @@
 // finite, inside the box, with bounded speed and density, or be refused.
 // Small counts (~600 particles) so the matrix runs in CI.
 #include "analysis.h"
+#include "errors.h"
+#include "shot.h"
 #include "scene.h"
 #include "solver.h"
 #include "sources.h"
@@ -9,11 +11,19 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 
 using namespace sphfx;
 
 namespace {
+/// Particles across the column width: 10 in CI; SPHFX_EXTREMES_ACROSS=40
+/// runs the same matrix at 16x the particles by hand.
+double across() {
+    const char* e = std::getenv("SPHFX_EXTREMES_ACROSS");
+    return e ? std::max(4.0, std::atof(e)) : 10.0;
+}
+
 struct Outcome {
     bool finite = true;
     double maxSpeed = 0, maxDensityError = 0, frontZ = 0;
@@ -77,7 +87,7 @@ void expectStable(const Outcome& o, double a, const char* what) {
 } // namespace
 
 TEST(Extremes, StiffnessOverFourOrdersOfMagnitude) {
-    const double a = 0.04, s = a / 10;
+    const double a = 0.04, s = a / across();
     long prev = 0;
     for (float k : {10.f, 100.f, 1000.f, 10000.f, 100000.f}) {
         const Outcome o = runFor(column(a, s, k, 0.001f), 0.1);
@@ -88,7 +98,7 @@ TEST(Extremes, StiffnessOverFourOrdersOfMagnitude) {
 }
 
 TEST(Extremes, ZeroAndHugeViscosity) {
-    const double a = 0.04, s = a / 10;
+    const double a = 0.04, s = a / across();
     expectStable(runFor(column(a, s, 400.f, 0.f), 0.1), a, "viscosity 0");
     // mu = 100 Pa s (nu = 0.1 m^2/s): the viscous limit sets dt; the fluid
     // barely flows (honey-like), and does not blow up.
@@ -103,8 +113,8 @@ TEST(Extremes, SameShotInMillimetresAndMetresScales) {
     // is the same at every scale.
     const double aSmall = 0.004, aLarge = 4.0;
     const double kPerA = 400.0 / 0.04;
-    const Outcome small = runFor(column(aSmall, aSmall / 10, float(kPerA * aSmall), 0.f), 0.3 * std::sqrt(aSmall / 0.04));
-    const Outcome large = runFor(column(aLarge, aLarge / 10, float(kPerA * aLarge), 0.f), 0.3 * std::sqrt(aLarge / 0.04));
+    const Outcome small = runFor(column(aSmall, aSmall / across(), float(kPerA * aSmall), 0.f), 0.3 * std::sqrt(aSmall / 0.04));
+    const Outcome large = runFor(column(aLarge, aLarge / across(), float(kPerA * aLarge), 0.f), 0.3 * std::sqrt(aLarge / 0.04));
     expectStable(small, aSmall, "4 mm column");
     expectStable(large, aLarge, "4 m column");
     EXPECT_NEAR(small.frontZ, large.frontZ, 0.05 * large.frontZ);
@@ -112,7 +122,7 @@ TEST(Extremes, SameShotInMillimetresAndMetresScales) {
 }
 
 TEST(Extremes, LargestAllowedCflStaysStable) {
-    const double a = 0.04, s = a / 10;
+    const double a = 0.04, s = a / across();
     SimParams p = column(a, s, 400.f, 0.001f);
     p.solver.cfl = 1.0;  // the shot file refuses more
     expectStable(runFor(p, 0.1), a, "cfl 1.0");
@@ -120,7 +130,7 @@ TEST(Extremes, LargestAllowedCflStaysStable) {
 
 TEST(Extremes, OverlappingParticlesStartStable) {
     // The same block filled twice: density 2 rho0 at t = 0.
-    const double a = 0.04, s = a / 10;
+    const double a = 0.04, s = a / across();
     SimParams p = column(a, s, 400.f, 0.001f);
     p.fluids[0].boxSources.push_back(p.fluids[0].boxSources[0]);
     uint32_t id = 0;
@@ -244,4 +254,39 @@ TEST(Extremes, ParticlesStartingInsideAColliderAreRemoved) {
     std::printf("  %zu of %zu particles started inside the block and were removed\n", all - kept, all);
     // the lattice sites 0.005..0.015 (6) x 0.005..0.019 (8) x 3 layers
     EXPECT_EQ(all - kept, std::size_t(6 * 8 * 3));
+}
+
+// Refused up front by the shot reader (and so by `sphfx check`), with the
+// reason: a fluid block larger than the domain, a CFL number above 1.
+TEST(Extremes, ImpossibleShotsAreRefusedBeforeRunning) {
+    const std::string base = R"(frames: 1-10
+output: out
+domain: {min: [0, 0, 0], max: [1, 1, 1]}
+particle_spacing: 0.05
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0
+    stiffness: 400
+    sources:
+      - box: {min: [0, 0, 0], max: [BOX, 0.5, 1]}
+solver: {cfl: CFL}
+)";
+    auto error = [&](const std::string& box, const std::string& cfl) {
+        std::string y = base;
+        y.replace(y.find("BOX"), 3, box);
+        y.replace(y.find("CFL"), 3, cfl);
+        try {
+            loadShotFromString(y, "extreme.yaml", "/tmp");
+        } catch (const ShotError& e) {
+            return std::string(e.what());
+        }
+        return std::string();
+    };
+    EXPECT_EQ(error("0.5", "0.4"), "");
+    const std::string big = error("3", "0.4");
+    EXPECT_NE(big.find("extreme.yaml:11:14: fluids[0].sources[0].box: "), std::string::npos) << big;
+    EXPECT_NE(big.find("box reaches outside the domain along x"), std::string::npos) << big;
+    const std::string cfl = error("0.5", "5");
+    EXPECT_NE(cfl.find("solver.cfl: out of range (got 5, expected in (0, 1])"), std::string::npos) << cfl;
 }
