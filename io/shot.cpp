@@ -304,7 +304,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
 
     {
         const YAML::Node d = r.required(root, "", "domain");
-        r.expectMap(d, "domain", {"min", "max", "open"});
+        r.expectMap(d, "domain", {"min", "max", "open", "periodic", "no_slip", "wall_velocity"});
         sim.domain = r.box(d, "domain", false);
         if (YAML::Node o = d["open"]; o.IsDefined() && !o.IsNull()) {
             if (!o.IsSequence()) r.fail(o, "domain.open", fmt::format("wrong type (got {}, expected a list of faces such as [y-, x+])", Reader::show(o)));
@@ -317,6 +317,49 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                 if (bit < 0)
                     r.fail(o[k], fmt::format("domain.open[{}]", k), fmt::format("unknown face (got {}, expected one of x-, x+, y-, y+, z-, z+)", Reader::show(o[k])));
                 sim.scene.openFaces |= uint8_t(1u << bit);
+            }
+        }
+        auto faceBit = [&](const YAML::Node& n, const std::string& path) {
+            const char* names[6] = {"x-", "x+", "y-", "y+", "z-", "z+"};
+            const std::string face = n.IsScalar() ? n.Scalar() : "";
+            for (int b = 0; b < 6; ++b)
+                if (face == names[b]) return b;
+            r.fail(n, path, fmt::format("unknown face (got {}, expected one of x-, x+, y-, y+, z-, z+)", Reader::show(n)));
+        };
+        if (YAML::Node pn = d["periodic"]; pn.IsDefined() && !pn.IsNull()) {
+            if (!pn.IsSequence()) r.fail(pn, "domain.periodic", fmt::format("wrong type (got {}, expected a list of axes such as [x, z])", Reader::show(pn)));
+            for (std::size_t k = 0; k < pn.size(); ++k) {
+                const std::string q = fmt::format("domain.periodic[{}]", k);
+                const std::string ax = pn[k].IsScalar() ? pn[k].Scalar() : "";
+                const int a = ax == "x" ? 0 : ax == "y" ? 1 : ax == "z" ? 2 : -1;
+                if (a < 0) r.fail(pn[k], q, fmt::format("unknown axis (got {}, expected x, y or z)", Reader::show(pn[k])));
+                if ((sim.scene.openFaces >> (2 * a)) & 3)
+                    r.fail(pn[k], q, fmt::format("axis {} is periodic, so its faces cannot also be open", ax));
+                sim.scene.periodicAxes |= uint8_t(1u << a);
+            }
+        }
+        if (YAML::Node ns = d["no_slip"]; ns.IsDefined() && !ns.IsNull()) {
+            if (!ns.IsSequence()) r.fail(ns, "domain.no_slip", fmt::format("wrong type (got {}, expected a list of faces such as [y-])", Reader::show(ns)));
+            for (std::size_t k = 0; k < ns.size(); ++k) {
+                const std::string q = fmt::format("domain.no_slip[{}]", k);
+                const int b = faceBit(ns[k], q);
+                if ((sim.scene.openFaces >> b) & 1 || (sim.scene.periodicAxes >> (b / 2)) & 1)
+                    r.fail(ns[k], q, "an open or periodic face is not a wall");
+                sim.scene.noSlipFaces |= uint8_t(1u << b);
+            }
+        }
+        if (YAML::Node wv = d["wall_velocity"]; wv.IsDefined() && !wv.IsNull()) {
+            if (!wv.IsMap()) r.fail(wv, "domain.wall_velocity", fmt::format("wrong type (got {}, expected a map such as {{y+: [0.1, 0, 0]}})", Reader::show(wv)));
+            for (auto it = wv.begin(); it != wv.end(); ++it) {
+                const std::string q = "domain.wall_velocity." + it->first.as<std::string>();
+                const int b = faceBit(it->first, q);
+                if (!((sim.scene.noSlipFaces >> b) & 1))
+                    r.fail(it->first, q, "only a no_slip wall drags the fluid along (list the face in domain.no_slip)");
+                float v[3];
+                r.vec3(it->second, q, v);
+                if (v[b / 2] != 0.f)
+                    r.fail(it->second, q, fmt::format("a wall slides along itself: the {} component must be 0", "xyz"[b / 2]));
+                sim.scene.wallVelocity[std::size_t(b)] = {v[0], v[1], v[2]};
             }
         }
     }
@@ -354,6 +397,11 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
 
     const float spacing = sim.particleSpacing;
     const int firstFrame = shot.frames.front();
+    for (int a = 0; a < 3; ++a)
+        if ((sim.scene.periodicAxes >> a) & 1 && double(sim.domain.max[a]) - sim.domain.min[a] < 2.0 * sim.kernelRadius())
+            r.fail(root["domain"]["periodic"], "domain.periodic",
+                   fmt::format("the domain is {} m along {}, less than two kernel radii ({} m): too short to wrap",
+                               double(sim.domain.max[a]) - sim.domain.min[a], "xyz"[a], 2 * sim.kernelRadius()));
     YAML::Emitter sceneText;  // canonical scene blocks + mesh hashes -> sceneKey
     sceneText << YAML::Flow << YAML::BeginSeq << (root["domain"]["open"] ? root["domain"]["open"] : YAML::Node());
     // Import a mesh named by map[key] (a file path, relative to the shot).

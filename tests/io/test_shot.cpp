@@ -259,3 +259,25 @@ TEST(ShotScene, BadGeometryNamesTheShotLineTheKeyAndTheFile) {
               std::string::npos);
     EXPECT_NE(err("colliders:\n  - {mesh: cube.obj, transform: {scale: 0}}\n").find("zero scale"), std::string::npos);
 }
+
+TEST(ShotScene, PeriodicAndNoSlipWalls) {
+    auto withDomain = [](const std::string& extra) {
+        return replaced("  max: [1, 1, 0.5]\n", "  max: [1, 1, 0.5]\n" + extra);
+    };
+    const Shot s = loadShotFromString(withDomain("  periodic: [x, z]\n  no_slip: [y-, y+]\n  wall_velocity: {y+: [0.1, 0, 0]}\n"),
+                                      "shot.yaml", "/tmp");
+    EXPECT_EQ(s.sim.scene.periodicAxes, 0b101);
+    EXPECT_EQ(s.sim.scene.noSlipFaces, (1 << 2) | (1 << 3));
+    EXPECT_FLOAT_EQ(s.sim.scene.wallVelocity[3][0], 0.1f);
+    EXPECT_NE(errorOf(withDomain("  open: [x+]\n  periodic: [x]\n")).find("cannot also be open"), std::string::npos);
+    EXPECT_NE(errorOf(withDomain("  no_slip: [y-]\n  wall_velocity: {y-: [0, 1, 0]}\n")).find("the y component must be 0"),
+              std::string::npos);
+    EXPECT_NE(errorOf(withDomain("  wall_velocity: {y+: [1, 0, 0]}\n")).find("list the face in domain.no_slip"),
+              std::string::npos);
+    EXPECT_NE(errorOf(withDomain("  periodic: [w]\n")).find("domain.periodic[0]: unknown axis (got 'w'"), std::string::npos);
+    // 0.5 m in z is more than 2 h = 0.08 m; a 0.05 m domain is not
+    const std::string shortZ = replaced("  max: [1, 1, 0.5]\n", "  max: [1, 1, 0.05]\n  periodic: [z]\n");
+    std::string y = shortZ;
+    y.replace(y.find("max: [0.2, 0.4, 0.5]"), 20, "max: [0.2, 0.4, 0.05]");
+    EXPECT_NE(errorOf(y).find("too short to wrap"), std::string::npos) << errorOf(y);
+}
