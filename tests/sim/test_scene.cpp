@@ -402,3 +402,35 @@ TEST(Fill, SphereFillHoldsItsVolume) {
     EXPECT_NEAR(full / V, 1.0, 0.02);
     EXPECT_NEAR(h / (0.5 * V), 1.0, 0.03);
 }
+
+// A mesh emitter releases particles on the mesh's surface, area-weighted:
+// on a 2 x 1 x 1 box the two 2 x 1 faces get twice the share of a 1 x 1 face.
+TEST(Emitter, MeshSurfaceEmitterIsAreaWeighted) {
+    SimParams p = water(box(-2, -2, -2, 2, 2, 2), 0.05f);
+    p.gravity[1] = 0;
+    auto mesh = std::make_shared<TriangleMesh>();
+    for (int c = 0; c < 8; ++c) mesh->vertices.push_back({c & 1 ? 1.f : -1.f, c & 2 ? 0.5f : -0.5f, c & 4 ? 0.5f : -0.5f});
+    mesh->triangles = {{0, 2, 3}, {0, 3, 1}, {4, 5, 7}, {4, 7, 6}, {0, 1, 5}, {0, 5, 4},
+                       {2, 6, 7}, {2, 7, 3}, {0, 4, 6}, {0, 6, 2}, {1, 3, 7}, {1, 7, 5}};
+    EmitterParams e;
+    e.shape = EmitterParams::Shape::Mesh;
+    e.mesh = mesh;
+    e.rate = 1e5;
+    e.endSeconds = 0.1;  // 10,000 particles, at rest where they are born
+    p.scene.emitters.push_back(e);
+    SceneDynamics scene(p);
+    ParticleFrame f;
+    uint32_t id = 0;
+    EXPECT_EQ(scene.emit(f, 0.0, 0.1, id), 10000u);
+    int onX = 0, onYZ = 0;
+    for (std::size_t i = 0; i < f.size(); ++i) {
+        const float dx = std::fabs(std::fabs(f.px[i]) - 1.f), dy = std::fabs(std::fabs(f.py[i]) - 0.5f),
+                    dz = std::fabs(std::fabs(f.pz[i]) - 0.5f);
+        ASSERT_LT(std::min({dx, dy, dz}), 1e-5f) << "not on the surface";
+        onX += dx < 1e-5f;
+        onYZ += dy < 1e-5f || dz < 1e-5f;
+    }
+    // areas: x faces 2 x 1 = 2, y and z faces 4 x 2 = 8 of 10
+    EXPECT_NEAR(onX / 10000.0, 0.2, 0.015);
+    EXPECT_NEAR(onYZ / 10000.0, 0.8, 0.015);
+}
