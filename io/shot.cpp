@@ -171,6 +171,16 @@ public:
         return v;
     }
 
+    /// A unit vector from map[key] (default `dflt`), normalised; zero is an error.
+    std::array<float, 3> direction(const YAML::Node& map, const std::string& path, const char* key,
+                                   std::array<float, 3> dflt, const char* what) const {
+        std::array<float, 3> v = vec3(map, path, key, dflt);
+        const float l = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        if (!(l > 0)) fail(map[key], join(path, key), fmt::format("zero vector (expected {})", what));
+        for (float& c : v) c /= l;
+        return v;
+    }
+
     /// A constant (number or [x, y, z]) or keyframes: a list of
     /// {frame: F, value: V}, frames increasing; frames become seconds.
     template <int N>
@@ -538,10 +548,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                 if (shape == "disc") {
                     e.shape = EmitterParams::Shape::Disc;
                     r.vec3(r.required(en, q, "center"), q + ".center", e.center.data());
-                    e.normal = r.vec3(en, q, "normal", e.normal);
-                    const float l = std::sqrt(e.normal[0] * e.normal[0] + e.normal[1] * e.normal[1] + e.normal[2] * e.normal[2]);
-                    if (!(l > 0)) r.fail(en["normal"], q + ".normal", "zero vector (expected the disc's normal direction)");
-                    for (float& c : e.normal) c /= l;
+                    e.normal = r.direction(en, q, "normal", e.normal, "the disc's normal direction");
                     e.radius = float(r.number(en, q, "radius", 0, 0.0, HUGE_VAL, true, true));
                 } else if (shape == "box") {
                     e.shape = EmitterParams::Shape::Box;
@@ -636,10 +643,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                 r.expectMap(fn, q, {"type", "center", "axis", "strength", "radius", "inward", "lift"});
                 f.kind = ForceParams::Kind::Vortex;
                 r.vec3(r.required(fn, q, "center"), q + ".center", f.center.data());
-                f.axis = r.vec3(fn, q, "axis", f.axis);
-                const float l = std::sqrt(f.axis[0] * f.axis[0] + f.axis[1] * f.axis[1] + f.axis[2] * f.axis[2]);
-                if (!(l > 0)) r.fail(fn["axis"], q + ".axis", "zero vector (expected the vortex axis direction)");
-                for (float& c : f.axis) c /= l;
+                f.axis = r.direction(fn, q, "axis", f.axis, "the vortex axis direction");
                 f.strength = r.track<1>(r.required(fn, q, "strength"), q + ".strength", sim.fps, firstFrame);
                 f.radius = float(r.number(fn, q, "radius", 0, 0.0, HUGE_VAL, true, true));
                 f.inward = float(r.number(fn, q, "inward", 0, -HUGE_VAL, HUGE_VAL, false));

@@ -133,6 +133,11 @@ std::string runStudyPoint(const StudySpec& spec, std::size_t k) {
     const Shot shot = loadShot(spec.baseShot, sets);
     json r;
     r["error_measure"] = errorMeasure(spec.scene);
+    auto counts = [&r](const auto& res) {
+        r["particles"] = res.particles;
+        r["substeps"] = res.substeps;
+        r["wall_seconds"] = res.wallSeconds;
+    };
     if (spec.scene == "dam_break") {
         DamBreakSetup d;
         d.base = shot.sim;
@@ -162,9 +167,7 @@ std::string runStudyPoint(const StudySpec& spec, std::size_t k) {
                                       spec.validationDir.string()));
         r["error"] = sumShift / n;
         r["rms_unshifted"] = sumRaw / n;
-        r["particles"] = res.particles;
-        r["substeps"] = res.substeps;
-        r["wall_seconds"] = res.wallSeconds;
+        counts(res);
     } else if (spec.scene == "hydrostatic") {
         HydrostaticSetup h;
         h.base = shot.sim;
@@ -173,18 +176,14 @@ std::string runStudyPoint(const StudySpec& spec, std::size_t k) {
         r["pressure_max"] = res.pressureMaxError;
         r["density_mean"] = res.meanDensityError;
         r["density_max"] = res.maxDensityError;
-        r["particles"] = res.particles;
-        r["substeps"] = res.substeps;
-        r["wall_seconds"] = res.wallSeconds;
+        counts(res);
     } else {
         CouetteSetup c;
         c.base = shot.sim;
         const CouetteResult res = runCouette(c);
         r["error"] = res.rmsError;
         r["max"] = res.maxError;
-        r["particles"] = res.particles;
-        r["substeps"] = res.substeps;
-        r["wall_seconds"] = res.wallSeconds;
+        counts(res);
     }
     if (!std::isfinite(r["error"].get<double>())) throw SimulationError("error measure is not finite", 0, 0);
     return r.dump();

@@ -2,6 +2,7 @@
 // finite, inside the box, with bounded speed and density, or be refused.
 // Small counts (~600 particles) so the matrix runs in CI.
 #include "analysis.h"
+#include "box_field.h"
 #include "errors.h"
 #include "shot.h"
 #include "scene.h"
@@ -198,53 +199,16 @@ TEST(Extremes, OneParticleAndZeroParticles) {
     EXPECT_EQ(st.maxSpeed, 0.0);
 }
 
-namespace {
-/// A box collider for the extremes below (exact distance).
-class Block final : public ShapeField {
-public:
-    Box3 b;
-    struct Q final : ShapeQuery {
-        Box3 b;
-        float distance(const float p[3]) override {
-            float out = 0, in = -1e30f;
-            for (int a = 0; a < 3; ++a) {
-                const float c = 0.5f * (b.min[a] + b.max[a]), h = 0.5f * (b.max[a] - b.min[a]);
-                const float q = std::fabs(p[a] - c) - h;
-                out += std::max(q, 0.f) * std::max(q, 0.f);
-                in = std::max(in, q);
-            }
-            return std::sqrt(out) + std::min(in, 0.f);
-        }
-        void normal(const float p[3], float n[3]) override {
-            for (int a = 0; a < 3; ++a) {
-                float lo[3] = {p[0], p[1], p[2]}, hi[3] = {p[0], p[1], p[2]};
-                lo[a] -= 1e-5f, hi[a] += 1e-5f;
-                n[a] = distance(hi) - distance(lo);
-            }
-            const float l = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-            for (int a = 0; a < 3; ++a) n[a] = l > 0 ? n[a] / l : 0.f;
-        }
-    };
-    std::unique_ptr<ShapeQuery> query() const override {
-        auto q = std::make_unique<Q>();
-        q->b = b;
-        return q;
-    }
-    Box3 bounds() const override { return b; }
-    float band() const override { return 1e30f; }
-};
-} // namespace
-
 // Fluid that starts inside a collider is removed (and counted) before the
 // first step, never shot out of it; the rest runs stable.
 TEST(Extremes, ParticlesStartingInsideAColliderAreRemoved) {
     const double a = 0.02;
     SimParams p = column(a, 0.002, 400.f, 0.001f);
-    auto block = std::make_shared<Block>();
-    block->b.min[0] = 0.004f, block->b.min[1] = 0.004f, block->b.min[2] = -1.f;  // off the lattice sites
-    block->b.max[0] = 0.016f, block->b.max[1] = 0.020f, block->b.max[2] = 1.f;
+    Box3 b;  // off the lattice sites
+    b.min[0] = 0.004f, b.min[1] = 0.004f, b.min[2] = -1.f;
+    b.max[0] = 0.016f, b.max[1] = 0.020f, b.max[2] = 1.f;
     ColliderParams c;
-    c.shape = block;
+    c.shape = test::BoxField::fromBounds(b);
     p.scene.colliders.push_back(c);
     uint32_t id = 0;
     auto solver = makeSolver(p, buildInitialParticles(p, id));

@@ -1,6 +1,7 @@
 // Colliders, emitters, open faces and force fields in the WCSPH step loop,
 // with analytic shapes (the OpenVDB mesh level set is tested in
 // tests/surface/test_mesh_field.cpp).
+#include "box_field.h"
 #include "mesh_field.h"
 #include "scene.h"
 #include "solver.h"
@@ -22,47 +23,7 @@ Box3 box(float x0, float y0, float z0, float x1, float y1, float z1) {
     return b;
 }
 
-/// Exact signed distance of an axis-aligned box centred at c (rest frame).
-class BoxField final : public ShapeField {
-public:
-    BoxField(std::array<float, 3> c, std::array<float, 3> half) : c_(c), h_(half) {}
-    struct Q final : ShapeQuery {
-        std::array<float, 3> c, h;
-        float distance(const float p[3]) override {
-            float q[3], out = 0, in = -1e30f;
-            for (int a = 0; a < 3; ++a) {
-                q[a] = std::fabs(p[a] - c[a]) - h[a];
-                out += std::max(q[a], 0.f) * std::max(q[a], 0.f);
-                in = std::max(in, q[a]);
-            }
-            return std::sqrt(out) + std::min(in, 0.f);
-        }
-        void normal(const float p[3], float n[3]) override {
-            const float e = 1e-5f;
-            for (int a = 0; a < 3; ++a) {
-                float lo[3] = {p[0], p[1], p[2]}, hi[3] = {p[0], p[1], p[2]};
-                lo[a] -= e;
-                hi[a] += e;
-                n[a] = distance(hi) - distance(lo);
-            }
-            const float l = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-            for (int a = 0; a < 3; ++a) n[a] = l > 0 ? n[a] / l : 0.f;
-        }
-    };
-    std::unique_ptr<ShapeQuery> query() const override {
-        auto q = std::make_unique<Q>();
-        q->c = c_;
-        q->h = h_;
-        return q;
-    }
-    Box3 bounds() const override {
-        return box(c_[0] - h_[0], c_[1] - h_[1], c_[2] - h_[2], c_[0] + h_[0], c_[1] + h_[1], c_[2] + h_[2]);
-    }
-    float band() const override { return 1e30f; }
-
-private:
-    std::array<float, 3> c_, h_;
-};
+using test::BoxField;
 
 SimParams water(const Box3& domain, float spacing, float stiffness = 400.f) {
     SimParams p;
