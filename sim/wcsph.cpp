@@ -285,8 +285,8 @@ void WcsphSolver::sortByCell() {
 }
 
 void WcsphSolver::buildGhosts() {
-    // Images of particle i: reflect in every subset of the walls within h,
-    // except the empty subset. Counted per block, prefix-summed over blocks,
+    // Images of particle i: reflect in (or, on a periodic axis, shift across)
+    // every subset of the faces within h, except the empty subset. Counted per block, prefix-summed over blocks,
     // then filled, so the image order is fixed whatever the thread count.
     const std::size_t n = p_.size();
     const std::size_t blocks = (n + kGhostBlock - 1) / kGhostBlock;
@@ -365,7 +365,6 @@ void WcsphSolver::buildGhosts() {
                 for (int bb = 0; bb < k[1]; ++bb)
                     for (int a = 0; a < k[0]; ++a) {
                         if (a == 0 && bb == 0 && c == 0) continue;
-                        // (a == 1 is the first image of the axis, whichever wall it is behind)
                         g_.px[o] = m[0][a];
                         g_.py[o] = m[1][bb];
                         g_.pz[o] = m[2][c];

@@ -20,7 +20,10 @@
 /// until the bottom layers are over-compressed. Here every particle within h
 /// of a wall gets a mirror image behind it (and behind two or three walls at
 /// edges and corners) with the same density and pressure and the normal
-/// velocity reversed (free slip); an image is never closer than half a
+/// velocity reversed (free slip; on a no-slip face the image moves at
+/// 2 u_wall - v, so the viscous sum sees the wall's velocity there, and on
+/// a periodic axis the "image" is the particle shifted by the extent, with
+/// its velocity); an image is never closer than half a
 /// spacing behind the wall. On the initial lattice the images are
 /// exactly the missing lattice, so a box filled to its walls starts at rest
 /// density with no kick. The seed's collision rule (reflect the normal
