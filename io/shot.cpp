@@ -574,6 +574,19 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                     e.endSeconds = (ef - firstFrame) / sim.fps;
                 }
                 e.seed = uint64_t(r.integer(en, q, "seed", 1, 0, std::numeric_limits<int>::max()));
+                if (e.shape == EmitterParams::Shape::Disc && e.rate > 0) {
+                    // A disc stream holds area x normal speed / s^3 particles per
+                    // second at rest density; much more packs them too densely.
+                    const double vn = std::fabs(double(e.velocity[0]) * e.normal[0] + double(e.velocity[1]) * e.normal[1] +
+                                                double(e.velocity[2]) * e.normal[2]);
+                    const double holds = 3.14159265358979 * double(e.radius) * e.radius * vn / (double(spacing) * spacing * spacing);
+                    if (e.rate > 1.5 * holds)
+                        shot.warnings.push_back(fmt::format(
+                            "{}: {}.rate: {} particles/s into a disc stream that holds {:.0f}/s at the particle spacing "
+                            "(area x normal speed / spacing^3): the particles start {:.1f}x too densely packed and are "
+                            "pushed apart violently; lower the rate or raise the velocity along the normal",
+                            r.where(en["rate"], q + ".rate"), q, e.rate, holds, holds > 0 ? e.rate / holds : HUGE_VAL));
+                }
                 sim.scene.emitters.push_back(e);
             }
         }

@@ -281,3 +281,19 @@ TEST(ShotScene, PeriodicAndNoSlipWalls) {
     y.replace(y.find("max: [0.2, 0.4, 0.5]"), 20, "max: [0.2, 0.4, 0.05]");
     EXPECT_NE(errorOf(y).find("too short to wrap"), std::string::npos) << errorOf(y);
 }
+
+TEST(ShotScene, OverpackedDiscEmitterIsAWarning) {
+    const std::string e = "    emitters:\n      - {shape: disc, center: [0.5, 0.9, 0.25], normal: [0, -1, 0], radius: 0.05, "
+                          "velocity: [0, -1, 0], rate: RATE}\n";
+    auto shot = [&](const std::string& rate) {
+        std::string x = e;
+        x.replace(x.find("RATE"), 4, rate);
+        return loadShotFromString(sceneShot("", x), "shot.yaml", sceneDir());
+    };
+    // pi 0.05^2 m^2 x 1 m/s / 0.02^3 m^3 = 982 particles/s
+    EXPECT_TRUE(shot("900").warnings.empty());
+    const Shot over = shot("5000");
+    ASSERT_EQ(over.warnings.size(), 1u);
+    EXPECT_NE(over.warnings[0].find("holds 982/s"), std::string::npos) << over.warnings[0];
+    EXPECT_NE(over.warnings[0].find("5.1x too densely packed"), std::string::npos) << over.warnings[0];
+}
