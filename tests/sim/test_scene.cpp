@@ -8,6 +8,7 @@
 #include "sources.h"
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include <cmath>
 #include <map>
@@ -394,4 +395,50 @@ TEST(Emitter, MeshSurfaceEmitterIsAreaWeighted) {
     // areas: x faces 2 x 1 = 2, y and z faces 4 x 2 = 8 of 10
     EXPECT_NEAR(onX / 10000.0, 0.2, 0.015);
     EXPECT_NEAR(onYZ / 10000.0, 0.8, 0.015);
+}
+
+// Colliders, emitters, forces and open faces keep the solver's promise:
+// bitwise the same result whatever the thread count.
+TEST(Scene, BitwiseIdenticalForOneAndTwoThreads) {
+    auto run = [](int threads) {
+        SimParams p = water(box(0, 0, 0, 0.08f, 0.08f, 0.04f), 0.004f);
+        p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.08f, 0.03f, 0.04f));
+        p.scene.openFaces = 1 << 1;  // x+
+        ColliderParams c;
+        c.shape = std::make_shared<BoxField>(std::array<float, 3>{0.04f, 0.03f, 0.02f},
+                                             std::array<float, 3>{0.02f, 0.01f, 0.004f});
+        c.motion.rotateDegrees = Track<3>{{0.0, 1.0}, {{0, 0, 0}, {0, 360, 0}}};
+        c.motion.pivot = {0.04f, 0.03f, 0.02f};
+        c.friction = 0.3f;
+        p.scene.colliders.push_back(c);
+        EmitterParams e;
+        e.center = {0.02f, 0.07f, 0.02f};
+        e.normal = {0, -1, 0};
+        e.radius = 0.01f;
+        e.rate = 2000;
+        e.velocity = {0.5f, -0.5f, 0};
+        e.jitter = 0.1f;
+        e.lifetime = 0.05;
+        p.scene.emitters.push_back(e);
+        ForceParams v;
+        v.kind = ForceParams::Kind::Vortex;
+        v.center = {0.04f, 0, 0.02f};
+        v.strength = Track<1>::constant({2});
+        v.radius = 0.03f;
+        p.scene.forces.push_back(v);
+        ParticleFrame out;
+        tbb::task_arena arena(threads);
+        arena.execute([&] {
+            auto s = makeSolver(p, initial(p));
+            s->advanceTo(0.06, 1);
+            out = s->particles();
+        });
+        return out;
+    };
+    const ParticleFrame a = run(2), b = run(1);
+    ASSERT_EQ(a.size(), b.size());
+    EXPECT_EQ(a.px, b.px);
+    EXPECT_EQ(a.vy, b.vy);
+    EXPECT_EQ(a.id, b.id);
+    EXPECT_EQ(a.death, b.death);
 }
