@@ -446,11 +446,9 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
         shot.meshes.push_back(info);
         return m;
     };
-    auto levelSet = [&](const TriangleMesh& mesh, float voxel, float band) {
-        MeshFieldInfo fi;
-        auto f = makeMeshLevelSet(mesh, voxel, band, &fi);
-        shot.meshes.back().fieldSeconds = fi.seconds;
-        shot.meshes.back().fieldBytes = fi.bytes;
+    auto levelSet = [&](TriangleMesh mesh, float voxel, float band) {
+        auto f = std::make_shared<const LazyMeshLevelSet>(std::move(mesh), voxel, band);
+        shot.meshes.back().field = f;
         return f;
     };
 
@@ -520,7 +518,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                     if (winding)
                         fs.shape = std::make_shared<WindingNumberField>(std::move(m.mesh));
                     else
-                        fs.shape = levelSet(m.mesh, 0.5f * spacing, 2.f * spacing);
+                        fs.shape = levelSet(std::move(m.mesh), 0.5f * spacing, 2.f * spacing);
                     fp.fills.push_back(fs);
                     continue;
                 }
@@ -615,7 +613,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
             if (voxel > spacing)
                 r.fail(cn["voxel_size"], q + ".voxel_size", fmt::format("coarser than the particle spacing (got {} m, expected <= {} m): thin parts would vanish", voxel, spacing));
             // exact distances over a substep's reach: margin (s/2) + h + a voxel
-            c.shape = levelSet(m.mesh, voxel, 0.5f * spacing + sim.kernelRadius() + voxel);
+            c.shape = levelSet(std::move(m.mesh), voxel, 0.5f * spacing + sim.kernelRadius() + voxel);
             if (YAML::Node mo = cn["motion"]; mo.IsDefined() && !mo.IsNull()) {
                 const std::string mq = q + ".motion";
                 r.expectMap(mo, mq, {"pivot", "translate", "rotate"});

@@ -11,6 +11,7 @@
 #include "sim_params.h"
 
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -41,7 +42,9 @@ struct ShotMeshInfo {
     std::size_t triangles = 0, degenerateDropped = 0, boundaryEdges = 0, nonManifoldEdges = 0;
     bool closed = false, reversed = false;
     double volume = 0;
-    double fieldSeconds = 0, fieldBytes = 0;  ///< level set build
+    /// The mesh's level set (colliders, fills), built on first use; its
+    /// build time and bytes once built (LazyMeshLevelSet::info).
+    std::shared_ptr<const class LazyMeshLevelSet> field;
 };
 
 struct Shot {

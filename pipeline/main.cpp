@@ -5,6 +5,7 @@
 #include "farm.h"
 #include "interrupt.h"
 #include "frame_range.h"
+#include "mesh_field.h"
 #include "shot.h"
 #include "sim_stage.h"
 #include "study.h"
@@ -71,11 +72,15 @@ int runCheck(const Common& c) {
     if (s.emittedMax)
         fmt::print("  emitters      {} emitter(s), up to {} particles alive at once\n", shot.sim.scene.emitters.size(),
                    s.emittedMax);
-    for (const auto& m : shot.meshes)
-        fmt::print("mesh            {}: {} ({} triangles, {}{}, volume {:.6g} m^3, level set {:.2f} s, {:.1f} MiB)\n", m.key,
-                   m.file, m.triangles, m.closed ? "closed" : fmt::format("open: {} boundary edges", m.boundaryEdges),
+    for (const auto& m : shot.meshes) {
+        if (m.field) m.field->get();  // check builds the level sets to report them
+        fmt::print("mesh            {}: {} ({} triangles, {}{}, volume {:.6g} m^3{})\n", m.key, m.file, m.triangles,
+                   m.closed ? "closed" : fmt::format("open: {} boundary edges", m.boundaryEdges),
                    m.degenerateDropped ? fmt::format(", {} zero-area dropped", m.degenerateDropped) : "", m.volume,
-                   m.fieldSeconds, m.fieldBytes / (1024.0 * 1024.0));
+                   m.field ? fmt::format(", level set {:.2f} s, {:.1f} MiB", m.field->info().seconds,
+                                         m.field->info().bytes / (1024.0 * 1024.0))
+                           : "");
+    }
     for (const auto& c : shot.sim.scene.colliders)
         fmt::print("collider        '{}'{}, restitution {}, friction {}\n", c.name,
                    c.motion.animated() ? " (animated)" : "", c.restitution, c.friction);

@@ -5,6 +5,7 @@
 #include "errors.h"
 #include "file_lock.h"
 #include "interrupt.h"
+#include "mesh_field.h"
 #include "frame_range.h"
 #include "neighbor_grid.h"
 #include "particle_cache.h"
@@ -94,8 +95,8 @@ json meshesJson(const Shot& shot) {
                      {"closed", m.closed},
                      {"reversed", m.reversed},
                      {"volume", m.volume},
-                     {"level_set_seconds", m.fieldSeconds},
-                     {"level_set_bytes", m.fieldBytes}});
+                     {"level_set_seconds", m.field && m.field->built() ? m.field->info().seconds : 0.0},
+                     {"level_set_bytes", m.field && m.field->built() ? m.field->info().bytes : 0.0}});
     return a;
 }
 
@@ -199,6 +200,11 @@ void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
 
 SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     const auto t0 = std::chrono::steady_clock::now();
+    // Collider level sets are needed by every substep: build them now, so
+    // their memory is in the estimate and their cost in the log. Fill shapes
+    // are built only if the run starts from the initial state.
+    for (const auto& m : shot.meshes)
+        if (m.field && m.key.rfind("colliders", 0) == 0) m.field->get();
     const ShotSummary summary = summarizeShot(shot);
     refuseIfTooBig(shot, summary);
     std::vector<int> want = opt.frames ? *opt.frames : shot.frames;

@@ -59,6 +59,39 @@ private:
 
 } // namespace
 
+namespace {
+float halfWidthVoxels(float voxelSize, float bandWidth) { return std::max(3.f, std::ceil(bandWidth / voxelSize)); }
+Box3 meshBounds(const TriangleMesh& mesh) {
+    Box3 b;
+    for (int a = 0; a < 3; ++a) {
+        b.min[a] = std::numeric_limits<float>::max();
+        b.max[a] = -std::numeric_limits<float>::max();
+    }
+    for (const auto& v : mesh.vertices)
+        for (int a = 0; a < 3; ++a) {
+            b.min[a] = std::min(b.min[a], v[a]);
+            b.max[a] = std::max(b.max[a], v[a]);
+        }
+    return b;
+}
+} // namespace
+
+LazyMeshLevelSet::LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float bandWidth)
+    : mesh_(std::move(mesh)),
+      voxel_(voxelSize),
+      bandWidth_(bandWidth),
+      band_((halfWidthVoxels(voxelSize, bandWidth) - 1) * voxelSize),
+      bounds_(meshBounds(mesh_)) {}
+
+const ShapeField& LazyMeshLevelSet::get() const {
+    std::call_once(once_, [&] {
+        field_ = makeMeshLevelSet(mesh_, voxel_, bandWidth_, &info_);
+        mesh_ = {};  // the grid is all a query needs
+        built_.store(true, std::memory_order_release);
+    });
+    return *field_;
+}
+
 std::shared_ptr<const ShapeField> makeMeshLevelSet(const TriangleMesh& mesh, float voxelSize, float bandWidth,
                                                    MeshFieldInfo* info) {
     openvdb::initialize();
@@ -66,22 +99,12 @@ std::shared_ptr<const ShapeField> makeMeshLevelSet(const TriangleMesh& mesh, flo
     const auto xform = openvdb::math::Transform::createLinearTransform(voxelSize);
     std::vector<openvdb::Vec3s> points;
     points.reserve(mesh.vertices.size());
-    Box3 b;
-    for (int a = 0; a < 3; ++a) {
-        b.min[a] = std::numeric_limits<float>::max();
-        b.max[a] = -std::numeric_limits<float>::max();
-    }
-    for (const auto& v : mesh.vertices) {
-        points.emplace_back(v[0] / voxelSize, v[1] / voxelSize, v[2] / voxelSize);  // index space
-        for (int a = 0; a < 3; ++a) {
-            b.min[a] = std::min(b.min[a], v[a]);
-            b.max[a] = std::max(b.max[a], v[a]);
-        }
-    }
+    const Box3 b = meshBounds(mesh);
+    for (const auto& v : mesh.vertices) points.emplace_back(v[0] / voxelSize, v[1] / voxelSize, v[2] / voxelSize);  // index space
     std::vector<openvdb::Vec3I> tris;
     tris.reserve(mesh.triangles.size());
     for (const auto& t : mesh.triangles) tris.emplace_back(t[0], t[1], t[2]);
-    const float halfWidth = std::max(3.f, std::ceil(bandWidth / voxelSize));
+    const float halfWidth = halfWidthVoxels(voxelSize, bandWidth);
     openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> adapter(points, tris);
     auto grid = openvdb::tools::meshToVolume<openvdb::FloatGrid>(adapter, *xform, halfWidth, halfWidth);
     if (info) {

@@ -9,7 +9,9 @@
 #include "mesh.h"
 #include "scene.h"
 
+#include <atomic>
 #include <memory>
+#include <mutex>
 
 namespace sphfx {
 
@@ -23,5 +25,30 @@ struct MeshFieldInfo {
 /// on both sides (rounded up to whole voxels, at least 3).
 std::shared_ptr<const ShapeField> makeMeshLevelSet(const TriangleMesh& mesh, float voxelSize, float bandWidth,
                                                    MeshFieldInfo* info = nullptr);
+
+/// The same level set, built on first use (thread-safe): a shot read by the
+/// surfacing stage, `status` or the farm submitter never pays for it.
+/// bounds() and band() are known without building; `info()` is filled once
+/// built (`built()`).
+class LazyMeshLevelSet final : public ShapeField {
+public:
+    LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float bandWidth);
+    std::unique_ptr<ShapeQuery> query() const override { return get().query(); }
+    Box3 bounds() const override { return bounds_; }
+    float band() const override { return band_; }
+    double bytes() const override { return built() ? info_.bytes : 0.0; }
+    bool built() const { return built_.load(std::memory_order_acquire); }
+    const MeshFieldInfo& info() const { return info_; }
+    const ShapeField& get() const;
+
+private:
+    mutable TriangleMesh mesh_;  // freed once the grid is built
+    float voxel_, bandWidth_, band_;
+    Box3 bounds_;
+    mutable std::once_flag once_;
+    mutable std::shared_ptr<const ShapeField> field_;
+    mutable MeshFieldInfo info_;
+    mutable std::atomic<bool> built_{false};
+};
 
 } // namespace sphfx

@@ -4,7 +4,9 @@
 #include "checkpoint.h"
 #include "particle_cache.h"
 #include "shot.h"
+#include "mesh_field.h"
 #include "sim_stage.h"
+#include "surface_stage.h"
 
 #include <gtest/gtest.h>
 
@@ -137,5 +139,26 @@ TEST(SceneShots, EditingAMeshFileInvalidatesTheFrames) {
     std::ofstream(d / "paddle.obj", std::ios::app) << "v 2 2 2\n";  // same faces, new file bytes
     const Shot edited = loadShot(d / "shot.yaml");
     EXPECT_FALSE(simFrameUpToDate(edited, 3, simParamsHash(edited)));
+    fs::remove_all(d);
+}
+
+// Reading a shot builds no level set; the sim stage builds the collider's,
+// the surfacing stage (a farm task of its own) never does.
+TEST(SceneShots, OnlyTheSimStageBuildsColliderLevelSets) {
+    const fs::path d = emitterShot("lazy");
+    const Shot shot = loadShot(d / "shot.yaml");
+    ASSERT_EQ(shot.meshes.size(), 1u);
+    EXPECT_FALSE(shot.meshes[0].field->built());
+    SimStageOptions o = quiet();
+    o.frames = std::vector<int>{1, 2};
+    runSimStage(shot, o);
+    EXPECT_TRUE(shot.meshes[0].field->built());
+    EXPECT_GT(shot.meshes[0].field->info().bytes, 0.0);
+    const Shot again = loadShot(d / "shot.yaml");
+    SurfaceStageOptions so;
+    so.quiet = true;
+    so.frames = std::vector<int>{1, 2};
+    runSurfaceStage(again, so);
+    EXPECT_FALSE(again.meshes[0].field->built());
     fs::remove_all(d);
 }
