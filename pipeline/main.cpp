@@ -56,6 +56,8 @@ void addShotOptions(CLI::App* sub, Common& c, bool withFrames) {
 
 int runCheck(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
+    for (const auto& m : shot.meshes)
+        if (m.field) m.field->get();  // check builds the level sets: their memory is in the estimate
     const ShotSummary s = summarizeShot(shot);
     fmt::print("shot            {}\n", c.shot);
     fmt::print("frames          {} ({} frames at {} fps, {:.4g} s)\n", shot.framesText, shot.frames.size(),
@@ -73,7 +75,6 @@ int runCheck(const Common& c) {
         fmt::print("  emitters      {} emitter(s), up to {} particles alive at once\n", shot.sim.scene.emitters.size(),
                    s.emittedMax);
     for (const auto& m : shot.meshes) {
-        if (m.field) m.field->get();  // check builds the level sets to report them
         fmt::print("mesh            {}: {} ({} triangles, {}{}, volume {:.6g} m^3{})\n", m.key, m.file, m.triangles,
                    m.closed ? "closed" : fmt::format("open: {} boundary edges", m.boundaryEdges),
                    m.degenerateDropped ? fmt::format(", {} zero-area dropped", m.degenerateDropped) : "", m.volume,
