@@ -162,3 +162,29 @@ TEST(SceneShots, OnlyTheSimStageBuildsColliderLevelSets) {
     EXPECT_FALSE(again.meshes[0].field->built());
     fs::remove_all(d);
 }
+
+// A mesh fill through the whole sim stage (its level set built on first use
+// by the initial fill): half a 4 cm cube at 4 mm holds 10 x 5 x 10 particles
+// (the cube is placed off the lattice sites, so none sits on its faces).
+TEST(SceneShots, MeshFillThroughTheSimStage) {
+    const fs::path d = emitterShot("fill");
+    std::ofstream(d / "fill.yaml") << R"(frames: 1-2
+fps: 60
+output: out
+domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.06]}
+particle_spacing: 0.004
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 300
+    sources:
+      - mesh: {file: paddle.obj, transform: {scale: 0.04, translate: [0.011, 0.0, 0.011]}, level: 0.5}
+)";
+    const Shot shot = loadShot(d / "fill.yaml");
+    const SimStageResult r = runSimStage(shot, quiet());
+    EXPECT_EQ(r.framesWritten, 2);
+    EXPECT_EQ(r.particles, 500u);
+    EXPECT_TRUE(shot.meshes[0].field->built());
+    fs::remove_all(d);
+}
