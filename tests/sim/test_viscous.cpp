@@ -41,5 +41,9 @@ TEST(Couette, StartUpProfileFollowsTheSeriesSolution) {
     // the wall drags the fluid: the top layer moves, the bottom barely
     EXPECT_GT(r.simulated.back().back(), 0.8);
     EXPECT_LT(r.simulated.front().front(), 0.05);
-    EXPECT_LT(r.rmsError, 0.02);  // 2 % of U; a 10 % viscosity error moves the early profiles by about that
+    // Sensitivity: early on u ~ U erfc(eta), eta = (H - y)/(2 sqrt(nu t)), so
+    // du/d(ln nu) = U eta exp(-eta^2)/sqrt(pi) <= 0.24 U: an effective
+    // viscosity 10 % off moves some layer by ~2.3 % of U. The gates sit below that.
+    EXPECT_LT(r.rmsError, 0.02);
+    EXPECT_LT(r.maxError, 0.02);
 }
