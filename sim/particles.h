@@ -6,6 +6,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 namespace sphfx {
@@ -41,6 +42,24 @@ struct ParticleFrame {
         if (!pressure.empty()) pressure.resize(n);
         if (!fluid.empty()) fluid.resize(n);
         if (!death.empty()) death.resize(n);
+    }
+    /// Append n particles (arrays uninitialised but for the optional ones)
+    /// and return the index of the first. `fluid` is kept (or started, the
+    /// earlier particles as fluid 0) when withFluid, the new ones set to
+    /// fluidIndex; `death` likewise when withDeath, new ones never dying
+    /// (+inf); `pressure` follows if in use. The one way particles are added.
+    std::size_t append(std::size_t n, bool withFluid, uint8_t fluidIndex, bool withDeath) {
+        const std::size_t base = size();
+        resize(base + n);  // optional arrays in use grow too, with zeros
+        if (withFluid) {
+            fluid.resize(base, 0);  // earlier particles: fluid 0 if the array is new
+            fluid.resize(base + n, fluidIndex);
+        }
+        if (withDeath) {
+            death.resize(base, std::numeric_limits<float>::infinity());
+            death.resize(base + n, std::numeric_limits<float>::infinity());
+        }
+        return base;
     }
     void reserve(std::size_t n) {
         px.reserve(n); py.reserve(n); pz.reserve(n);

@@ -442,18 +442,8 @@ uint64_t SceneDynamics::emit(ParticleFrame& p, double t0, double t1, uint32_t& n
         const EmitterParams& em = emitters_[e];
         const uint64_t a = em.emittedBy(t0), b = em.emittedBy(t1);
         if (b <= a) continue;
-        const std::size_t base = p.size(), n = std::size_t(b - a);
-        if (multiFluid_ && p.fluid.size() < base) p.fluid.resize(base, 0);
-        if (death && p.death.size() < base) p.death.resize(base, kInf);
-        p.resize(base + n);  // sizes the optional arrays in use too (with zeros), not empty ones
-        if (multiFluid_) {
-            p.fluid.resize(base + n);
-            std::fill(p.fluid.begin() + std::ptrdiff_t(base), p.fluid.end(), em.fluid);
-        }
-        if (death) {
-            p.death.resize(base + n);
-            std::fill(p.death.begin() + std::ptrdiff_t(base), p.death.end(), kInf);
-        }
+        const std::size_t n = std::size_t(b - a);
+        const std::size_t base = p.append(n, multiFluid_, em.fluid, death);
         if (!p.pressure.empty() || base == 0) p.pressure.resize(base + n, 0.f);
         // An orthonormal basis of the disc.
         float t1v[3] = {0, 0, 0}, t2v[3];
@@ -590,14 +580,7 @@ std::size_t fillShape(const FillSource& f, const Box3& domain, float spacing, ui
     });
     std::size_t count = 0;
     for (const auto& s : slabs) count += s.size();
-    const std::size_t base = out.size();
-    if (multiFluid && out.fluid.size() < base) out.fluid.resize(base, 0);
-    out.resize(base + count);  // sizes `fluid` too when in use (with zeros)
-    if (multiFluid) {
-        out.fluid.resize(base + count);
-        std::fill(out.fluid.begin() + std::ptrdiff_t(base), out.fluid.end(), fluid);
-    }
-    std::size_t i = base;
+    std::size_t i = out.append(count, multiFluid, fluid, !out.death.empty());
     for (const auto& s : slabs)
         for (const auto& x : s) {
             out.px[i] = x[0];

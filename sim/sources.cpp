@@ -21,10 +21,7 @@ std::size_t fillBox(const Box3& box, float spacing, uint8_t fluid, bool multiFlu
         start[a] = box.min[a] + 0.5 * (L - double(n[a]) * spacing) + 0.5 * spacing;
     }
     const std::size_t count = std::size_t(n[0]) * n[1] * n[2];
-    const std::size_t base = out.size();
-    out.resize(base + count);
-    if (multiFluid) out.fluid.resize(base + count, 0);
-    std::size_t i = base;
+    std::size_t i = out.append(count, multiFluid, fluid, !out.death.empty());
     for (int k = 0; k < n[2]; ++k)
         for (int j = 0; j < n[1]; ++j)
             for (int l = 0; l < n[0]; ++l, ++i) {
@@ -34,7 +31,6 @@ std::size_t fillBox(const Box3& box, float spacing, uint8_t fluid, bool multiFlu
                 out.vx[i] = out.vy[i] = out.vz[i] = 0.f;
                 out.density[i] = 0.f;
                 out.id[i] = nextId++;
-                if (multiFluid) out.fluid[i] = fluid;
             }
     return count;
 }

@@ -322,6 +322,7 @@ void WcsphSolver::buildGhosts() {
         }
     };
     const uint8_t noSlip = params_.scene.noSlipFaces;
+    const bool freeSlipOnly = noSlip == 0 && periodic == 0;
     const auto& wallV = params_.scene.wallVelocity;
     // Image velocity: free slip reverses the normal component; no slip
     // reflects the whole velocity about the wall's (2 u_wall - v), so the
@@ -368,13 +369,19 @@ void WcsphSolver::buildGhosts() {
                         g_.px[o] = m[0][a];
                         g_.py[o] = m[1][bb];
                         g_.pz[o] = m[2][c];
-                        float w[3] = {v[0], v[1], v[2]};
-                        reflect(w, fc[0][a]);
-                        reflect(w, fc[1][bb]);
-                        reflect(w, fc[2][c]);
-                        g_.vx[o] = w[0];
-                        g_.vy[o] = w[1];
-                        g_.vz[o] = w[2];
+                        if (freeSlipOnly) {  // the common case: reflected components reverse
+                            g_.vx[o] = a ? -v[0] : v[0];
+                            g_.vy[o] = bb ? -v[1] : v[1];
+                            g_.vz[o] = c ? -v[2] : v[2];
+                        } else {
+                            float w[3] = {v[0], v[1], v[2]};
+                            reflect(w, fc[0][a]);
+                            reflect(w, fc[1][bb]);
+                            reflect(w, fc[2][c]);
+                            g_.vx[o] = w[0];
+                            g_.vy[o] = w[1];
+                            g_.vz[o] = w[2];
+                        }
                         g_.id[o] = uint32_t(i);
                         if (multi) g_.fluid[o] = p_.fluid[i];
                         ++o;
