@@ -1,5 +1,8 @@
 #include "particle_cache.h"
 
+#include <cmath>
+#include <limits>
+
 #include "atomic_file.h"
 #include "errors.h"
 #include "vdb_uuid.h"
@@ -48,6 +51,14 @@ struct IntFromU32 {
     void get(int32_t& out, std::size_t i) const { out = int32_t(v[i]); }
     void get(int32_t& out, std::size_t i, openvdb::Index) const { out = int32_t(v[i]); }
 };
+struct LifeLeft {  // seconds to a particle's death at time t; -1: it never dies
+    using value_type = float;
+    const std::vector<float>& death;
+    double t;
+    std::size_t size() const { return death.size(); }
+    void get(float& out, std::size_t i) const { out = std::isinf(death[i]) ? -1.f : float(death[i] - t); }
+    void get(float& out, std::size_t i, openvdb::Index) const { get(out, i); }
+};
 struct IntFromU8 {
     using value_type = int32_t;
     const std::vector<uint8_t>& v;
@@ -75,6 +86,7 @@ void writeParticleCache(const fs::path& path, const ParticleFrame& p, float voxe
     if (!p.pressure.empty()) addAttribute<float>(*grid, *index, "pressure", ScalarWrap<float>{p.pressure});
     addAttribute<int32_t>(*grid, *index, "id", IntFromU32{p.id});
     if (!p.fluid.empty()) addAttribute<int32_t>(*grid, *index, "fluid", IntFromU8{p.fluid});
+    if (!p.death.empty()) addAttribute<float>(*grid, *index, "life_left", LifeLeft{p.death, p.timeSeconds});
     grid->setName("points");
     grid->insertMeta("frame", openvdb::Int32Metadata(meta.frame));
     grid->insertMeta("time", openvdb::DoubleMetadata(meta.timeSeconds));
@@ -110,6 +122,8 @@ ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
     auto leaf0 = grid->tree().cbeginLeaf();
     const bool hasPressure = leaf0 && leaf0->hasAttribute("pressure");
     const bool hasFluid = leaf0 && leaf0->hasAttribute("fluid");
+    const bool hasLife = leaf0 && leaf0->hasAttribute("life_left");
+    const double time = grid->metaValue<double>("time");
     for (auto leaf = grid->tree().cbeginLeaf(); leaf; ++leaf) {
         vp::AttributeHandle<openvdb::Vec3f> P(leaf->constAttributeArray("P"));
         vp::AttributeHandle<openvdb::Vec3f> V(leaf->constAttributeArray("v"));
@@ -117,6 +131,8 @@ ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
         vp::AttributeHandle<int32_t> I(leaf->constAttributeArray("id"));
         std::unique_ptr<vp::AttributeHandle<float>> Pr;
         std::unique_ptr<vp::AttributeHandle<int32_t>> F;
+        std::unique_ptr<vp::AttributeHandle<float>> L;
+        if (hasLife) L = std::make_unique<vp::AttributeHandle<float>>(leaf->constAttributeArray("life_left"));
         if (hasPressure) Pr = std::make_unique<vp::AttributeHandle<float>>(leaf->constAttributeArray("pressure"));
         if (hasFluid) F = std::make_unique<vp::AttributeHandle<int32_t>>(leaf->constAttributeArray("fluid"));
         for (auto it = leaf->beginIndexOn(); it; ++it) {
@@ -132,6 +148,10 @@ ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
             out.id.push_back(uint32_t(I.get(*it)));
             if (Pr) out.pressure.push_back(Pr->get(*it));
             if (F) out.fluid.push_back(uint8_t(F->get(*it)));
+            if (L) {
+                const float left = L->get(*it);
+                out.death.push_back(left < 0.f ? std::numeric_limits<float>::infinity() : float(time + left));
+            }
         }
     }
     if (meta) {

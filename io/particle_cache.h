@@ -4,7 +4,8 @@
 ///
 /// Attributes: P (position), v (velocity, Houdini's name), density,
 /// pressure (when present in the frame), id (int32), fluid (int32, only for
-/// multi-fluid scenes). Grid metadata: frame, time (simulated seconds), plus
+/// multi-fluid scenes), life_left (float seconds to the particle's death, -1
+/// for one that never dies; only when an emitter has a lifetime). Grid metadata: frame, time (simulated seconds), plus
 /// whatever the caller adds. Positions are stored uncompressed (NullCodec).
 /// Written atomically (atomic_file.h). OpenVDB stays inside the .cpp.
 #pragma once

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -102,4 +103,30 @@ TEST(ParticleCache, UnwritableTargetIsAnErrorAndLeavesNothing) {
     for (const auto& e : fs::directory_iterator(dir)) files += e.path().filename() != "blocker";
     EXPECT_EQ(files, 0u);
     fs::remove_all(dir);
+}
+
+// Emitter lifetimes reach the cache as `life_left` (seconds, -1 = forever),
+// only when the frame has death times, and read back as death times.
+TEST(ParticleCache, LifeLeftOnlyWithLifetimesAndRoundTrips) {
+    const fs::path d = tempDir("life");
+    ParticleFrame p = sample(50, false);
+    p.timeSeconds = 2.0;
+    writeParticleCache(d / "plain.vdb", p, 0.05f, CacheMetadata{});
+    EXPECT_TRUE(readParticleCache(d / "plain.vdb").death.empty());
+    p.death.resize(p.size());
+    for (std::size_t i = 0; i < p.size(); ++i)
+        p.death[i] = i % 5 == 0 ? std::numeric_limits<float>::infinity() : 2.0f + 0.01f * float(i);
+    CacheMetadata meta;
+    meta.timeSeconds = 2.0;
+    writeParticleCache(d / "life.vdb", p, 0.05f, meta);
+    const ParticleFrame q = readParticleCache(d / "life.vdb");
+    ASSERT_EQ(q.death.size(), p.size());
+    std::map<uint32_t, float> byId;
+    for (std::size_t i = 0; i < p.size(); ++i) byId[p.id[i]] = p.death[i];
+    for (std::size_t i = 0; i < q.size(); ++i) {
+        const float want = byId.at(q.id[i]);
+        if (std::isinf(want)) EXPECT_TRUE(std::isinf(q.death[i]));
+        else EXPECT_NEAR(q.death[i], want, 1e-6f);
+    }
+    fs::remove_all(d);
 }
