@@ -71,17 +71,17 @@ TEST(SceneShots, TorusBoxKeepsTheWaterOutOfTheTorus) {
 }
 
 namespace {
-fs::path emitterShot(const std::string& name) {
+/// A shot folder with a unit cube "paddle.obj" and shot.yaml: `head`
+/// (frames, domain) + a water fluid + `rest` (its sources onwards).
+fs::path shotDir(const std::string& name, const std::string& head, const std::string& rest) {
     const fs::path dir = fs::temp_directory_path() / ("sphfx_scene_" + name + "_" + std::to_string(::getpid()));
     fs::remove_all(dir);
     fs::create_directories(dir);
     std::ofstream(dir / "paddle.obj") << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
                                          "f 1 4 3\nf 1 3 2\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\n"
                                          "f 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n";
-    std::ofstream(dir / "shot.yaml") << R"(frames: 1-10
-fps: 60
+    std::ofstream(dir / "shot.yaml") << head << R"(
 output: out
-domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.04], open: [x+]}
 particle_spacing: 0.004
 fluids:
   - name: water
@@ -89,6 +89,14 @@ fluids:
     viscosity: 0.001
     stiffness: 300
     sources:
+)" << rest;
+    return dir;
+}
+
+fs::path emitterShot(const std::string& name) {
+    return shotDir(name, R"(frames: 1-10
+fps: 60
+domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.04], open: [x+]})", R"(
       - box: {min: [0, 0, 0], max: [0.04, 0.03, 0.04]}
     emitters:
       - {shape: disc, center: [0.02, 0.08, 0.02], normal: [0, -1, 0], radius: 0.01, rate: 4000,
@@ -101,8 +109,7 @@ colliders:
       translate: [{frame: 1, value: [0, 0, 0]}, {frame: 10, value: [-0.03, 0, 0]}]
 forces:
   - {type: vortex, center: [0.06, 0, 0.02], axis: [0, 1, 0], strength: 2, radius: 0.03}
-)";
-    return dir;
+)");
 }
 } // namespace
 
@@ -167,21 +174,10 @@ TEST(SceneShots, OnlyTheSimStageBuildsColliderLevelSets) {
 // by the initial fill): half a 4 cm cube at 4 mm holds 10 x 5 x 10 particles
 // (the cube is placed off the lattice sites, so none sits on its faces).
 TEST(SceneShots, MeshFillThroughTheSimStage) {
-    const fs::path d = emitterShot("fill");
-    std::ofstream(d / "fill.yaml") << R"(frames: 1-2
-fps: 60
-output: out
-domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.06]}
-particle_spacing: 0.004
-fluids:
-  - name: water
-    rest_density: 1000
-    viscosity: 0.001
-    stiffness: 300
-    sources:
-      - mesh: {file: paddle.obj, transform: {scale: 0.04, translate: [0.011, 0.0, 0.011]}, level: 0.5}
-)";
-    const Shot shot = loadShot(d / "fill.yaml");
+    const fs::path d = shotDir("fill", "frames: 1-2\nfps: 60\ndomain: {min: [0, 0, 0], max: [0.12, 0.1, 0.06]}",
+                               "      - mesh: {file: paddle.obj, transform: {scale: 0.04, translate: [0.011, 0.0, 0.011]}, "
+                               "level: 0.5}\n");
+    const Shot shot = loadShot(d / "shot.yaml");
     const SimStageResult r = runSimStage(shot, quiet());
     EXPECT_EQ(r.framesWritten, 2);
     EXPECT_EQ(r.particles, 500u);
