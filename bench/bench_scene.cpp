@@ -58,9 +58,7 @@ public:
         tree_->accelerate_distance_queries();
         inside_ = std::make_unique<Inside>(*tree_);
         (*inside_)(K::Point_3(0, 0, 0));  // build lazily-made state before threads share it
-        for (int a = 0; a < 3; ++a) b_.min[a] = 1e30f, b_.max[a] = -1e30f;
-        for (const auto& p : m.vertices)
-            for (int a = 0; a < 3; ++a) b_.min[a] = std::min(b_.min[a], p[a]), b_.max[a] = std::max(b_.max[a], p[a]);
+        b_ = boundsOf(m);
     }
     struct Q final : ShapeQuery {
         const CgalField* f;

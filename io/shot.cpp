@@ -316,19 +316,6 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
         const YAML::Node d = r.required(root, "", "domain");
         r.expectMap(d, "domain", {"min", "max", "open", "periodic", "no_slip", "wall_velocity"});
         sim.domain = r.box(d, "domain", false);
-        if (YAML::Node o = d["open"]; o.IsDefined() && !o.IsNull()) {
-            if (!o.IsSequence()) r.fail(o, "domain.open", fmt::format("wrong type (got {}, expected a list of faces such as [y-, x+])", Reader::show(o)));
-            const char* names[6] = {"x-", "x+", "y-", "y+", "z-", "z+"};
-            for (std::size_t k = 0; k < o.size(); ++k) {
-                const std::string face = o[k].IsScalar() ? o[k].Scalar() : "";
-                int bit = -1;
-                for (int b = 0; b < 6; ++b)
-                    if (face == names[b]) bit = b;
-                if (bit < 0)
-                    r.fail(o[k], fmt::format("domain.open[{}]", k), fmt::format("unknown face (got {}, expected one of x-, x+, y-, y+, z-, z+)", Reader::show(o[k])));
-                sim.scene.openFaces |= uint8_t(1u << bit);
-            }
-        }
         auto faceBit = [&](const YAML::Node& n, const std::string& path) {
             const char* names[6] = {"x-", "x+", "y-", "y+", "z-", "z+"};
             const std::string face = n.IsScalar() ? n.Scalar() : "";
@@ -336,6 +323,11 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                 if (face == names[b]) return b;
             r.fail(n, path, fmt::format("unknown face (got {}, expected one of x-, x+, y-, y+, z-, z+)", Reader::show(n)));
         };
+        if (YAML::Node o = d["open"]; o.IsDefined() && !o.IsNull()) {
+            if (!o.IsSequence()) r.fail(o, "domain.open", fmt::format("wrong type (got {}, expected a list of faces such as [y-, x+])", Reader::show(o)));
+            for (std::size_t k = 0; k < o.size(); ++k)
+                sim.scene.openFaces |= uint8_t(1u << faceBit(o[k], fmt::format("domain.open[{}]", k)));
+        }
         if (YAML::Node pn = d["periodic"]; pn.IsDefined() && !pn.IsNull()) {
             if (!pn.IsSequence()) r.fail(pn, "domain.periodic", fmt::format("wrong type (got {}, expected a list of axes such as [x, z])", Reader::show(pn)));
             for (std::size_t k = 0; k < pn.size(); ++k) {
@@ -500,18 +492,14 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                                            mn["file"].Scalar(), m.report.boundaryEdges, m.report.nonManifoldEdges));
                     if (mn["level"] && mn["height"])
                         r.fail(mn, q, "give either level (a fraction of the mesh's height) or height (metres), not both");
-                    float lo = 1e30f, hi = -1e30f;
-                    for (const auto& v : m.mesh.vertices) lo = std::min(lo, v[1]), hi = std::max(hi, v[1]);
+                    const Box3 mb = boundsOf(m.mesh);
+                    const float lo = mb.min[1], hi = mb.max[1];
                     const double level = r.number(mn, q, "level", 1.0, 0.0, 1.0, false);
                     FillSource fs;
                     fs.levelY = mn["height"] ? float(r.number(mn, q, "height", 0, -HUGE_VAL, HUGE_VAL, false))
                                              : float(lo + level * (hi - lo));
                     double bboxVolume = 1;
-                    for (int a = 0; a < 3; ++a) {
-                        float l = 1e30f, h = -1e30f;
-                        for (const auto& v : m.mesh.vertices) l = std::min(l, v[a]), h = std::max(h, v[a]);
-                        bboxVolume *= double(h - l);
-                    }
+                    for (int a = 0; a < 3; ++a) bboxVolume *= double(mb.max[a]) - mb.min[a];
                     // an open mesh's volume is not defined: its box bounds it
                     fs.volume = (m.report.closed ? m.report.volume : bboxVolume) *
                                 std::clamp(double(fs.levelY - lo) / double(hi - lo), 0.0, 1.0);

@@ -4,7 +4,11 @@
 /// shared vertices, per-vertex normals, counter-clockwise (outward) triangles.
 #pragma once
 
+#include "particles.h"
+
+#include <algorithm>
 #include <array>
+#include <limits>
 #include <cstdint>
 #include <vector>
 
@@ -16,5 +20,20 @@ struct TriangleMesh {
     std::vector<std::array<uint32_t, 3>> triangles;
     bool empty() const { return triangles.empty(); }
 };
+
+/// Axis-aligned bounds of the vertices (inverted, min > max, when there are none).
+inline Box3 boundsOf(const TriangleMesh& m) {
+    Box3 b;
+    for (int a = 0; a < 3; ++a) {
+        b.min[a] = std::numeric_limits<float>::max();
+        b.max[a] = -std::numeric_limits<float>::max();
+    }
+    for (const auto& v : m.vertices)
+        for (int a = 0; a < 3; ++a) {
+            b.min[a] = std::min(b.min[a], v[a]);
+            b.max[a] = std::max(b.max[a], v[a]);
+        }
+    return b;
+}
 
 } // namespace sphfx

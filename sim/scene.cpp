@@ -161,17 +161,7 @@ Box3 SphereField::bounds() const {
     return b;
 }
 
-WindingNumberField::WindingNumberField(TriangleMesh mesh) : mesh_(std::move(mesh)) {
-    for (int k = 0; k < 3; ++k) {
-        bounds_.min[k] = kInf;
-        bounds_.max[k] = -kInf;
-    }
-    for (const auto& v : mesh_.vertices)
-        for (int k = 0; k < 3; ++k) {
-            bounds_.min[k] = std::min(bounds_.min[k], v[k]);
-            bounds_.max[k] = std::max(bounds_.max[k], v[k]);
-        }
-}
+WindingNumberField::WindingNumberField(TriangleMesh mesh) : mesh_(std::move(mesh)), bounds_(boundsOf(mesh_)) {}
 
 std::unique_ptr<ShapeQuery> WindingNumberField::query() const { return std::make_unique<WindingQuery>(*this); }
 
@@ -239,6 +229,7 @@ SceneDynamics::SceneDynamics(const SimParams& params)
     for (const auto& e : params.scene.emitters) {
         if (!(e.rate > 0)) continue;  // emits nothing: costs nothing
         emitters_.push_back(e);
+        deathTimes_ = deathTimes_ || e.lifetime > 0;
         std::vector<double> cdf;
         if (e.shape == EmitterParams::Shape::Mesh && e.mesh) {
             double acc = 0;
@@ -258,11 +249,6 @@ SceneDynamics::SceneDynamics(const SimParams& params)
     }
 }
 
-bool SceneDynamics::needsDeathTimes() const {
-    for (const auto& e : emitters_)
-        if (e.lifetime > 0) return true;
-    return false;
-}
 
 std::array<float, 3> SceneDynamics::uniformAcceleration(double t) const {
     std::array<float, 3> a = gravity_;

@@ -203,7 +203,6 @@ struct SceneParams {
     std::array<std::array<float, 3>, 6> wallVelocity{};
     /// Bit a: axis a wraps round (both faces); needs an extent >= 2 h.
     uint8_t periodicAxes = 0;
-    bool empty() const { return colliders.empty() && emitters.empty() && forces.empty() && openFaces == 0; }
 };
 
 /// Counts a frame's log reports.
@@ -213,13 +212,6 @@ struct SceneCounts {
     uint64_t removedExpired = 0;   ///< lifetime over
     uint64_t removedInCollider = 0;  ///< started inside a collider
     uint64_t collisions = 0;       ///< particle-substeps that hit a collider
-    void add(const SceneCounts& o) {
-        emitted += o.emitted;
-        removedOutside += o.removedOutside;
-        removedExpired += o.removedExpired;
-        removedInCollider += o.removedInCollider;
-        collisions += o.collisions;
-    }
 };
 
 struct SimParams;
@@ -232,11 +224,10 @@ public:
 
     bool hasColliders() const { return !colliders_.empty(); }
     bool hasFieldForces() const { return !fieldForces_.empty(); }
-    bool needsDeathTimes() const;
+    /// Some emitter has a lifetime: particles carry death times.
+    bool needsDeathTimes() const { return deathTimes_; }
     bool hasEmitters() const { return !emitters_.empty(); }
     uint8_t openFaces() const { return open_; }
-    /// Closest a particle is kept to a collider's surface [m] (s / 2).
-    float colliderMargin() const { return margin_; }
 
     /// Uniform acceleration at t: gravity plus the `acceleration` forces.
     std::array<float, 3> uniformAcceleration(double t) const;
@@ -268,8 +259,9 @@ private:
     std::vector<uint8_t> emitterFluid_;
     Box3 domain_;
     uint8_t open_ = 0;
-    float margin_ = 0;
+    float margin_ = 0;  ///< closest a particle is kept to a collider [m] (s / 2)
     bool multiFluid_ = false;
+    bool deathTimes_ = false;
 };
 
 /// Fill every fluid's shapes (boxes, then `fills`) on the lattice; ids 0..N-1.

@@ -61,19 +61,6 @@ private:
 
 namespace {
 float halfWidthVoxels(float voxelSize, float bandWidth) { return std::max(3.f, std::ceil(bandWidth / voxelSize)); }
-Box3 meshBounds(const TriangleMesh& mesh) {
-    Box3 b;
-    for (int a = 0; a < 3; ++a) {
-        b.min[a] = std::numeric_limits<float>::max();
-        b.max[a] = -std::numeric_limits<float>::max();
-    }
-    for (const auto& v : mesh.vertices)
-        for (int a = 0; a < 3; ++a) {
-            b.min[a] = std::min(b.min[a], v[a]);
-            b.max[a] = std::max(b.max[a], v[a]);
-        }
-    return b;
-}
 } // namespace
 
 LazyMeshLevelSet::LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float bandWidth)
@@ -81,7 +68,7 @@ LazyMeshLevelSet::LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float ban
       voxel_(voxelSize),
       bandWidth_(bandWidth),
       band_((halfWidthVoxels(voxelSize, bandWidth) - 1) * voxelSize),
-      bounds_(meshBounds(mesh_)) {}
+      bounds_(boundsOf(mesh_)) {}
 
 const ShapeField& LazyMeshLevelSet::get() const {
     std::call_once(once_, [&] {
@@ -99,7 +86,7 @@ std::shared_ptr<const ShapeField> makeMeshLevelSet(const TriangleMesh& mesh, flo
     const auto xform = openvdb::math::Transform::createLinearTransform(voxelSize);
     std::vector<openvdb::Vec3s> points;
     points.reserve(mesh.vertices.size());
-    const Box3 b = meshBounds(mesh);
+    const Box3 b = boundsOf(mesh);
     for (const auto& v : mesh.vertices) points.emplace_back(v[0] / voxelSize, v[1] / voxelSize, v[2] / voxelSize);  // index space
     std::vector<openvdb::Vec3I> tris;
     tris.reserve(mesh.triangles.size());
