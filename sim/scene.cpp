@@ -215,10 +215,6 @@ SceneDynamics::SceneDynamics(const SimParams& params)
       multiFluid_(params.fluids.size() > 1) {
     for (const auto& c : params.scene.colliders) {
         if (!c.shape) continue;
-        // A shape built on first use (LazyMeshLevelSet) is built here, in this
-        // thread, not inside a parallel loop's task (where a thread waiting
-        // for the build could be handed another task of the same loop).
-        c.shape->query();
         Collider k{c, c.shape->bounds()};
         for (int a = 0; a < 3; ++a) {
             k.bounds.min[a] -= margin_;
@@ -550,8 +546,6 @@ std::size_t fillShape(const FillSource& f, const Box3& domain, float spacing, ui
     if (hi[0] < lo[0] || hi[1] < lo[1] || hi[2] < lo[2]) return 0;
     const int nx = hi[0] - lo[0] + 1, ny = hi[1] - lo[1] + 1, nz = hi[2] - lo[2] + 1;
     // Inside test per z-slab in parallel, then appended in lattice order.
-    // (A shape built on first use is built here, outside the parallel loop.)
-    f.shape->query();
     std::vector<std::vector<std::array<float, 3>>> slabs(static_cast<std::size_t>(nz));
     tbb::parallel_for(0, nz, [&](int kz) {
         auto q = f.shape->query();

@@ -4,6 +4,8 @@
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/MeshToVolume.h>
 
+#include <tbb/task_arena.h>
+
 #include <chrono>
 #include <cmath>
 
@@ -71,9 +73,15 @@ LazyMeshLevelSet::LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float ban
       bounds_(boundsOf(mesh_)) {}
 
 const ShapeField& LazyMeshLevelSet::get() const {
+    // First use may come from inside a parallel loop's task. The build runs
+    // isolated: while it waits for its own parallel work this thread takes
+    // no other task of that loop (which could call get() again and wait on
+    // the once_flag it holds). Threads that arrive meanwhile wait here.
     std::call_once(once_, [&] {
-        field_ = makeMeshLevelSet(mesh_, voxel_, bandWidth_, &info_);
-        mesh_ = {};  // the grid is all a query needs
+        tbb::this_task_arena::isolate([&] {
+            field_ = makeMeshLevelSet(mesh_, voxel_, bandWidth_, &info_);
+            mesh_ = {};  // the grid is all a query needs
+        });
         built_.store(true, std::memory_order_release);
     });
     return *field_;

@@ -274,3 +274,20 @@ TEST(MeshField, FilledTorusHoldsItsVolumeTimesTheFillFraction) {
     fillShape(FillSource{field}, domain, 0.02f, 0, false, b, ib);
     EXPECT_NEAR(double(a.size()), double(b.size()), 0.01 * b.size());
 }
+
+// A lazy level set first used inside a parallel loop (fillShape queries per
+// z-slab task) builds once and gives what the eager one gives.
+TEST(MeshField, LazyLevelSetBuiltFromInsideAParallelLoop) {
+    const ImportedMesh m = importMesh(fs::path(SPHFX_CONFIGS_DIR) / "geometry/torus.obj");
+    Box3 domain;
+    for (int a = 0; a < 3; ++a) domain.min[a] = -0.5f, domain.max[a] = 0.5f;
+    ParticleFrame eager, lazy;
+    uint32_t ia = 0, ib = 0;
+    fillShape(FillSource{makeMeshLevelSet(m.mesh, 0.005f, 0.03f)}, domain, 0.01f, 0, false, eager, ia);
+    auto field = std::make_shared<LazyMeshLevelSet>(m.mesh, 0.005f, 0.03f);
+    EXPECT_FALSE(field->built());
+    fillShape(FillSource{field}, domain, 0.01f, 0, false, lazy, ib);
+    EXPECT_TRUE(field->built());
+    EXPECT_EQ(lazy.px, eager.px);
+    EXPECT_EQ(lazy.pz, eager.pz);
+}
