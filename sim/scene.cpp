@@ -44,13 +44,14 @@ Box3 worldBounds(const Box3& local, const Pose& a, const Pose& b, float grow) {
     return w;
 }
 
-/// Compact every array of p to the particles where keep[i] != 0 (stable).
-void compact(ParticleFrame& p, const std::vector<uint8_t>& keep) {
+/// Compact every array of p to the particles where keep(i) (stable).
+template <class Keep>
+void compact(ParticleFrame& p, Keep&& keep) {
     std::size_t o = 0;
     const std::size_t n = p.size();
     const bool pr = !p.pressure.empty(), fl = !p.fluid.empty(), de = !p.death.empty();
     for (std::size_t i = 0; i < n; ++i) {
-        if (!keep[i]) continue;
+        if (!keep(i)) continue;
         if (o != i) {
             p.px[o] = p.px[i]; p.py[o] = p.py[i]; p.pz[o] = p.pz[i];
             p.vx[o] = p.vx[i]; p.vy[o] = p.vy[i]; p.vz[o] = p.vz[i];
@@ -413,7 +414,7 @@ uint64_t SceneDynamics::removeInsideColliders(ParticleFrame& p, double t) const 
         });
     }
     const uint64_t removed = uint64_t(std::count(keep.begin(), keep.end(), uint8_t(0)));
-    if (removed) compact(p, keep);
+    if (removed) compact(p, [&](std::size_t i) { return keep[i] != 0; });
     return removed;
 }
 
@@ -501,32 +502,36 @@ uint64_t SceneDynamics::emit(ParticleFrame& p, double t0, double t1, uint32_t& n
 void SceneDynamics::removeDead(ParticleFrame& p, double t, SceneCounts& c) const {
     const bool death = !p.death.empty();
     if ((!open_ && !death) || p.empty()) return;
-    std::vector<uint8_t> keep(p.size());
     const float tf = float(t);
     const float* pos[3] = {p.px.data(), p.py.data(), p.pz.data()};
+    auto outside = [&](std::size_t i) {
+        bool out = false;
+        for (int a = 0; a < 3; ++a) {
+            out = out || ((open_ >> (2 * a)) & 1 && pos[a][i] < domain_.min[a]);
+            out = out || ((open_ >> (2 * a + 1)) & 1 && pos[a][i] > domain_.max[a]);
+        }
+        return out;
+    };
+    auto expired = [&](std::size_t i) { return death && p.death[i] <= tf; };
     struct Count {
         uint64_t out = 0, expired = 0;
     };
+    // Count first (nothing written: most substeps remove nothing), compact
+    // only when something goes.
     const Count k = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, p.size(), kGrain), Count{},
         [&](const auto& r, Count k) {
             for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                bool out = false;
-                for (int a = 0; a < 3; ++a) {
-                    out = out || ((open_ >> (2 * a)) & 1 && pos[a][i] < domain_.min[a]);
-                    out = out || ((open_ >> (2 * a + 1)) & 1 && pos[a][i] > domain_.max[a]);
-                }
-                const bool expired = !out && death && p.death[i] <= tf;
+                const bool out = outside(i);
                 k.out += out;
-                k.expired += expired;
-                keep[i] = !(out || expired);
+                k.expired += !out && expired(i);
             }
             return k;
         },
         [](Count a, Count b) { return Count{a.out + b.out, a.expired + b.expired}; });
     c.removedOutside += k.out;
     c.removedExpired += k.expired;
-    if (k.out + k.expired) compact(p, keep);
+    if (k.out + k.expired) compact(p, [&](std::size_t i) { return !outside(i) && !expired(i); });
 }
 
 std::size_t fillShape(const FillSource& f, const Box3& domain, float spacing, uint8_t fluid, bool multiFluid,
