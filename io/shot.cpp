@@ -585,7 +585,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
         for (std::size_t k = 0; k < cs.size(); ++k) {
             const std::string q = fmt::format("colliders[{}]", k);
             const YAML::Node cn = cs[k];
-            r.expectMap(cn, q, {"name", "mesh", "transform", "motion", "restitution", "friction", "voxel_size"});
+            r.expectMap(cn, q, {"name", "mesh", "transform", "motion", "restitution", "friction", "voxel_size", "swept"});
             sceneText << cn;
             ColliderParams c;
             c.name = r.string(cn, q, "name", fmt::format("collider{}", k));
@@ -597,6 +597,7 @@ Shot parse(const YAML::Node& root, const std::string& name, const fs::path& base
                     r.where(cn["mesh"], q + ".mesh"), q, m.report.boundaryEdges, m.report.nonManifoldEdges));
             c.restitution = float(r.number(cn, q, "restitution", 0, 0.0, 1.0, false));
             c.friction = float(r.number(cn, q, "friction", 0, 0.0, HUGE_VAL, false));
+            c.sweptPath = r.boolean(cn, q, "swept", true);
             const float voxel = float(r.number(cn, q, "voxel_size", 0.5 * spacing, 0.0, HUGE_VAL, true));
             if (voxel > spacing)
                 r.fail(cn["voxel_size"], q + ".voxel_size", fmt::format("coarser than the particle spacing (got {} m, expected <= {} m): thin parts would vanish", voxel, spacing));

@@ -331,13 +331,14 @@ uint64_t SceneDynamics::collide(ParticleFrame& p, double t0, double t1) const {
                     const float L = std::sqrt(dot3(d, d));
                     const float d1 = q->distance(l1);
                     // The distance is 1-Lipschitz: if the end is further than
-                    // margin + L from the surface, so is the whole path.
-                    if (d1 >= m + L && d1 <= band) continue;
-                    if (d1 >= m + L && band >= m + L) continue;
+                    // margin + L from the surface, so is the whole path
+                    // (beyond the band d1 is clamped to it: then only if the
+                    // band itself reaches that far).
+                    if (d1 >= m + L && (d1 < band || band >= m + L)) continue;
                     // March the path (in the collider's frame) in steps of
                     // half the margin: a wall thinner than a step cannot be
                     // jumped. First sample closer than the margin = contact.
-                    const int steps = std::max(1, int(std::ceil(L / (0.5f * m))));
+                    const int steps = c.params.sweptPath ? std::max(1, int(std::ceil(L / (0.5f * m)))) : 1;
                     float lc[3], dc = 0;
                     bool contact = false;
                     for (int k = 1; k <= steps && !contact; ++k) {

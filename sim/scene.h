@@ -139,6 +139,9 @@ struct ColliderParams {
     RigidMotion motion;
     float restitution = 0.f;  ///< normal velocity kept (reversed) on impact, [0,1]
     float friction = 0.f;     ///< Coulomb coefficient on the tangential velocity
+    /// Test the whole path of a substep (default). Off: only its end point,
+    /// cheaper, but fluid can jump walls thinner than a substep's reach.
+    bool sweptPath = true;
 };
 
 /// Particles on the lattice inside a shape, below a level (y up).

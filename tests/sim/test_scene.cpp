@@ -12,6 +12,7 @@
 
 #include <cmath>
 #include <map>
+#include <set>
 #include <numbers>
 
 using namespace sphfx;
@@ -126,13 +127,15 @@ TEST(Collider, SpinningPaddleNeverPenetratedAndVolumeKept) {
 
 namespace {
 /// Fast water onto a slanted plate thinner than the distance a particle
-/// covers in one substep; returns the particles found under the plate.
-int thinPlateLeaks(std::shared_ptr<const ShapeField> plate, std::array<float, 3> half, float s, const char* what) {
+/// covers in one substep; returns how many particles were ever found under it.
+int thinPlateLeaks(std::shared_ptr<const ShapeField> plate, std::array<float, 3> half, float s, const char* what,
+                   bool swept = true) {
     SimParams p = water(box(-0.1f, -0.1f, -0.05f, 0.1f, 0.1f, 0.05f), s, 100.f);
     p.solver.cfl = 1.0;
     p.scene.openFaces = 0x3f;  // everything that misses the plate leaves
     ColliderParams c;
     c.shape = std::move(plate);
+    c.sweptPath = swept;
     c.motion.rotateDegrees = Track<3>::constant({0, 0, 30});
     p.scene.colliders.push_back(c);
     EmitterParams e;
@@ -147,7 +150,8 @@ int thinPlateLeaks(std::shared_ptr<const ShapeField> plate, std::array<float, 3>
     p.scene.emitters.push_back(e);
     auto solver = makeSolver(p, ParticleFrame{});
     const Pose pose = c.motion.at(0);
-    int below = 0, checks = 0;
+    std::set<uint32_t> below;
+    int checks = 0;
     double maxStep = 0;
     uint64_t emitted = 0, hits = 0;
     for (int k = 1; k <= 20; ++k) {
@@ -162,7 +166,7 @@ int thinPlateLeaks(std::shared_ptr<const ShapeField> plate, std::array<float, 3>
             float l[3];
             pose.toLocal(x, l);
             ++checks;
-            if (std::fabs(l[0]) < half[0] - s && std::fabs(l[2]) < half[2] - s && l[1] < 0.f) ++below;
+            if (std::fabs(l[0]) < half[0] - s && std::fabs(l[2]) < half[2] - s && l[1] < 0.f) below.insert(f.id[i]);
         }
     }
     std::printf("thin plate (%s): %llu emitted, %llu collisions, normal step up to %.2f s (plate %.2f s thick), %d checks\n",
@@ -171,14 +175,19 @@ int thinPlateLeaks(std::shared_ptr<const ShapeField> plate, std::array<float, 3>
     EXPECT_GT(hits, 100u);
     // the test does exercise steps longer than the plate and the margin on both sides
     EXPECT_GT(maxStep, 2 * half[1] + 2 * 0.5 * s);
-    return below;
+    return int(below.size());
 }
 } // namespace
 
 TEST(Collider, ThinSlantedPlateHitByFastWaterDoesNotLeak) {
     const float s = 0.004f;
     const std::array<float, 3> half{0.06f, 0.125f * s, 0.04f};  // a quarter-spacing thick
-    EXPECT_EQ(thinPlateLeaks(std::make_shared<BoxField>(std::array<float, 3>{0, 0, 0}, half), half, s, "exact"), 0);
+    const auto plate = std::make_shared<BoxField>(std::array<float, 3>{0, 0, 0}, half);
+    EXPECT_EQ(thinPlateLeaks(plate, half, s, "exact"), 0);
+    // The test can fail: testing only each substep's end point lets water through.
+    const int leaked = thinPlateLeaks(plate, half, s, "exact, end points only", false);
+    std::printf("  end points only: %d of 400 particles got under the plate\n", leaked);
+    EXPECT_GT(leaked, 0);
 }
 
 // The same with the plate as a mesh level set one voxel (s/2) thick.
