@@ -2,7 +2,7 @@
 // table). Same set-up as tests/sim/test_dam_break.cpp: a = 5 cm, 4 layers
 // deep, T <= 3, simulated T shifted by +0.175 (gate opening).
 //   validate_dam_break [particles-across-a ...]   (default 16 24 32 48)
-#include "validation.h"
+#include "reference_scenes.h"
 
 #include <cmath>
 #include <cstdio>

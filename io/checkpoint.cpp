@@ -1,6 +1,7 @@
 #include "checkpoint.h"
 
 #include "atomic_file.h"
+#include "content_hash.h"
 #include "errors.h"
 
 #include <xxhash.h>
@@ -25,7 +26,7 @@ void put(std::string& b, const T& v) {
 template <class T>
 void putArray(std::string& b, const std::vector<T>& v) {
     put(b, uint64_t(v.size()));
-    b.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+    if (!v.empty()) b.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
 }
 struct Reader {
     const std::string& b;
@@ -46,31 +47,11 @@ struct Reader {
             throw IoError(fmt::format("{}: checkpoint arrays disagree in length", path.string()));
         if (at + n * sizeof(T) > b.size()) throw IoError(fmt::format("{}: checkpoint truncated", path.string()));
         v.resize(n);
-        std::memcpy(v.data(), b.data() + at, n * sizeof(T));
+        if (n) std::memcpy(v.data(), b.data() + at, n * sizeof(T));  // an empty vector's data() may be null
         at += n * sizeof(T);
     }
 };
 } // namespace
-
-uint64_t hashString(const std::string& s) { return XXH64(s.data(), s.size(), 0); }
-
-std::string hex64(uint64_t v) { return fmt::format("{:016x}", v); }
-
-uint64_t hashFile(const fs::path& path) {
-    std::FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) throw IoError(fmt::format("{}: cannot read", path.string()));
-    XXH64_state_t* st = XXH64_createState();
-    XXH64_reset(st, 0);
-    std::vector<char> buf(1 << 20);
-    std::size_t n;
-    while ((n = std::fread(buf.data(), 1, buf.size(), f)) > 0) XXH64_update(st, buf.data(), n);
-    const bool err = std::ferror(f);
-    std::fclose(f);
-    const uint64_t h = XXH64_digest(st);
-    XXH64_freeState(st);
-    if (err) throw IoError(fmt::format("{}: read error", path.string()));
-    return h;
-}
 
 void writeCheckpoint(const fs::path& path, const SimCheckpoint& c) {
     const ParticleFrame& p = c.particles;

@@ -24,9 +24,4 @@ void writeCheckpoint(const std::filesystem::path& path, const SimCheckpoint& c);
 /// Throws IoError (with the reason) for a missing, truncated or corrupt file.
 SimCheckpoint readCheckpoint(const std::filesystem::path& path);
 
-/// xxHash64 of a file's bytes (IoError if unreadable) and of a string.
-uint64_t hashFile(const std::filesystem::path& path);
-uint64_t hashString(const std::string& s);
-std::string hex64(uint64_t v);
-
 } // namespace sphfx

@@ -102,29 +102,19 @@ void writeParticleCache(const fs::path& path, const ParticleFrame& p, float voxe
     });
 }
 
-ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
-    initOpenVdb();
-    if (!fs::exists(path)) throw IoError(fmt::format("{}: particle cache does not exist", path.string()));
-    vp::PointDataGrid::Ptr grid;
-    try {
-        openvdb::io::File file(path.string());
-        file.open(/*delayLoad=*/false);  // read it all now: a truncated file fails here, not later
-        openvdb::GridBase::Ptr base = file.readGrid("points");
-        file.close();
-        grid = openvdb::gridPtrCast<vp::PointDataGrid>(base);
-    } catch (const std::exception& e) {
-        throw IoError(fmt::format("{}: cannot read particle cache ({})", path.string(), e.what()));
-    }
-    if (!grid) throw IoError(fmt::format("{}: grid 'points' is not a PointDataGrid", path.string()));
+namespace {
+/// The particles and metadata of a points grid; OpenVDB throws for a
+/// missing attribute or metadata item (the caller names the file).
+ParticleFrame decodeCache(const vp::PointDataGrid& grid, CacheMetadata* meta) {
     ParticleFrame out;
-    const openvdb::Index64 n = vp::pointCount(grid->tree());
+    const openvdb::Index64 n = vp::pointCount(grid.tree());
     out.reserve(n);
-    auto leaf0 = grid->tree().cbeginLeaf();
+    auto leaf0 = grid.tree().cbeginLeaf();
     const bool hasPressure = leaf0 && leaf0->hasAttribute("pressure");
     const bool hasFluid = leaf0 && leaf0->hasAttribute("fluid");
     const bool hasLife = leaf0 && leaf0->hasAttribute("life_left");
-    const double time = grid->metaValue<double>("time");
-    for (auto leaf = grid->tree().cbeginLeaf(); leaf; ++leaf) {
+    const double time = grid.metaValue<double>("time");
+    for (auto leaf = grid.tree().cbeginLeaf(); leaf; ++leaf) {
         vp::AttributeHandle<openvdb::Vec3f> P(leaf->constAttributeArray("P"));
         vp::AttributeHandle<openvdb::Vec3f> V(leaf->constAttributeArray("v"));
         vp::AttributeHandle<float> D(leaf->constAttributeArray("density"));
@@ -136,7 +126,7 @@ ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
         if (hasPressure) Pr = std::make_unique<vp::AttributeHandle<float>>(leaf->constAttributeArray("pressure"));
         if (hasFluid) F = std::make_unique<vp::AttributeHandle<int32_t>>(leaf->constAttributeArray("fluid"));
         for (auto it = leaf->beginIndexOn(); it; ++it) {
-            const openvdb::Vec3d w = grid->transform().indexToWorld(P.get(*it) + it.getCoord().asVec3d());
+            const openvdb::Vec3d w = grid.transform().indexToWorld(P.get(*it) + it.getCoord().asVec3d());
             const openvdb::Vec3f v = V.get(*it);
             out.px.push_back(float(w[0]));
             out.py.push_back(float(w[1]));
@@ -155,15 +145,37 @@ ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
         }
     }
     if (meta) {
-        meta->frame = grid->metaValue<int32_t>("frame");
-        meta->timeSeconds = grid->metaValue<double>("time");
-        for (auto it = grid->beginMeta(); it != grid->endMeta(); ++it)
+        meta->frame = grid.metaValue<int32_t>("frame");
+        meta->timeSeconds = grid.metaValue<double>("time");
+        for (auto it = grid.beginMeta(); it != grid.endMeta(); ++it)
             if (it->second->typeName() == openvdb::StringMetadata::staticTypeName())
                 meta->strings[it->first] = it->second->str();
     }
-    out.frame = grid->metaValue<int32_t>("frame");
-    out.timeSeconds = grid->metaValue<double>("time");
+    out.frame = grid.metaValue<int32_t>("frame");
+    out.timeSeconds = grid.metaValue<double>("time");
     return out;
+}
+} // namespace
+
+ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
+    initOpenVdb();
+    if (!fs::exists(path)) throw IoError(fmt::format("{}: particle cache does not exist", path.string()));
+    vp::PointDataGrid::Ptr grid;
+    try {
+        openvdb::io::File file(path.string());
+        file.open(/*delayLoad=*/false);  // read it all now: a truncated file fails here, not later
+        openvdb::GridBase::Ptr base = file.readGrid("points");
+        file.close();
+        grid = openvdb::gridPtrCast<vp::PointDataGrid>(base);
+    } catch (const std::exception& e) {
+        throw IoError(fmt::format("{}: cannot read particle cache ({})", path.string(), e.what()));
+    }
+    if (!grid) throw IoError(fmt::format("{}: grid 'points' is not a PointDataGrid", path.string()));
+    try {
+        return decodeCache(*grid, meta);
+    } catch (const std::exception& e) {
+        throw IoError(fmt::format("{}: not a complete sphfx particle cache ({})", path.string(), e.what()));
+    }
 }
 
 } // namespace sphfx

@@ -8,6 +8,7 @@
 /// Relative paths resolve against the shot file's folder.
 #pragma once
 
+#include "key_table.h"
 #include "sim_params.h"
 
 #include <filesystem>
@@ -57,10 +58,15 @@ struct Shot {
     ShotOutputs outputs;
     std::vector<std::string> warnings;    ///< shown by every command, logged by the sim stage
     std::vector<ShotMeshInfo> meshes;
-    /// Canonical text of the scene blocks (colliders, sources, emitters,
-    /// forces, open faces) and the hashes of the mesh files they read:
-    /// part of the simulation's parameter hash.
-    std::string sceneKey;
+    /// Every key of the table (shot_keys.cpp) that this shot's blocks read,
+    /// with its resolved value (defaults included; mesh files with their
+    /// content hash), in reading order: the stage hashes are made of these.
+    std::vector<KeyValue> keys;
+    /// Every concrete key path the reader asked for, given or not (tests walk
+    /// the key table with it).
+    std::vector<std::string> keysAsked;
+    /// "path=value" lines of the keys that affect `a`.
+    std::string keysText(Affects a) const;
 
     int firstFrame() const { return frames.front(); }
     int lastFrame() const { return frames.back(); }

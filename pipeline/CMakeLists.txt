@@ -5,7 +5,6 @@ add_library(sphfx_pipeline STATIC
   file_lock.cpp
   interrupt.cpp
   progress.cpp
-  validation.cpp
   sim_stage.cpp
   study.cpp
   surface_stage.cpp)

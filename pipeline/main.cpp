@@ -1,12 +1,14 @@
 // sphfx command line. Only this file catches errors and chooses exit codes:
 //   0 done, 2 bad input (shot file, options), 3 failed frame(s), 4 locked by
 //   another run or interrupted (SIGINT/SIGTERM, at a frame boundary), 1 anything else.
+#include "content_hash.h"
 #include "errors.h"
 #include "farm.h"
 #include "interrupt.h"
 #include "frame_range.h"
 #include "mesh_field.h"
 #include "shot.h"
+#include "shot_keys.h"
 #include "sim_stage.h"
 #include "study.h"
 #include "surface_stage.h"
@@ -18,6 +20,7 @@
 #include <fmt/format.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <memory>
 #include <optional>
 
@@ -33,6 +36,7 @@ struct Common {
     bool quiet = false;
     bool force = false;
     bool verbose = false;
+    bool allKeys = false;
     int checkpointEvery = 1, checkpointsKept = 2;
 };
 
@@ -101,8 +105,28 @@ int runCheck(const Common& c) {
     fmt::print("log             {}\n", shot.logPath().string());
     if (s.particles == 0 && s.emittedMax == 0) fmt::print("warning: the shot has no particles\n");
     for (const auto& w : shot.warnings) fmt::print("warning: {}\n", w);
+    // The keys the shot gives (all of them with --keys), from the key table:
+    // what each decides is what `status` and the stages invalidate on.
+    fmt::print("keys            {} read, {} given; params hash sim {} surface {}\n", shot.keys.size(),
+               std::count_if(shot.keys.begin(), shot.keys.end(), [](const KeyValue& k) { return k.given; }),
+               hex64(simParamsHash(shot)), hex64(surfaceParamsHash(shot)));
+    for (const auto& k : shot.keys)
+        if (k.given || c.allKeys)
+            fmt::print("  {:<44} {:<24} ({}{})\n", k.path, k.value, affectsName(k.spec->affects),
+                       k.given ? "" : ", default");
     refuseIfTooBig(shot, s);
     fmt::print("memory limit    {:.1f} GiB: fits\n", memoryLimitBytes() / double(1 << 30));
+    return 0;
+}
+
+int runKeys(bool markdown) {
+    if (markdown) {
+        fmt::print("{}", keyTableMarkdown(shotKeyTable()));
+        return 0;
+    }
+    for (const auto& k : shotKeyTable().keys())
+        fmt::print("{:<48} {:<22} {:<14} {}\n", k.path, k.type, k.kind == KeyKind::Value ? affectsName(k.affects) : "",
+                   k.dflt);
     return 0;
 }
 
@@ -233,6 +257,10 @@ int main(int argc, char** argv) {
     submit->add_flag("--dry-run", fo.dryRun, "Print the job scripts and commands, submit nothing");
     CLI::App* check = app.add_subcommand("check", "Validate a shot and print its resolved parameters");
     addShotOptions(check, c, false);
+    check->add_flag("--keys", c.allKeys, "Also list the keys left at their defaults");
+    CLI::App* keys = app.add_subcommand("keys", "List every shot key: type, what it affects, default");
+    bool markdown = false;
+    keys->add_flag("--markdown", markdown, "As the README's Markdown table");
     CLI::App* study = app.add_subcommand("study", "Run a reference scene over a grid of settings: CSV + Pareto plot");
     std::string studyFile;
     long studyPoint = -1;
@@ -249,6 +277,7 @@ int main(int argc, char** argv) {
     installInterruptHandlers();
     try {
         if (*check) return runCheck(c);
+        if (*keys) return runKeys(markdown);
         if (*study) {
             const StudySpec spec = loadStudy(studyFile);
             if (studyPoint >= 0) {

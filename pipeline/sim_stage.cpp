@@ -1,6 +1,7 @@
 #include "sim_stage.h"
 
 #include "checkpoint.h"
+#include "content_hash.h"
 #include "atomic_file.h"
 #include "errors.h"
 #include "file_lock.h"
@@ -43,43 +44,12 @@ namespace {
 constexpr double kSolverBytesPerParticle = 56.0;
 constexpr double kCacheWriteBytesPerParticle = 40.0;
 
+/// Every key the shot read, resolved (defaults included): the log's record
+/// of the parameters a run used.
 json paramsJson(const Shot& shot) {
-    const SimParams& s = shot.sim;
-    json fluids = json::array();
-    for (const auto& f : s.fluids)
-        fluids.push_back({{"name", f.name},
-                          {"rest_density", f.restDensity},
-                          {"viscosity", f.viscosity},
-                          {"stiffness", f.stiffness},
-                          {"boxes", f.boxSources.size()}});
-    return {{"frames", shot.framesText},
-            {"fps", s.fps},
-            {"particle_spacing", s.particleSpacing},
-            {"kernel_radius", s.kernelRadius()},
-            {"gravity", {s.gravity[0], s.gravity[1], s.gravity[2]}},
-            {"domain",
-             {{"min", {s.domain.min[0], s.domain.min[1], s.domain.min[2]}},
-              {"max", {s.domain.max[0], s.domain.max[1], s.domain.max[2]}}}},
-            {"solver",
-             {{"method", s.solver.method},
-              {"cfl", s.solver.cfl},
-              {"max_substeps", s.solver.maxSubsteps},
-              {"max_substeps_policy", s.solver.stretchSubsteps ? "stretch" : "error"},
-              {"kernel_ratio", s.solver.kernelRatio},
-              {"restitution", s.solver.restitution},
-              {"artificial_viscosity", s.solver.artificialViscosity},
-              {"wall_ghosts", s.solver.wallGhosts},
-              {"negative_pressure", s.solver.negativePressure == NegativePressure::Clamp ? "clamp" : "allow"}}},
-            {"fluids", fluids},
-            {"open_faces", s.scene.openFaces},
-            {"periodic_axes", s.scene.periodicAxes},
-            {"no_slip_faces", s.scene.noSlipFaces},
-            {"wall_velocity", s.scene.wallVelocity},
-            {"colliders", s.scene.colliders.size()},
-            {"emitters", s.scene.emitters.size()},
-            {"forces", s.scene.forces.size()},
-            // the scene blocks as written and the hashes of the meshes they read
-            {"scene_hash", hex64(hashString(shot.sceneKey))}};
+    json j = json::object();
+    for (const auto& k : shot.keys) j[k.path] = k.value;
+    return j;
 }
 
 json meshesJson(const Shot& shot) {
@@ -158,7 +128,7 @@ fs::path checkpointPath(const Shot& shot, int f) {
 } // namespace
 
 uint64_t simParamsHash(const Shot& shot) {
-    return hashString(paramsJson(shot).dump() + "|" + kSphfxVersion);
+    return hashString(shot.keysText(Affects::Simulation) + "|" + kSphfxVersion);
 }
 
 bool simFrameFailed(const Shot& shot, int f) { return fs::exists(failedPath(shot, f)); }

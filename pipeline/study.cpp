@@ -5,7 +5,8 @@
 #include "progress.h"
 #include "shot.h"
 #include "solver.h"
-#include "validation.h"
+#include "reference_scenes.h"
+#include "yaml_reader.h"
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -29,20 +30,23 @@ using json = nlohmann::json;
 
 namespace {
 
-[[noreturn]] void fail(const fs::path& file, const YAML::Node& n, const std::string& key, const std::string& what) {
-    const YAML::Mark m = n.Mark();
-    if (m.is_null()) throw ShotError(fmt::format("{}: {}: {}", file.string(), key, what));
-    throw ShotError(fmt::format("{}:{}:{}: {}: {}", file.string(), m.line + 1, m.column + 1, key, what));
+/// The keys of a study file (the same table-driven reader as shots).
+const KeyTable& studyKeyTable() {
+    constexpr Affects N = Affects::Nothing;
+    static const KeyTable t({
+        {"name", KeyKind::Value, "name", "", "the file's stem", N, "cfl_sweep", "the study's name (CSV)"},
+        {"scene", KeyKind::Value, "name", "dam_break, hydrostatic, couette", "required", N, "hydrostatic",
+         "the reference scene"},
+        {"base", KeyKind::Value, "path", "a shot file", "required", N, "", "shot whose fluid 0, solver and spacing are used"},
+        {"set", KeyKind::Value, "list of key.path=value", "", "[]", N, "", "overrides for every run"},
+        {"vary", KeyKind::Value, "map key.path: [values]", "non-empty", "required", N, "", "the grid"},
+        {"output", KeyKind::Value, "path", "", "required", N, "", "folder for study.csv and study.png"},
+        {"validation", KeyKind::Value, "path", "", "../../tests/data/validation", N, "",
+         "Martin & Moyce CSVs (dam_break)"},
+    });
+    return t;
 }
 
-std::string scalarText(const YAML::Node& n) {
-    if (n.IsScalar()) return n.Scalar();
-    YAML::Emitter e;
-    e << YAML::Flow << n;
-    return e.c_str();
-}
-
-const char* kScenes[] = {"dam_break", "hydrostatic", "couette"};
 
 std::string errorMeasure(const std::string& scene) {
     if (scene == "dam_break")
@@ -69,52 +73,38 @@ std::vector<std::vector<std::string>> StudySpec::points() const {
 }
 
 StudySpec loadStudy(const fs::path& file) {
-    YAML::Node root;
-    try {
-        root = YAML::LoadFile(file.string());
-    } catch (const YAML::BadFile&) {
-        throw ShotError(fmt::format("{}: cannot open study file", file.string()));
-    } catch (const YAML::ParserException& e) {
-        throw ShotError(fmt::format("{}:{}:{}: YAML syntax error: {}", file.string(), e.mark.line + 1, e.mark.column + 1, e.msg));
-    }
-    if (!root.IsMap()) throw ShotError(fmt::format("{}: expected a map with scene, base, vary, output", file.string()));
-    const std::set<std::string> allowed{"name", "scene", "base", "set", "vary", "output", "validation"};
-    for (auto it = root.begin(); it != root.end(); ++it)
-        if (!allowed.count(it->first.as<std::string>()))
-            fail(file, it->first, it->first.as<std::string>(),
-                 "unknown key (expected one of: name, scene, base, set, vary, output, validation)");
+    const YAML::Node root = readYamlFile(file, "study");
+    YamlReader r(file.string(), studyKeyTable());
+    r.checkKnownKeys(root);
     StudySpec s;
     s.file = file;
     const fs::path dir = fs::absolute(file).parent_path();
-    s.name = root["name"] ? root["name"].as<std::string>() : file.stem().string();
-    if (!root["scene"]) fail(file, root, "scene", "missing required key");
-    s.scene = root["scene"].as<std::string>();
-    bool known = false;
-    for (const char* k : kScenes) known = known || s.scene == k;
-    if (!known) fail(file, root["scene"], "scene", fmt::format("unknown scene (got '{}', expected dam_break, hydrostatic or couette)", s.scene));
-    if (!root["base"]) fail(file, root, "base", "missing required key (the shot whose fluid and solver are varied)");
-    s.baseShot = (dir / root["base"].as<std::string>()).lexically_normal();
-    if (!fs::exists(s.baseShot)) fail(file, root["base"], "base", fmt::format("no such shot file ({})", s.baseShot.string()));
-    if (YAML::Node st = root["set"]) {
-        if (!st.IsSequence()) fail(file, st, "set", "wrong type (expected a list of key.path=value)");
-        for (std::size_t i = 0; i < st.size(); ++i) s.sets.push_back(st[i].as<std::string>());
+    s.name = r.string(root, "", "name", file.stem().string());
+    s.scene = r.choice(root, "", "scene", "", {"dam_break", "hydrostatic", "couette"}, "scene", true);
+    s.baseShot = (dir / r.string(root, "", "base", "", true)).lexically_normal();
+    if (!fs::exists(s.baseShot)) r.fail(root["base"], "base", fmt::format("no such shot file ({})", s.baseShot.string()));
+    if (const YAML::Node st = r.value(root, "", "set"); st.IsDefined()) {
+        if (!st.IsSequence()) r.fail(st, "set", fmt::format("wrong type (got {}, expected a list of key.path=value)", YamlReader::show(st)));
+        for (std::size_t i = 0; i < st.size(); ++i) {
+            if (!st[i].IsScalar()) r.fail(st[i], fmt::format("set[{}]", i), fmt::format("wrong type (got {}, expected key.path=value)", YamlReader::show(st[i])));
+            s.sets.push_back(st[i].Scalar());
+        }
     }
-    const YAML::Node vary = root["vary"];
-    if (!vary || !vary.IsMap() || vary.size() == 0)
-        fail(file, vary ? vary : root, "vary", "expected a map of key.path: [values, ...]");
+    const YAML::Node vary = r.value(root, "", "vary", true);
+    if (!vary.IsMap() || vary.size() == 0)
+        r.fail(vary, "vary", fmt::format("wrong type (got {}, expected a map of key.path: [values, ...])", YamlReader::show(vary)));
     for (auto it = vary.begin(); it != vary.end(); ++it) {
-        const std::string key = it->first.as<std::string>();
+        const std::string key = it->first.Scalar();
         if (!it->second.IsSequence() || it->second.size() == 0)
-            fail(file, it->second, "vary." + key, "expected a non-empty list of values");
+            r.fail(it->second, "vary." + key, fmt::format("wrong type (got {}, expected a non-empty list of values)", YamlReader::show(it->second)));
         std::vector<std::string> values;
         const YAML::Node seq = it->second;
-        for (std::size_t i = 0; i < seq.size(); ++i) values.push_back(scalarText(seq[i]));
+        for (std::size_t i = 0; i < seq.size(); ++i) values.push_back(flowText(seq[i]));
         s.vary.emplace_back(key, values);
     }
-    if (!root["output"]) fail(file, root, "output", "missing required key");
-    s.outputDir = (dir / root["output"].as<std::string>()).lexically_normal();
-    s.validationDir = (dir / (root["validation"] ? root["validation"].as<std::string>() : "../../tests/data/validation"))
-                          .lexically_normal();
+    s.outputDir = (dir / r.string(root, "", "output", "", true)).lexically_normal();
+    s.validationDir = (dir / r.string(root, "", "validation", "../../tests/data/validation")).lexically_normal();
+    r.checkAllUsed(root);
     // Every point must make a valid shot: check them all before running any.
     const auto pts = s.points();
     for (const auto& p : pts) {

@@ -1,7 +1,9 @@
 #include "surface_stage.h"
 
+#include "sim_stage.h"
+
 #include "atomic_file.h"
-#include "checkpoint.h"
+#include "content_hash.h"
 #include "errors.h"
 #include "file_lock.h"
 #include "interrupt.h"
@@ -45,9 +47,9 @@ SurfaceParams paramsOf(const Shot& shot) {
 } // namespace
 
 uint64_t surfaceParamsHash(const Shot& shot) {
-    const SurfaceParams sp = paramsOf(shot);
-    return hashString(fmt::format("voxel={} R={} iso={} smooth={} vel={}|{}", sp.voxelSize, sp.kernelRadius,
-                                  resolvedIso(sp), sp.smoothingIterations, sp.velocity, kSphfxVersion));
+    // A surface is made from a cache: whatever makes the cache stale makes
+    // the surface stale too, plus the surfacing keys (shot_keys.cpp).
+    return hashString(fmt::format("{}|{}|{}", hex64(simParamsHash(shot)), shot.keysText(Affects::Surface), kSphfxVersion));
 }
 
 bool surfaceFrameFailed(const Shot& shot, int f) { return fs::exists(failedPath(shot, f)); }
@@ -85,6 +87,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
 
     fs::create_directories(shot.surfaceLogPath().parent_path());
     std::ofstream log(shot.surfaceLogPath(), std::ios::app);
+    if (!log) throw IoError(fmt::format("{}: cannot write the surfacing log", shot.surfaceLogPath().string()));
     log << json{{"type", "surface"},
                 {"frames", frames.size()},
                 {"voxel_size", sp.voxelSize},
@@ -156,8 +159,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         log << record << '\n';
         if (opt.verbose) fmt::print(stderr, "{}\n", record);
         log.flush();
-        if (!log) throw IoError(fmt::format("frame {}: cannot append to the log {} (disk full?)", f,
-                                            shot.logPath().string()));
+        if (!log) throw IoError(fmt::format("frame {}: cannot append to the surfacing log {} (disk full?)", f,
+                                            shot.surfaceLogPath().string()));
         progress.update(res.framesWritten, fmt::format("frame {} | {} particles | {} triangles", f, p.size(),
                                                        r.mesh.triangles.size()));
     }

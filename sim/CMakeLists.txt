@@ -1,6 +1,7 @@
 add_library(sphfx_sim STATIC
   analysis.cpp
   neighbor_grid.cpp
+  reference_scenes.cpp
   scene.cpp
   sources.cpp
   wcsph.cpp)

@@ -6,19 +6,30 @@ function(sphfx_test name)
   target_compile_definitions(${name} PRIVATE
     SPHFX_VALIDATION_DIR="${PROJECT_SOURCE_DIR}/tests/data/validation"
     SPHFX_BINARY="$<TARGET_FILE:sphfx>"
-    SPHFX_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs")
+    SPHFX_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs"
+    SPHFX_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endfunction()
 
-sphfx_test(test_kernels sim/test_kernels.cpp)
-sphfx_test(test_neighbor_grid sim/test_neighbor_grid.cpp)
-sphfx_test(test_solver sim/test_solver.cpp)
-sphfx_test(test_dam_break sim/test_dam_break.cpp)
+# Solver tests link the simulation library only (no io, no OpenVDB).
+function(sphfx_sim_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE sphfx_sim GTest::gtest_main TBB::tbb fmt::fmt sphfx_warnings sphfx_opt)
+  target_compile_definitions(${name} PRIVATE SPHFX_VALIDATION_DIR="${PROJECT_SOURCE_DIR}/tests/data/validation")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+endfunction()
+
+sphfx_sim_test(test_kernels sim/test_kernels.cpp)
+sphfx_sim_test(test_neighbor_grid sim/test_neighbor_grid.cpp)
+sphfx_sim_test(test_solver sim/test_solver.cpp)
+sphfx_sim_test(test_dam_break sim/test_dam_break.cpp)
 sphfx_test(test_extremes sim/test_extremes.cpp)
 sphfx_test(test_scene sim/test_scene.cpp)
-sphfx_test(test_viscous sim/test_viscous.cpp)
+sphfx_sim_test(test_viscous sim/test_viscous.cpp)
 sphfx_test(test_frame_range io/test_frame_range.cpp)
 sphfx_test(test_shot io/test_shot.cpp)
+sphfx_test(test_shot_keys io/test_shot_keys.cpp)
+target_link_libraries(test_shot_keys PRIVATE yaml-cpp)
 sphfx_test(test_particle_cache io/test_particle_cache.cpp)
 sphfx_test(test_mesh_import io/test_mesh_import.cpp)
 target_link_libraries(test_mesh_import PRIVATE sphfx_surface assimp::assimp)

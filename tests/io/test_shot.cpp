@@ -221,10 +221,10 @@ forces:
     EXPECT_NEAR(s.sim.scene.forces[2].axis[1], 1.f, 1e-6);  // normalised
     EXPECT_EQ(s.meshes.size(), 2u);
     EXPECT_TRUE(s.warnings.empty());
-    // The scene key changes with the scene (so the params hash does).
+    // A scene key's value changes with the scene (so the params hash does).
     const Shot t = loadShotFromString(sceneShot("colliders:\n  - {mesh: cube.obj, friction: 0.2}\n"), "shot.yaml", sceneDir());
     const Shot u = loadShotFromString(sceneShot("colliders:\n  - {mesh: cube.obj, friction: 0.3}\n"), "shot.yaml", sceneDir());
-    EXPECT_NE(t.sceneKey, u.sceneKey);
+    EXPECT_NE(t.keysText(Affects::Simulation), u.keysText(Affects::Simulation));
 }
 
 TEST(ShotScene, BadGeometryNamesTheShotLineTheKeyAndTheFile) {

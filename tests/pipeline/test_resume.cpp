@@ -2,6 +2,7 @@
 // uninterrupted run; corrupt or missing files are detected and recomputed;
 // a changed parameter invalidates; SIGKILL at random points loses nothing.
 #include "checkpoint.h"
+#include "content_hash.h"
 #include "errors.h"
 #include "shot.h"
 #include "sim_stage.h"
@@ -120,6 +121,65 @@ TEST(Resume, ChangedParameterInvalidatesEveryFrame) {
     const SimStageResult r = runSimStage(changed, quiet());
     EXPECT_EQ(r.framesWritten, 8);
     EXPECT_EQ(r.resumedFromFrame, -1);
+    fs::remove_all(d);
+}
+
+// A frame's time depends only on the first frame and fps: growing the range
+// keeps every frame and checkpoint, and the resumed frames are the bytes of
+// a run of the long range from scratch; a new first frame or fps redoes all.
+TEST(Resume, ExtendingTheRangeKeepsFramesAndResumesBitwise) {
+    const fs::path d = makeShot("extend");
+    auto setFrames = [](const fs::path& dir, const std::string& from, const std::string& to) {
+        std::ifstream in(dir / "shot.yaml");
+        std::string text((std::istreambuf_iterator<char>(in)), {});
+        text.replace(text.find(from), from.size(), to);
+        std::ofstream(dir / "shot.yaml") << text;
+    };
+    // the reference: the long range from scratch (same folder: the cache's
+    // metadata names the shot file)
+    setFrames(d, "frames: 1-8", "frames: 1-12");
+    runSimStage(loadShot(d / "shot.yaml"), quiet());
+    const auto longRun = cacheHashes(loadShot(d / "shot.yaml"));
+    fs::remove_all(d / "out");
+    setFrames(d, "frames: 1-12", "frames: 1-8");
+    runSimStage(loadShot(d / "shot.yaml"), quiet());
+    setFrames(d, "frames: 1-8", "frames: 1-12");
+    const Shot extended = loadShot(d / "shot.yaml");
+    const SimStageResult r = runSimStage(extended, quiet());
+    EXPECT_EQ(r.framesUpToDate, 8);
+    EXPECT_EQ(r.resumedFromFrame, 8);
+    EXPECT_EQ(r.framesWritten, 4);
+    EXPECT_EQ(cacheHashes(extended), longRun);
+    // shrinking keeps everything too
+    setFrames(d, "frames: 1-12", "frames: 1-6");
+    EXPECT_EQ(runSimStage(loadShot(d / "shot.yaml"), quiet()).framesUpToDate, 6);
+    // another fps or first frame: a different trajectory, nothing is kept
+    setFrames(d, "frames: 1-6", "frames: 1-12");
+    const SimStageResult fps = runSimStage(loadShot(d / "shot.yaml", {"fps=50"}), quiet());
+    EXPECT_EQ(fps.framesUpToDate, 0);
+    EXPECT_EQ(fps.resumedFromFrame, -1);
+    setFrames(d, "frames: 1-12", "frames: 2-12");
+    const SimStageResult first = runSimStage(loadShot(d / "shot.yaml"), quiet());
+    EXPECT_EQ(first.framesUpToDate, 0);
+    EXPECT_EQ(first.resumedFromFrame, -1);
+    EXPECT_EQ(first.framesWritten, 11);
+    fs::remove_all(d);
+}
+
+// The surface stage checks its own log and names it (not the simulation's).
+TEST(Resume, SurfacingLogThatCannotBeWrittenIsNamed) {
+    const fs::path d = makeShot("surflog");
+    const Shot shot = loadShot(d / "shot.yaml", {"frames=1-2", "outputs.surface_log=logs/blocked"});
+    runSimStage(shot, quiet());
+    fs::create_directories(d / "out/logs/blocked");  // a folder where the log should be
+    SurfaceStageOptions so;
+    so.quiet = true;
+    try {
+        runSurfaceStage(shot, so);
+        FAIL() << "surfaced without a log";
+    } catch (const IoError& e) {
+        EXPECT_NE(std::string(e.what()).find("logs/blocked: cannot write the surfacing log"), std::string::npos) << e.what();
+    }
     fs::remove_all(d);
 }
 

@@ -2,6 +2,7 @@
 // the shipped torus_box (coarse), resume with an emitter and a moving
 // collider, and mesh edits invalidating frames.
 #include "checkpoint.h"
+#include "content_hash.h"
 #include "particle_cache.h"
 #include "shot.h"
 #include "mesh_field.h"

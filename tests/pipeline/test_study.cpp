@@ -1,5 +1,6 @@
 // `sphfx study`: grid expansion, child runs, CSV rows, failed points,
 // Pareto front, the plot.
+#include "errors.h"
 #include "study.h"
 
 #include <gtest/gtest.h>
@@ -7,6 +8,7 @@
 #include <sys/wait.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -82,6 +84,20 @@ TEST(Study, BadStudyFileNamesLineAndKey) {
     } catch (const std::exception& e) {
         EXPECT_NE(std::string(e.what()).find("solver.cfll: unknown key"), std::string::npos) << e.what();
     }
+    // A wrong type is a shot-style error (exit 2, line and key), not a bare
+    // yaml-cpp conversion message.
+    std::ofstream(d / "u.yaml") << "scene: couette\nbase: [1, 2]\nvary: {solver.cfl: [0.3]}\noutput: o\n";
+    try {
+        loadStudy(d / "u.yaml");
+        FAIL();
+    } catch (const ShotError& e) {
+        EXPECT_NE(std::string(e.what()).find("u.yaml:2:7: base: wrong type (got a list of 2, expected a string)"),
+                  std::string::npos)
+            << e.what();
+    }
+    const std::string cmd = std::string(SPHFX_BINARY) + " study " + (d / "u.yaml").string() + " > /dev/null 2>&1";
+    const int st = std::system(cmd.c_str());
+    EXPECT_EQ(WEXITSTATUS(st), 2);
     fs::remove_all(d);
 }
 

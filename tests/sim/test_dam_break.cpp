@@ -2,7 +2,7 @@
 // Z(T) for T <= 3 against all three digitisations, simulated T shifted by
 // the gate-opening time (kGateShiftT).
 #include "solver.h"
-#include "validation.h"
+#include "reference_scenes.h"
 
 #include <gtest/gtest.h>
 

@@ -1,6 +1,6 @@
 // Viscosity against an analytic flow: Couette start-up between a fixed and
 // a sliding no-slip wall, periodic in x and z (validation.h).
-#include "validation.h"
+#include "reference_scenes.h"
 
 #include <gtest/gtest.h>
 

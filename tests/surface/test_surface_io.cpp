@@ -1,10 +1,15 @@
 // Surfacing outputs: the VDB reads back with the grids a renderer expects,
 // the OBJ is a triangle mesh with normals.
+#include "errors.h"
+#include "particle_cache.h"
 #include "surface_io.h"
 #include "surfacer.h"
 
 #include <gtest/gtest.h>
+#include <openvdb/points/PointConversion.h>
 #include <openvdb/tools/Interpolation.h>
+
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -123,4 +128,27 @@ TEST(SurfaceIo, SameFrameGivesIdenticalFiles) {
     EXPECT_EQ(obj[0], obj[1]);
     EXPECT_EQ(vdb[0], vdb[1]);
     fs::remove_all(dir);
+}
+
+// A points grid that is not a complete sphfx cache (here: no attributes, no
+// time metadata) is an IoError naming the file, not an OpenVDB exception.
+TEST(ParticleCacheRead, OpenVdbFailuresAreIoErrorsNamingTheFile) {
+    openvdb::initialize();
+    const fs::path path = fs::temp_directory_path() / ("sphfx_incomplete_" + std::to_string(::getpid()) + ".vdb");
+    std::vector<openvdb::Vec3f> pos{{0.f, 0.f, 0.f}, {0.1f, 0.f, 0.f}};
+    const openvdb::points::PointAttributeVector<openvdb::Vec3f> wrapper(pos);
+    auto transform = openvdb::math::Transform::createLinearTransform(0.5);
+    auto index = openvdb::tools::createPointIndexGrid<openvdb::tools::PointIndexGrid>(wrapper, *transform);
+    auto grid = openvdb::points::createPointDataGrid<openvdb::points::NullCodec, openvdb::points::PointDataGrid>(
+        *index, wrapper, *transform);
+    grid->setName("points");
+    openvdb::io::File(path.string()).write({grid});
+    try {
+        readParticleCache(path);
+        FAIL() << "read an incomplete cache";
+    } catch (const IoError& e) {
+        EXPECT_NE(std::string(e.what()).find(path.string() + ": not a complete sphfx particle cache"), std::string::npos)
+            << e.what();
+    }
+    fs::remove(path);
 }

@@ -1,7 +1,6 @@
-#include "validation.h"
+#include "reference_scenes.h"
 
 #include "analysis.h"
-#include "errors.h"
 #include "solver.h"
 #include "sources.h"
 
@@ -18,7 +17,7 @@ namespace sphfx {
 
 SeriesTZ readMartinMoyceCsv(const std::filesystem::path& file) {
     std::ifstream in(file);
-    if (!in) throw IoError(fmt::format("{}: cannot open", file.string()));
+    if (!in) throw std::runtime_error(fmt::format("{}: cannot open", file.string()));
     SeriesTZ s;
     std::string line;
     std::getline(in, s.name);
@@ -28,7 +27,7 @@ SeriesTZ readMartinMoyceCsv(const std::filesystem::path& file) {
         std::stringstream ss(line);
         double T, Z;
         char comma;
-        if (!(ss >> T >> comma >> Z)) throw IoError(fmt::format("{}: bad line '{}'", file.string(), line));
+        if (!(ss >> T >> comma >> Z)) throw std::runtime_error(fmt::format("{}: bad line '{}'", file.string(), line));
         s.T.push_back(T);
         s.Z.push_back(Z);
     }

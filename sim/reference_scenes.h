@@ -1,4 +1,4 @@
-/// @file validation.h
+/// @file reference_scenes.h
 /// @brief Reference scenes with error measures, used by the tests and by
 /// `sphfx study`: the Martin & Moyce (1952) dam break (n^2 = 2, experiment),
 /// a hydrostatic column (analytic p = rho0 g d) and Couette start-up flow
@@ -18,7 +18,8 @@ struct SeriesTZ {
     std::vector<double> T, Z;  ///< T = t sqrt(2g/a), Z = x_front / a
 };
 
-/// Read a digitisation CSV (first line: source, second: header, then T,Z).
+/// Read a digitisation CSV (first line: source, second: header, then T,Z);
+/// std::runtime_error naming the file if it cannot be read.
 SeriesTZ readMartinMoyceCsv(const std::filesystem::path& file);
 
 struct DamBreakSetup {
