@@ -14,6 +14,13 @@ endif()
 option(SPHFX_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
 option(SPHFX_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SPHFX_BUILD_BENCH "Build the benchmark binaries" ON)
+# AddressSanitizer + UndefinedBehaviorSanitizer for the whole tree (scripts/test
+# runs the suite under them too). Any report aborts the test that made it.
+option(SPHFX_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+if(SPHFX_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined -fno-sanitize-recover=all)
+endif()
 
 # Warnings live on an INTERFACE target that every project target links.
 add_library(sphfx_warnings INTERFACE)

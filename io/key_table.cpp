@@ -1,6 +1,5 @@
 #include "key_table.h"
 
-#include <regex>
 #include <stdexcept>
 
 namespace sphfx {
@@ -49,8 +48,14 @@ std::vector<std::string> KeyTable::childrenOf(const std::string& parentPattern) 
 }
 
 std::string KeyTable::patternOf(const std::string& concretePath) {
-    static const std::regex index(R"(\[[0-9]+\])");
-    return std::regex_replace(concretePath, index, "[]");
+    std::string out;
+    out.reserve(concretePath.size());
+    for (std::size_t i = 0; i < concretePath.size(); ++i) {
+        out += concretePath[i];
+        if (concretePath[i] != '[') continue;
+        while (i + 1 < concretePath.size() && concretePath[i + 1] >= '0' && concretePath[i + 1] <= '9') ++i;
+    }
+    return out;
 }
 
 } // namespace sphfx

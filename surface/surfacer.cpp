@@ -319,8 +319,10 @@ SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) 
     const openvdb::FloatGrid& field = sp.smoothingIterations > 0 ? *out.levelSet : *out.density;
     const float sign = sp.smoothingIterations > 0 ? 1.f : -1.f;  // SDF grows outwards
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m.vertices.size(), 1024), [&](const auto& r) {
-        openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> s(
-            field.getConstAccessor(), field.transform());
+        // GridSampler keeps a reference to the accessor: it must outlive the
+        // sampler (a temporary here was a use-after-scope, found by ASan).
+        const openvdb::FloatGrid::ConstAccessor acc = field.getConstAccessor();
+        openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> s(acc, field.transform());
         const double e = 0.5 * dx;
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
             const auto& v = m.vertices[i];

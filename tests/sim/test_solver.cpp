@@ -87,9 +87,18 @@ TEST(Solver, IdsStayAPermutationOfTheInitialIds) {
 
 TEST(Solver, HydrostaticColumnSettles) {
     // Column 0.06 x 0.12 x 0.024 on the floor of a closed box. Settle 0.5 s
-    // (viscous, to damp the initial bounce), then average 20 snapshots over
-    // 0.4 s: WCSPH keeps a small sloshing noise (~0.03 m/s), which the
-    // average removes.
+    // (viscous, to damp the initial bounce), then average 120 snapshots over
+    // 1.2 s. The column is never quite at rest: WCSPH keeps a slow breathing
+    // mode (period ~0.48 s; the centre of mass moves +-0.2 mm, the mean
+    // density 994-997 kg/m^3, the lower half's mean pressure 0.25-1.8 x
+    // rho0 g d; 0.5-2 Pa s of viscosity does not damp it), plus the acoustic
+    // mode (period 4 H / c ~ 0.024 s). This test once averaged 20 snapshots
+    // every 0.02 s: that sampling aliases the acoustic mode into a slow beat
+    // and 0.4 s is less than one breathing period, so the average measured
+    // a phase, which each build's rounding decides (worst layer 2.2 % at
+    // -O3 -march=native, 12.2 % at -O2 -march=native). 120 snapshots every
+    // 0.01 s over 2.5 periods: 2.9 % / 3.2 % / 3.2 % (-O3 native, -O2
+    // native, -O2 or -O3 generic).
     const float s = 0.004f;
     const float H0 = 0.12f;
     SimParams p = waterIn(box(0, 0, 0, 0.06f, 0.2f, 0.024f), s, 400.f, 0.5f);
@@ -101,9 +110,9 @@ TEST(Solver, HydrostaticColumnSettles) {
     std::map<int, double> pSum, dSum;
     std::map<int, int> count;
     double meanErr = 0, topSum = 0;
-    const int snaps = 20;
+    const int snaps = 120;
     for (int k = 0; k < snaps; ++k) {
-        t += 0.02;
+        t += 0.01;
         solver->advanceTo(t, 1);
         const ParticleFrame& q = solver->particles();
         double top = 0, err = 0;
