@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include <cerrno>
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -67,7 +68,34 @@ MeshReport cleanAndCheck(TriangleMesh& mesh) {
     return r;
 }
 
-ImportedMesh importMesh(const fs::path& file, const MeshTransform& tf) {
+namespace {
+/// Distance from a point to a box (0 inside).
+double distanceToBox(const std::array<float, 3>& p, const Box3& b) {
+    double d2 = 0;
+    for (int a = 0; a < 3; ++a) {
+        const double e = std::max({double(b.min[a]) - p[std::size_t(a)], 0.0, double(p[std::size_t(a)]) - b.max[a]});
+        d2 += e * e;
+    }
+    return std::sqrt(d2);
+}
+
+ImportedMesh importChecked(const fs::path& file, const MeshTransform& tf, const Box3* reach);
+} // namespace
+
+ImportedMesh importMesh(const fs::path& file, const MeshTransform& tf, const Box3* reach) {
+    try {
+        return importChecked(file, tf, reach);
+    } catch (const MeshError&) {
+        throw;
+    } catch (const std::bad_alloc&) {
+        throw MeshError(fmt::format("{}: out of memory while reading and checking the mesh", file.string()));
+    } catch (const std::exception& e) {
+        throw MeshError(fmt::format("{}: the mesh could not be read or checked ({})", file.string(), e.what()));
+    }
+}
+
+namespace {
+ImportedMesh importChecked(const fs::path& file, const MeshTransform& tf, const Box3* reach) {
     {
         std::ifstream probe(file, std::ios::binary);
         if (!probe) throw MeshError(fmt::format("{}: cannot open mesh file ({})", file.string(), std::strerror(errno)));
@@ -110,6 +138,19 @@ ImportedMesh importMesh(const fs::path& file, const MeshTransform& tf) {
     }
     const std::size_t raw = m.triangles.size();
     if (raw == 0) throw MeshError(fmt::format("{}: the mesh has no triangles", file.string()));
+    if (reach) {
+        double diag = 0;
+        for (int a = 0; a < 3; ++a) diag += std::pow(double(reach->max[a]) - reach->min[a], 2);
+        diag = std::sqrt(diag);
+        for (std::size_t v = 0; v < m.vertices.size(); ++v) {
+            const double d = distanceToBox(m.vertices[v], *reach);
+            if (d > kAbsurdReach * diag)
+                throw MeshError(fmt::format(
+                    "{}: a vertex is at ({}, {}, {}) after the transform, {:.4g} m from the domain, more than {} x "
+                    "its diagonal ({:.4g} m): a broken export, or a mesh in other units (check transform.scale)",
+                    file.string(), m.vertices[v][0], m.vertices[v][1], m.vertices[v][2], d, kAbsurdReach, diag));
+        }
+    }
     // A negative determinant (an odd number of negative scales) mirrors the
     // mesh: keep the triangles counter-clockwise seen from outside.
     if (tf.scale[0] * tf.scale[1] * tf.scale[2] < 0)
@@ -119,5 +160,6 @@ ImportedMesh importMesh(const fs::path& file, const MeshTransform& tf) {
         throw MeshError(fmt::format("{}: all {} triangles have zero area", file.string(), raw));
     return out;
 }
+} // namespace
 
 } // namespace sphfx

@@ -51,8 +51,19 @@ struct ImportedMesh {
 };
 
 /// Throws MeshError for a missing or unreadable file, a format assimp
-/// rejects, no triangles, or a non-finite vertex.
-ImportedMesh importMesh(const std::filesystem::path& file, const MeshTransform& transform = {});
+/// rejects, no triangles, a non-finite vertex, or (with `reach`) a placed
+/// vertex absurdly far from it: more than kAbsurdReach x its diagonal away
+/// (a broken export or a unit slip), checked before anything else runs on
+/// the mesh. Any exception of assimp or CGAL (out of memory included) is a
+/// MeshError naming the file.
+ImportedMesh importMesh(const std::filesystem::path& file, const MeshTransform& transform = {},
+                        const Box3* reach = nullptr);
+constexpr double kAbsurdReach = 1000.0;
+
+/// The part of a mesh inside a box (CGAL corefinement). `closed`: the mesh
+/// bounds a volume and the result is closed too (capped on the box), so
+/// inside and outside stay right; otherwise the surface is just cut.
+TriangleMesh clipMeshToBox(const TriangleMesh& mesh, const Box3& box, bool closed);
 
 /// Weld, drop degenerate triangles, then check (CGAL). Used by importMesh.
 MeshReport cleanAndCheck(TriangleMesh& mesh);

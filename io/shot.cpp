@@ -145,7 +145,7 @@ private:
         const MeshTransform placement = transform(map, transformAt);
         ImportedMesh m;
         try {
-            m = importMesh(abs, placement);
+            m = importMesh(abs, placement, &shot_.sim.domain);
         } catch (const MeshError& e) {
             r_.fail(map[key], keyPath, e.what());
         }
@@ -160,6 +160,7 @@ private:
         info.closed = m.report.closed;
         info.reversed = m.report.reversed;
         info.volume = m.report.volume;
+        info.where = r_.where(map[key], keyPath);
         r_.record(keyPath, fmt::format("{} (xxh64 {})", file, info.fileHash));
         const std::string where = r_.where(map[key], keyPath);
         if (m.report.degenerateDropped)
@@ -172,9 +173,52 @@ private:
         return m;
     }
 
-    std::shared_ptr<const LazyMeshLevelSet> levelSet(TriangleMesh mesh, float voxel, float band) {
-        auto f = std::make_shared<const LazyMeshLevelSet>(std::move(mesh), voxel, band);
-        shot_.meshes.back().field = f;
+    /// The level set of the last loaded mesh, over the part of it within
+    /// reach of the domain (the domain grown by the band and two voxels):
+    /// the rest of the mesh costs nothing. Null if no part is in reach and
+    /// the domain is outside it; an error if the whole domain is inside it.
+    std::shared_ptr<const LazyMeshLevelSet> levelSet(TriangleMesh mesh, float voxel, float band, bool closed,
+                                                     const YAML::Node& keyNode, bool cut = true) {
+        ShotMeshInfo& info = shot_.meshes.back();
+        Box3 reach = sim().domain;
+        for (int a = 0; a < 3; ++a) {
+            reach.min[a] -= band + 2 * voxel;
+            reach.max[a] += band + 2 * voxel;
+        }
+        const Box3 mb = boundsOf(mesh);
+        bool inside = true, apart = false;
+        for (int a = 0; a < 3; ++a) {
+            inside = inside && mb.min[a] >= reach.min[a] && mb.max[a] <= reach.max[a];
+            apart = apart || mb.max[a] < reach.min[a] || mb.min[a] > reach.max[a];
+        }
+        if (!cut) inside = true, apart = false;
+        if (!inside && !apart) {
+            TriangleMesh part;
+            try {
+                part = clipMeshToBox(mesh, reach, closed);
+            } catch (const std::exception& e) {
+                r_.fail(keyNode, info.key, fmt::format("{}: cannot cut the mesh to the domain (CGAL: {})", info.file, e.what()));
+            }
+            info.clipped = true;
+            if (part.triangles.empty()) {
+                apart = true;
+                const float c[3] = {0.5f * (sim().domain.min[0] + sim().domain.max[0]),
+                                    0.5f * (sim().domain.min[1] + sim().domain.max[1]),
+                                    0.5f * (sim().domain.min[2] + sim().domain.max[2])};
+                if (closed && WindingNumberField(mesh).windingNumber(c) > 0.5)
+                    r_.fail(keyNode, info.key,
+                            fmt::format("{}: the whole domain is inside the mesh (its bounds span [{}, {}] x [{}, {}] x "
+                                        "[{}, {}] m): a mesh in other units? (check transform.scale)",
+                                        info.file, mb.min[0], mb.max[0], mb.min[1], mb.max[1], mb.min[2], mb.max[2]));
+            }
+            mesh = std::move(part);
+        }
+        if (apart) return nullptr;
+        info.trianglesInReach = mesh.triangles.size();
+        info.areaInReach = surfaceArea(mesh);
+        auto f = std::make_shared<const LazyMeshLevelSet>(std::move(mesh), voxel, band,
+                                                          fmt::format("{}: {}: {}", info.where, info.key, info.file));
+        info.field = f;
         return f;
     }
 
@@ -368,8 +412,13 @@ private:
         // an open mesh's volume is not defined: its box bounds it
         fs.volume = (m.report.closed ? m.report.volume : bboxVolume) *
                     std::clamp(double(fs.levelY - lo) / double(hi - lo), 0.0, 1.0);
-        if (winding) fs.shape = std::make_shared<WindingNumberField>(std::move(m.mesh));
-        else fs.shape = levelSet(std::move(m.mesh), 0.5f * spacing(), 2.f * spacing());
+        if (winding) {
+            fs.shape = std::make_shared<WindingNumberField>(std::move(m.mesh));
+        } else {
+            fs.shape = levelSet(std::move(m.mesh), 0.5f * spacing(), 2.f * spacing(), true, mn["file"]);
+            if (!fs.shape)
+                r_.fail(mn["file"], q + ".file", fmt::format("{}: no part of the mesh is inside the domain: it fills nothing", mn["file"].Scalar()));
+        }
         return fs;
     }
 
@@ -447,14 +496,24 @@ private:
             const float voxel = float(r_.number(cn, q, "voxel_size", 0.5 * spacing(), 0.0, HUGE_VAL, true));
             if (voxel > spacing())
                 r_.fail(cn["voxel_size"], q + ".voxel_size", fmt::format("coarser than the particle spacing (got {} m, expected <= {} m): thin parts would vanish", voxel, spacing()));
-            // exact distances over a substep's reach: margin (s/2) + h + a voxel
-            c.shape = levelSet(std::move(m.mesh), voxel, 0.5f * spacing() + sim().kernelRadius() + voxel);
             const YAML::Node mo = r_.block(cn, q, "motion");
             const std::string mq = q + ".motion";
             if (mo.IsDefined()) {
                 c.motion.pivot = r_.vec3(mo, mq, "pivot", c.motion.pivot);
                 c.motion.translate = track<3>(mo, mq, "translate", false, c.motion.translate);
                 c.motion.rotateDegrees = track<3>(mo, mq, "rotate", false, c.motion.rotateDegrees);
+            }
+            // A moving collider is queried in its rest frame, where the domain
+            // moves: only a still one is cut to the domain.
+            const bool still = c.motion.translate.alwaysZero() && c.motion.rotateDegrees.alwaysZero();
+            // exact distances over a substep's reach: margin (s/2) + h + a voxel
+            c.shape = levelSet(std::move(m.mesh), voxel, 0.5f * spacing() + sim().kernelRadius() + voxel,
+                               m.report.closed, cn["mesh"], still);
+            if (!c.shape) {
+                shot_.warnings.push_back(fmt::format(
+                    "{}: {}.mesh: no part of the collider is within reach of the domain: it is ignored (no level set)",
+                    r_.where(cn["mesh"], q + ".mesh"), q));
+                continue;
             }
             sim().scene.colliders.push_back(c);
         }

@@ -44,8 +44,13 @@ struct ShotMeshInfo {
     bool closed = false, reversed = false;
     double volume = 0;
     /// The mesh's level set (colliders, fills), built on first use; its
-    /// build time and bytes once built (LazyMeshLevelSet::info).
+    /// build time and bytes once built (LazyMeshLevelSet::info). Null when
+    /// no part of the mesh is within reach of the domain.
     std::shared_ptr<const class LazyMeshLevelSet> field;
+    std::string where;          ///< "shot.yaml:22:11" of the key, for refusals
+    bool clipped = false;       ///< the level set covers only the part within reach of the domain
+    std::size_t trianglesInReach = 0;
+    double areaInReach = 0;     ///< [m^2] of surface the level set is built around
 };
 
 struct Shot {

@@ -60,8 +60,11 @@ void addShotOptions(CLI::App* sub, Common& c, bool withFrames) {
 
 int runCheck(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
+    // Refuse by the estimate first: a level set that cannot fit is never
+    // started. Then build them (their real memory goes into the summary).
+    refuseIfTooBig(shot, summarizeShot(shot));
     for (const auto& m : shot.meshes)
-        if (m.field) m.field->get();  // check builds the level sets: their memory is in the estimate
+        if (m.field) m.field->get();
     const ShotSummary s = summarizeShot(shot);
     fmt::print("shot            {}\n", c.shot);
     fmt::print("frames          {} ({} frames at {} fps, {:.4g} s)\n", shot.framesText, shot.frames.size(),
@@ -82,9 +85,13 @@ int runCheck(const Common& c) {
         fmt::print("mesh            {}: {} ({} triangles, {}{}, volume {:.6g} m^3{})\n", m.key, m.file, m.triangles,
                    m.closed ? "closed" : fmt::format("open: {} boundary edges", m.boundaryEdges),
                    m.degenerateDropped ? fmt::format(", {} zero-area dropped", m.degenerateDropped) : "", m.volume,
-                   m.field ? fmt::format(", level set {:.2f} s, {:.1f} MiB", m.field->info().seconds,
-                                         m.field->info().bytes / (1024.0 * 1024.0))
-                           : "");
+                   m.field ? fmt::format(", level set {:.2f} s, {:.1f} MiB (estimated {:.1f}){}", m.field->info().seconds,
+                                         m.field->info().bytes / (1024.0 * 1024.0),
+                                         m.field->estimatedBytes() / (1024.0 * 1024.0),
+                                         m.clipped ? fmt::format(", cut to the {} triangles within reach of the domain",
+                                                                 m.trianglesInReach)
+                                                   : "")
+                           : ", no level set (out of reach of the domain)");
     }
     for (const auto& c : shot.sim.scene.colliders)
         fmt::print("collider        '{}'{}, restitution {}, friction {}\n", c.name,
@@ -305,6 +312,13 @@ int main(int argc, char** argv) {
     } catch (const ShotError& e) {
         fmt::print(stderr, "error: {}\n", e.what());
         return 2;
+    } catch (const GeometryError& e) {  // level sets are built before the first frame: input
+        fmt::print(stderr, "error: {}\n", e.what());
+        return 2;
+    } catch (const std::bad_alloc&) {
+        fmt::print(stderr, "\nerror: out of memory ({}); lower the shot's resolution or set SPHFX_MEMORY_LIMIT to the "
+                           "memory this machine really has free\n", c.shot);
+        return *check ? 2 : 3;
     } catch (const Interrupted& e) {
         fmt::print(stderr, "\n{}\n", e.what());
         return 4;

@@ -113,7 +113,14 @@ ShotSummary summarizeShot(const Shot& shot) {
     s.loneParticleRadius = loneParticleRadius(sp);
     s.estimatedBytes = double(s.particles + s.emittedMax) * (kSolverBytesPerParticle + kCacheWriteBytesPerParticle) +
                        s.gridCells * 4.0;
-    for (const auto& c : p.scene.colliders) s.estimatedBytes += c.shape ? c.shape->bytes() : 0.0;
+    // Level sets: what they hold once built, or the estimate of their build
+    // (collider and fill meshes; a fill is built only from the initial state).
+    for (const auto& m : shot.meshes)
+        if (m.field) {
+            const double b = m.field->built() ? m.field->info().bytes : m.field->estimatedBytes();
+            s.levelSetBytes += b;
+            s.estimatedBytes += b;
+        }
     return s;
 }
 
@@ -160,6 +167,16 @@ void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
                                     "`id`, as Houdini reads it); use a larger particle_spacing",
                                     shot.file.string(), s.particles + s.emittedMax));
     const double limit = memoryLimitBytes();
+    // A level set that alone takes the limit is named with its shot line.
+    for (const auto& m : shot.meshes) {
+        if (!m.field || m.field->built() || m.field->estimatedBytes() <= 0.5 * limit) continue;
+        throw ShotError(fmt::format(
+            "{}: {}: {}: its level set needs ~{:.2f} GiB ({:.3g} band voxels around {:.4g} m^2 of surface within reach "
+            "of the domain{}), more than half the {:.2f} GiB limit; use a larger voxel_size, check transform.scale "
+            "(a mesh in millimetres needs scale: 0.001), or keep less of the mesh inside the domain",
+            m.where, m.key, m.file, m.field->estimatedBytes() / double(1 << 30), m.field->estimatedVoxels(),
+            m.areaInReach, m.clipped ? ", the rest cut away" : "", limit / double(1 << 30)));
+    }
     if (s.estimatedBytes > limit)
         throw ShotError(fmt::format("{}: particles: the shot needs ~{:.2f} GiB ({} particles, {:.0f} grid cells), "
                                     "more than the {:.2f} GiB limit (80% of RAM or SPHFX_MEMORY_LIMIT); use a larger "
@@ -173,10 +190,10 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     // Collider level sets are needed by every substep: build them now, so
     // their memory is in the estimate and their cost in the log. Fill shapes
     // are built only if the run starts from the initial state.
+    refuseIfTooBig(shot, summarizeShot(shot));  // level sets by their estimate, before any is built
     for (const auto& m : shot.meshes)
         if (m.field && m.key.rfind("colliders", 0) == 0) m.field->get();
     const ShotSummary summary = summarizeShot(shot);
-    refuseIfTooBig(shot, summary);
     std::vector<int> want = opt.frames ? *opt.frames : shot.frames;
     const std::set<int> shotFrames(shot.frames.begin(), shot.frames.end());
     for (int f : want)

@@ -55,6 +55,7 @@ struct ShotSummary {
     double estimatedDtSeconds = 0, substepsPerFrame = 0;
     double gridCells = 0;
     double estimatedBytes = 0;
+    double levelSetBytes = 0;       ///< of that: mesh level sets (built, or estimated before building)
     double loneParticleRadius = 0;  ///< surfacing: sphere a lone particle gives [m]
 };
 ShotSummary summarizeShot(const Shot& shot);

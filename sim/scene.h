@@ -21,6 +21,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -88,6 +89,14 @@ public:
     virtual float distance(const float p[3]) = 0;
     /// Unit outward normal at p (gradient of the distance); zero if unknown.
     virtual void normal(const float p[3], float n[3]) = 0;
+};
+
+/// A shape's field could not be built (out of memory, a library failure).
+/// Fields are built before the first frame, so this is bad input (exit 2);
+/// what() names the shot key and the file.
+class GeometryError : public std::runtime_error {
+public:
+    using std::runtime_error::runtime_error;
 };
 
 class ShapeField {

@@ -3,4 +3,4 @@
 # included headers (mesh_field.h declares only sphfx types).
 add_library(sphfx_surface STATIC mesh_field.cpp surface_params.cpp surfacer.cpp)
 target_include_directories(sphfx_surface PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(sphfx_surface PUBLIC sphfx_sim OpenVDB::openvdb TBB::tbb PRIVATE sphfx_warnings sphfx_opt)
+target_link_libraries(sphfx_surface PUBLIC sphfx_sim OpenVDB::openvdb TBB::tbb PRIVATE fmt::fmt sphfx_warnings sphfx_opt)

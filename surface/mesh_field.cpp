@@ -6,8 +6,11 @@
 
 #include <tbb/task_arena.h>
 
+#include <fmt/format.h>
+
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 
 namespace sphfx {
 
@@ -65,12 +68,17 @@ namespace {
 float halfWidthVoxels(float voxelSize, float bandWidth) { return std::max(3.f, std::ceil(bandWidth / voxelSize)); }
 } // namespace
 
-LazyMeshLevelSet::LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float bandWidth)
+LazyMeshLevelSet::LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float bandWidth, std::string name)
     : mesh_(std::move(mesh)),
       voxel_(voxelSize),
       bandWidth_(bandWidth),
       band_((halfWidthVoxels(voxelSize, bandWidth) - 1) * voxelSize),
-      bounds_(boundsOf(mesh_)) {}
+      bounds_(boundsOf(mesh_)),
+      name_(std::move(name)) {
+    // the band is 2 x halfWidth voxels thick around the surface
+    const double v = voxelSize;
+    estimatedVoxels_ = surfaceArea(mesh_) / (v * v) * 2.0 * halfWidthVoxels(voxelSize, bandWidth);
+}
 
 const ShapeField& LazyMeshLevelSet::get() const {
     // First use may come from inside a parallel loop's task. The build runs
@@ -78,10 +86,26 @@ const ShapeField& LazyMeshLevelSet::get() const {
     // no other task of that loop (which could call get() again and wait on
     // the once_flag it holds). Threads that arrive meanwhile wait here.
     std::call_once(once_, [&] {
-        tbb::this_task_arena::isolate([&] {
-            field_ = makeMeshLevelSet(mesh_, voxel_, bandWidth_, &info_);
-            mesh_ = {};  // the grid is all a query needs
-        });
+        try {
+            // OpenVDB's meshToVolume does not survive running out of memory:
+            // a tree destructor allocates while the bad_alloc unwinds, and
+            // the program terminates (seen in expandNarrowband). So ask for
+            // the estimated peak first (address space only, nothing touched):
+            // if that fails, nothing has started and the error is ours.
+            if (void* headroom = std::malloc(std::size_t(estimatedBytes()) + 1)) std::free(headroom);
+            else throw std::bad_alloc();
+            tbb::this_task_arena::isolate([&] {
+                field_ = makeMeshLevelSet(mesh_, voxel_, bandWidth_, &info_);
+                mesh_ = {};  // the grid is all a query needs
+            });
+        } catch (const std::bad_alloc&) {
+            throw GeometryError(fmt::format("{}: out of memory building its level set (~{:.3g} voxels, ~{:.1f} MiB "
+                                            "estimated for the build); use a larger voxel_size, or run where more "
+                                            "memory is free (SPHFX_MEMORY_LIMIT: what this job may really use)",
+                                            name_, estimatedVoxels_, estimatedBytes() / (1024.0 * 1024.0)));
+        } catch (const std::exception& e) {
+            throw GeometryError(fmt::format("{}: cannot build its level set (OpenVDB: {})", name_, e.what()));
+        }
         built_.store(true, std::memory_order_release);
     });
     return *field_;

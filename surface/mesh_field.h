@@ -12,6 +12,7 @@
 #include <atomic>
 #include <memory>
 #include <mutex>
+#include <string>
 
 namespace sphfx {
 
@@ -32,19 +33,31 @@ std::shared_ptr<const ShapeField> makeMeshLevelSet(const TriangleMesh& mesh, flo
 /// built (`built()`).
 class LazyMeshLevelSet final : public ShapeField {
 public:
-    LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float bandWidth);
+    /// `name` ("colliders[0].mesh: torus.obj") prefixes build errors.
+    LazyMeshLevelSet(TriangleMesh mesh, float voxelSize, float bandWidth, std::string name = "mesh");
     std::unique_ptr<ShapeQuery> query() const override { return get().query(); }
     Box3 bounds() const override { return bounds_; }
     float band() const override { return band_; }
     double bytes() const override { return built() ? info_.bytes : 0.0; }
     bool built() const { return built_.load(std::memory_order_acquire); }
     const MeshFieldInfo& info() const { return info_; }
+    /// Throws GeometryError (out of memory, an OpenVDB failure) naming it.
     const ShapeField& get() const;
+    /// Before building: band voxels ~ surface area / voxel^2 x band width in
+    /// voxels, and the peak bytes the build needs for them.
+    double estimatedVoxels() const { return estimatedVoxels_; }
+    double estimatedBytes() const { return estimatedVoxels_ * kBuildBytesPerVoxel; }
+    /// Peak bytes per estimated band voxel while meshToVolume builds: 15-18
+    /// measured (torus, voxel 1-2 mm, peak RSS 128-805 MB for 7-55 M
+    /// estimated voxels; the finished grid keeps a third of that).
+    static constexpr double kBuildBytesPerVoxel = 20.0;
 
 private:
     mutable TriangleMesh mesh_;  // freed once the grid is built
     float voxel_, bandWidth_, band_;
     Box3 bounds_;
+    std::string name_;
+    double estimatedVoxels_ = 0;
     mutable std::once_flag once_;
     mutable std::shared_ptr<const ShapeField> field_;
     mutable MeshFieldInfo info_;

@@ -12,6 +12,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <sstream>
 #include <fstream>
 #include <numbers>
 
@@ -290,4 +291,76 @@ TEST(MeshField, LazyLevelSetBuiltFromInsideAParallelLoop) {
     EXPECT_TRUE(field->built());
     EXPECT_EQ(lazy.px, eager.px);
     EXPECT_EQ(lazy.pz, eager.pz);
+}
+
+// A torus half outside the box: the level set of the part within reach,
+// cut and capped by CGAL, gives the same distances and signs inside the box
+// as the whole mesh's (the cut is a band beyond the box), for fewer voxels.
+TEST(MeshField, CutToTheDomainKeepsDistancesInsideIt) {
+    ImportedMesh m = importMesh(fs::path(SPHFX_CONFIGS_DIR) / "geometry/torus.obj");
+    Box3 box;  // x in [0, 0.4]: the torus (x in [-0.33, 0.33]) reaches 0.33 into it
+    box.min[0] = 0.f, box.min[1] = -0.2f, box.min[2] = -0.4f;
+    box.max[0] = 0.4f, box.max[1] = 0.2f, box.max[2] = 0.4f;
+    Box3 reach = box;
+    for (int a = 0; a < 3; ++a) reach.min[a] -= 0.04f, reach.max[a] += 0.04f;
+    TriangleMesh cut = clipMeshToBox(m.mesh, reach, true);
+    const MeshReport cutReport = cleanAndCheck(cut);
+    EXPECT_TRUE(cutReport.closed) << "the cut is capped on the box";
+    const float voxel = 0.005f;
+    MeshFieldInfo whole, part;
+    auto fw = makeMeshLevelSet(m.mesh, voxel, 0.03f, &whole);
+    auto fp = makeMeshLevelSet(cut, voxel, 0.03f, &part);
+    auto qw = fw->query(), qp = fp->query();
+    double worst = 0;
+    int n = 0, inside = 0;
+    for (int i = 0; i < 4000; ++i) {
+        const float p[3] = {box.min[0] + (box.max[0] - box.min[0]) * float((i * 0.618034) - std::floor(i * 0.618034)),
+                            box.min[1] + (box.max[1] - box.min[1]) * float((i * 0.414214) - std::floor(i * 0.414214)),
+                            box.min[2] + (box.max[2] - box.min[2]) * float((i * 0.732051) - std::floor(i * 0.732051))};
+        const float dw = qw->distance(p), dp = qp->distance(p);
+        if (std::fabs(dw) > 0.025f) {  // beyond the band only the sign is meaningful
+            EXPECT_EQ(dw < 0, dp < 0) << p[0] << " " << p[1] << " " << p[2];
+            continue;
+        }
+        worst = std::max(worst, double(std::fabs(dw - dp)));
+        inside += dw < 0;
+        ++n;
+    }
+    std::printf("cut torus: %zu of %zu triangles, %zu of %zu voxels; max |difference| %.3g m over %d points in the band "
+                "(%d inside)\n",
+                cut.triangles.size(), m.mesh.triangles.size(), part.activeVoxels, whole.activeVoxels, worst, n, inside);
+    EXPECT_GT(n, 200);
+    EXPECT_GT(inside, 50);
+    EXPECT_LT(worst, 0.1 * voxel);
+    EXPECT_LT(part.activeVoxels, whole.activeVoxels * 3 / 4);
+}
+
+// A mesh modelled in millimetres with scale 0.001 is the metre mesh.
+TEST(MeshField, MillimetreMeshWithScaleIsTheMetreMesh) {
+    std::ifstream in(fs::path(SPHFX_CONFIGS_DIR) / "geometry/torus.obj");
+    std::ostringstream mm;
+    for (std::string line; std::getline(in, line);) {
+        float x, y, z;
+        if (std::sscanf(line.c_str(), "v %f %f %f", &x, &y, &z) == 3)
+            mm << "v " << x * 1000.0 << " " << y * 1000.0 << " " << z * 1000.0 << "\n";
+        else
+            mm << line << "\n";
+    }
+    MeshTransform milli;
+    milli.scale = {0.001f, 0.001f, 0.001f};
+    const ImportedMesh a = importMesh(fs::path(SPHFX_CONFIGS_DIR) / "geometry/torus.obj");
+    const ImportedMesh b = importMesh(write("torus_mm.obj", mm.str()), milli);
+    EXPECT_NEAR(b.report.volume / a.report.volume, 1.0, 1e-5);
+    // the fields own the grids their queries read: keep them alive
+    const auto fa = makeMeshLevelSet(a.mesh, 0.005f, 0.03f), fb = makeMeshLevelSet(b.mesh, 0.005f, 0.03f);
+    auto qa = fa->query(), qb = fb->query();
+    double worst = 0;
+    for (int i = 0; i < 1000; ++i) {
+        const float p[3] = {-0.35f + 0.7f * float((i * 0.618034) - std::floor(i * 0.618034)),
+                            -0.1f + 0.2f * float((i * 0.414214) - std::floor(i * 0.414214)),
+                            -0.35f + 0.7f * float((i * 0.732051) - std::floor(i * 0.732051))};
+        worst = std::max(worst, double(std::fabs(qa->distance(p) - qb->distance(p))));
+    }
+    std::printf("torus in mm with scale 0.001 vs metres: max |distance difference| %.3g m\n", worst);
+    EXPECT_LT(worst, 0.01 * 0.005);  // float rounding of the scaled vertices: far below 1 % of a voxel
 }

@@ -297,3 +297,29 @@ TEST(ShotScene, OverpackedDiscEmitterIsAWarning) {
     EXPECT_NE(over.warnings[0].find("holds 982/s"), std::string::npos) << over.warnings[0];
     EXPECT_NE(over.warnings[0].find("5.1x too densely packed"), std::string::npos) << over.warnings[0];
 }
+
+// A collider out of the domain's reach costs nothing: a warning, no level
+// set, no collider in the scene. A fill mesh out of reach fills nothing: an
+// error. A fill whose box contains the whole domain is cut, not refused.
+TEST(ShotScene, MeshesOutOfReachOfTheDomainBuildNothing) {
+    const Shot s = loadShotFromString(sceneShot("colliders:\n  - {mesh: cube.obj, transform: {translate: [5, 5, 5]}}\n"),
+                                      "shot.yaml", sceneDir());
+    EXPECT_TRUE(s.sim.scene.colliders.empty());
+    ASSERT_EQ(s.meshes.size(), 1u);
+    EXPECT_EQ(s.meshes[0].field, nullptr);
+    ASSERT_EQ(s.warnings.size(), 1u);
+    EXPECT_NE(s.warnings[0].find("colliders[0].mesh: no part of the collider is within reach of the domain"),
+              std::string::npos)
+        << s.warnings[0];
+    EXPECT_NE(sceneError(sceneShot("", "      - mesh: {file: cube.obj, transform: {translate: [5, 5, 5]}}\n"))
+                  .find("fluids[0].sources[1].mesh.file: cube.obj: no part of the mesh is inside the domain"),
+              std::string::npos);
+    // a big cube (x in [-1, 2]) around the 1 x 1 x 0.5 domain: cut to it
+    const Shot big = loadShotFromString(
+        sceneShot("", "      - mesh: {file: cube.obj, transform: {scale: 3, translate: [-1, -1, -1]}, height: 0.2}\n"),
+        "shot.yaml", sceneDir());
+    ASSERT_EQ(big.meshes.size(), 1u);
+    EXPECT_TRUE(big.meshes[0].clipped);
+    EXPECT_TRUE(big.meshes[0].field);
+    EXPECT_LT(big.meshes[0].areaInReach, 6 * 9.0);  // less than the whole cube's surface
+}

@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -239,5 +240,108 @@ TEST(Cli, ShotTooBigForMemoryIsRefusedBeforeAllocating) {
     const CmdResult e = run("check " + (d / "shot.yaml").string() + " 2>&1; SPHFX_MEMORY_LIMIT=1000 " +
                             std::string(SPHFX_BINARY) + " check " + (d / "shot.yaml").string());
     EXPECT_EQ(e.code, 2) << e.out;
+    fs::remove_all(d);
+}
+
+// Geometry that cannot be built is refused up front, fast, with its line.
+namespace {
+/// The torus_box scene; `scale` goes into the collider's transform,
+/// `extra` are further collider keys.
+fs::path torusShot(const std::string& name, const std::string& scale, const std::string& extra = "",
+                   const std::string& mesh = "torus.obj") {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_geo_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    fs::copy_file(fs::path(SPHFX_CONFIGS_DIR) / "geometry/torus.obj", d / "torus.obj");
+    std::ofstream(d / "shot.yaml") << R"(frames: 1-2
+fps: 24
+output: out
+domain: {min: [0, 0, 0], max: [1, 1, 1]}
+particle_spacing: 0.0135
+fluids:
+  - {name: water, rest_density: 1000, viscosity: 0.001, stiffness: 1500,
+     sources: [{box: {min: [0.25, 0.55, 0.25], max: [0.75, 0.85, 0.75]}}]}
+colliders:
+  - name: torus
+    mesh: )" << mesh << R"(
+    transform: {rotate: [15, 0, 0], translate: [0.5, 0.3, 0.5])"
+                                  << scale << "}\n" << extra;
+    return d;
+}
+struct Timed {
+    CmdResult r;
+    double seconds;
+};
+/// `env` is prepended to the command (VAR=value ..., or a prlimit).
+Timed timedRun(const std::string& env, const std::string& args) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::string cmd = env + " " + std::string(SPHFX_BINARY) + " " + args + " 2>&1";
+    FILE* p = ::popen(cmd.c_str(), "r");
+    std::string out;
+    char buf[4096];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+    const int st = ::pclose(p);
+    return {{WIFEXITED(st) ? WEXITSTATUS(st) : -1, out},
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()};
+}
+} // namespace
+
+TEST(CliGeometry, AMeshInMillimetresReadAsMetresIsCutToTheDomainNotBuiltWhole) {
+    const fs::path d = torusShot("unit_slip", ", scale: 1000");
+    const Timed t = timedRun("", "check " + (d / "shot.yaml").string());
+    std::printf("check of the torus at scale 1000: %.2f s\n", t.seconds);
+    EXPECT_EQ(t.r.code, 0) << t.r.out;
+    EXPECT_LT(t.seconds, 5.0);
+    EXPECT_NE(t.r.out.find("shot.yaml:11:11: colliders[0].mesh: no part of the collider is within reach of the domain"),
+              std::string::npos)
+        << t.r.out;
+    fs::remove_all(d);
+}
+
+TEST(CliGeometry, OneStrayVertexIsRefusedNamingTheFileAndTheVertex) {
+    const fs::path d = torusShot("stray", "", "", "stray.obj");
+    std::ifstream in(d / "torus.obj");
+    std::ostringstream out;
+    int v = 0;
+    for (std::string line; std::getline(in, line);)
+        out << (line.rfind("v ", 0) == 0 && ++v == 100 ? std::string("v 1e38 0 0") : line) << "\n";
+    std::ofstream(d / "stray.obj") << out.str();
+    const Timed t = timedRun("", "check " + (d / "shot.yaml").string());
+    std::printf("check of the torus with a vertex at 1e38: %.2f s\n", t.seconds);
+    EXPECT_EQ(t.r.code, 2) << t.r.out;
+    EXPECT_LT(t.seconds, 5.0);
+    EXPECT_NE(t.r.out.find("shot.yaml:11:11: colliders[0].mesh: " + (d / "stray.obj").string() + ": a vertex is at (1e+38, "),
+              std::string::npos)
+        << t.r.out;
+    fs::remove_all(d);
+}
+
+TEST(CliGeometry, ALevelSetOverTheMemoryLimitIsRefusedBeforeItIsBuilt) {
+    // voxel 1 mm: ~55 M band voxels, ~1 GiB to build
+    const fs::path d = torusShot("too_fine", "", "    voxel_size: 0.001\n");
+    const Timed t = timedRun("SPHFX_MEMORY_LIMIT=1.5e9", "check " + (d / "shot.yaml").string());
+    std::printf("check refusing a 1 GiB level set: %.2f s\n", t.seconds);
+    EXPECT_EQ(t.r.code, 2) << t.r.out;
+    EXPECT_LT(t.seconds, 5.0);
+    EXPECT_NE(t.r.out.find("shot.yaml:11:11: colliders[0].mesh: " + (d / "torus.obj").string() + ": its level set needs ~1."),
+              std::string::npos)
+        << t.r.out;
+    fs::remove_all(d);
+}
+
+// An allocation that fails anyway (the estimate allowed it: the machine has
+// less than it says) ends in a typed error and exit 2, never terminate().
+TEST(CliGeometry, RunningOutOfMemoryWhileBuildingIsAnErrorNotAnAbort) {
+#if defined(__SANITIZE_ADDRESS__)
+    GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space: an address-space limit cannot apply";
+#endif
+    const fs::path d = torusShot("oom", "", "    voxel_size: 0.001\n");
+    const Timed t = timedRun("SPHFX_MEMORY_LIMIT=1e12 prlimit --as=500000000", "check " + (d / "shot.yaml").string());
+    std::printf("check under a 500 MB address-space limit: exit %d after %.2f s\n", t.r.code, t.seconds);
+    EXPECT_EQ(t.r.code, 2) << t.r.out;
+    EXPECT_NE(t.r.out.find("colliders[0].mesh: " + (d / "torus.obj").string() + ": out of memory building its level set"),
+              std::string::npos)
+        << t.r.out;
+    EXPECT_EQ(t.r.out.find("terminate called"), std::string::npos) << t.r.out;
     fs::remove_all(d);
 }
