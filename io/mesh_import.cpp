@@ -59,7 +59,19 @@ MeshReport cleanAndCheck(TriangleMesh& mesh) {
         }
         tris.push_back(t);
     }
-    mesh.vertices = std::move(verts);
+    // Keep only the vertices a triangle uses: CGAL's orientation test
+    // requires a valid polygon mesh, and an isolated vertex (left by a
+    // dropped triangle) is not one.
+    std::vector<uint32_t> used(verts.size(), UINT32_MAX);
+    mesh.vertices.clear();
+    for (auto& t : tris)
+        for (auto& k : t) {
+            if (used[k] == UINT32_MAX) {
+                used[k] = uint32_t(mesh.vertices.size());
+                mesh.vertices.push_back(verts[k]);
+            }
+            k = used[k];
+        }
     mesh.triangles = std::move(tris);
     mesh.normals.clear();
     r.vertices = mesh.vertices.size();

@@ -32,3 +32,14 @@ build_project() {
   fi
   cmake --build "$BUILD" -j "$jobs" "$@"
 }
+
+# The same tree under AddressSanitizer + UndefinedBehaviorSanitizer, in
+# build-asan/ (-O1 -g1, asserts on, no benchmarks).
+build_sanitized() {
+  local dir="$ROOT/build-asan"
+  if [ ! -f "$dir/CMakeCache.txt" ]; then
+    cmake -S "$ROOT" -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" \
+      -DSPHFX_SANITIZE=ON -DSPHFX_BUILD_BENCH=OFF
+  fi
+  cmake --build "$dir" -j "$(nproc)"
+}

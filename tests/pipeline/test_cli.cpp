@@ -18,15 +18,23 @@ struct CmdResult {
     int code;
     std::string out;
 };
-CmdResult run(const std::string& args) {
-    const std::string cmd = std::string(SPHFX_BINARY) + " " + args + " 2>&1";
+struct Timed {
+    CmdResult r;
+    double seconds;
+};
+/// `env` is prepended to the command (VAR=value ..., or a prlimit).
+Timed timedRun(const std::string& env, const std::string& args) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::string cmd = env + " " + std::string(SPHFX_BINARY) + " " + args + " 2>&1";
     FILE* p = ::popen(cmd.c_str(), "r");
     std::string out;
     char buf[4096];
     while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
     const int st = ::pclose(p);
-    return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+    return {{WIFEXITED(st) ? WEXITSTATUS(st) : -1, out},
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()};
 }
+CmdResult run(const std::string& args) { return timedRun("", args).r; }
 
 fs::path makeShot(const std::string& name, const std::string& extra = "", const std::string& frames = "1-3") {
     const fs::path dir = fs::temp_directory_path() / ("sphfx_cli_" + name + "_" + std::to_string(::getpid()));
@@ -267,22 +275,6 @@ colliders:
     transform: {rotate: [15, 0, 0], translate: [0.5, 0.3, 0.5])"
                                   << scale << "}\n" << extra;
     return d;
-}
-struct Timed {
-    CmdResult r;
-    double seconds;
-};
-/// `env` is prepended to the command (VAR=value ..., or a prlimit).
-Timed timedRun(const std::string& env, const std::string& args) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const std::string cmd = env + " " + std::string(SPHFX_BINARY) + " " + args + " 2>&1";
-    FILE* p = ::popen(cmd.c_str(), "r");
-    std::string out;
-    char buf[4096];
-    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-    const int st = ::pclose(p);
-    return {{WIFEXITED(st) ? WEXITSTATUS(st) : -1, out},
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()};
 }
 } // namespace
 
