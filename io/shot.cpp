@@ -174,13 +174,14 @@ private:
     }
 
     /// The level set of the last loaded mesh, over the part of it within
-    /// reach of the domain (the domain grown by the band and two voxels):
+    /// reach of `region` (the domain in the mesh's frame, grown by the band
+    /// and two voxels):
     /// the rest of the mesh costs nothing. Null if no part is in reach and
     /// the domain is outside it; an error if the whole domain is inside it.
     std::shared_ptr<const LazyMeshLevelSet> levelSet(TriangleMesh mesh, float voxel, float band, bool closed,
-                                                     const YAML::Node& keyNode, bool cut = true) {
+                                                     const YAML::Node& keyNode, const Box3& region) {
         ShotMeshInfo& info = shot_.meshes.back();
-        Box3 reach = sim().domain;
+        Box3 reach = region;
         for (int a = 0; a < 3; ++a) {
             reach.min[a] -= band + 2 * voxel;
             reach.max[a] += band + 2 * voxel;
@@ -191,7 +192,6 @@ private:
             inside = inside && mb.min[a] >= reach.min[a] && mb.max[a] <= reach.max[a];
             apart = apart || mb.max[a] < reach.min[a] || mb.min[a] > reach.max[a];
         }
-        if (!cut) inside = true, apart = false;
         if (!inside && !apart) {
             TriangleMesh part;
             try {
@@ -415,7 +415,7 @@ private:
         if (winding) {
             fs.shape = std::make_shared<WindingNumberField>(std::move(m.mesh));
         } else {
-            fs.shape = levelSet(std::move(m.mesh), 0.5f * spacing(), 2.f * spacing(), true, mn["file"]);
+            fs.shape = levelSet(std::move(m.mesh), 0.5f * spacing(), 2.f * spacing(), true, mn["file"], sim().domain);
             if (!fs.shape)
                 r_.fail(mn["file"], q + ".file", fmt::format("{}: no part of the mesh is inside the domain: it fills nothing", mn["file"].Scalar()));
         }
@@ -503,12 +503,9 @@ private:
                 c.motion.translate = track<3>(mo, mq, "translate", false, c.motion.translate);
                 c.motion.rotateDegrees = track<3>(mo, mq, "rotate", false, c.motion.rotateDegrees);
             }
-            // A moving collider is queried in its rest frame, where the domain
-            // moves: only a still one is cut to the domain.
-            const bool still = c.motion.translate.alwaysZero() && c.motion.rotateDegrees.alwaysZero();
             // exact distances over a substep's reach: margin (s/2) + h + a voxel
             c.shape = levelSet(std::move(m.mesh), voxel, 0.5f * spacing() + sim().kernelRadius() + voxel,
-                               m.report.closed, cn["mesh"], still);
+                               m.report.closed, cn["mesh"], domainInRestFrame(c.motion));
             if (!c.shape) {
                 shot_.warnings.push_back(fmt::format(
                     "{}: {}.mesh: no part of the collider is within reach of the domain: it is ignored (no level set)",
@@ -517,6 +514,52 @@ private:
             }
             sim().scene.colliders.push_back(c);
         }
+    }
+
+    /// A moving collider is queried in its rest frame, where the domain
+    /// moves: the box that holds the domain there at every pose. Poses are
+    /// sampled at the keys and at most 1 degree of Euler angle apart between
+    /// them (translation is linear between keys, so its extremes are at the
+    /// keys); the chord a corner cuts between samples, < 1e-3 of its distance
+    /// from the pivot, is added. Held before the first and after the last key.
+    Box3 domainInRestFrame(const RigidMotion& m) const {
+        const Box3& d = shot_.sim.domain;
+        if (m.translate.alwaysZero() && m.rotateDegrees.alwaysZero()) return d;
+        std::vector<double> keys(m.translate.times);
+        keys.insert(keys.end(), m.rotateDegrees.times.begin(), m.rotateDegrees.times.end());
+        std::sort(keys.begin(), keys.end());
+        keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+        std::vector<double> times;
+        for (std::size_t i = 0; i < keys.size(); ++i) {
+            times.push_back(keys[i]);
+            if (i + 1 == keys.size() || m.rotateDegrees.empty()) continue;
+            const auto a = m.rotateDegrees.at(keys[i]), b = m.rotateDegrees.at(keys[i + 1]);
+            double turn = 0;
+            for (int k = 0; k < 3; ++k) turn = std::max(turn, std::fabs(double(b[k]) - a[k]));
+            const int steps = int(std::ceil(turn));
+            for (int j = 1; j < steps; ++j) times.push_back(keys[i] + (keys[i + 1] - keys[i]) * j / steps);
+        }
+        Box3 r;
+        for (int a = 0; a < 3; ++a) r.min[a] = HUGE_VALF, r.max[a] = -HUGE_VALF;
+        double farthest = 0;
+        for (double t : times) {
+            const Pose pose = m.at(t);
+            for (int corner = 0; corner < 8; ++corner) {
+                const float w[3] = {corner & 1 ? d.max[0] : d.min[0], corner & 2 ? d.max[1] : d.min[1],
+                                    corner & 4 ? d.max[2] : d.min[2]};
+                float l[3];
+                pose.toLocal(w, l);
+                double r2 = 0;
+                for (int a = 0; a < 3; ++a) {
+                    r.min[a] = std::min(r.min[a], l[a]);
+                    r.max[a] = std::max(r.max[a], l[a]);
+                    r2 += (double(l[a]) - m.pivot[std::size_t(a)]) * (double(l[a]) - m.pivot[std::size_t(a)]);
+                }
+                farthest = std::max(farthest, std::sqrt(r2));
+            }
+        }
+        for (int a = 0; a < 3; ++a) r.min[a] -= float(1e-3 * farthest), r.max[a] += float(1e-3 * farthest);
+        return r;
     }
 
     void parseForces() {

@@ -178,11 +178,12 @@ void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
             m.areaInReach, m.clipped ? ", the rest cut away" : "", limit / double(1 << 30)));
     }
     if (s.estimatedBytes > limit)
-        throw ShotError(fmt::format("{}: particles: the shot needs ~{:.2f} GiB ({} particles, {:.0f} grid cells), "
-                                    "more than the {:.2f} GiB limit (80% of RAM or SPHFX_MEMORY_LIMIT); use a larger "
-                                    "particle_spacing",
+        throw ShotError(fmt::format("{}: particles: the shot needs ~{:.2f} GiB ({} particles, {:.0f} grid cells, "
+                                    "{:.2f} GiB of mesh level sets), more than the {:.2f} GiB limit (80% of RAM or "
+                                    "SPHFX_MEMORY_LIMIT); use a larger particle_spacing{}",
                                     shot.file.string(), s.estimatedBytes / double(1 << 30), s.particles, s.gridCells,
-                                    limit / double(1 << 30)));
+                                    s.levelSetBytes / double(1 << 30), limit / double(1 << 30),
+                                    s.levelSetBytes > 0.5 * s.estimatedBytes ? " or colliders' voxel_size" : ""));
 }
 
 SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {

@@ -314,6 +314,21 @@ TEST(ShotScene, MeshesOutOfReachOfTheDomainBuildNothing) {
     EXPECT_NE(sceneError(sceneShot("", "      - mesh: {file: cube.obj, transform: {translate: [5, 5, 5]}}\n"))
                   .find("fluids[0].sources[1].mesh.file: cube.obj: no part of the mesh is inside the domain"),
               std::string::npos);
+    // the same cube moving into the domain is kept (its level set covers
+    // where the domain is in its rest frame at every pose); a 30 degree
+    // swing about a pivot 3 m away that never brings it in leaves it out
+    const Shot moving = loadShotFromString(
+        sceneShot("colliders:\n  - {mesh: cube.obj, transform: {scale: 0.2, translate: [-1, 0.2, 0.1]},\n"
+                  "     motion: {translate: [{frame: 1, value: [0, 0, 0]}, {frame: 24, value: [1.4, 0, 0]}]}}\n"),
+        "shot.yaml", sceneDir());
+    EXPECT_EQ(moving.sim.scene.colliders.size(), 1u);
+    ASSERT_EQ(moving.meshes.size(), 1u);
+    EXPECT_TRUE(moving.meshes[0].field);
+    const Shot swing = loadShotFromString(
+        sceneShot("colliders:\n  - {mesh: cube.obj, transform: {scale: 0.2, translate: [-3, 0.2, 0.1]},\n"
+                  "     motion: {pivot: [-3, 0.3, 0.2], rotate: [{frame: 1, value: [0, 0, 0]}, {frame: 24, value: [0, 30, 0]}]}}\n"),
+        "shot.yaml", sceneDir());
+    EXPECT_TRUE(swing.sim.scene.colliders.empty());
     // a big cube (x in [-1, 2]) around the 1 x 1 x 0.5 domain: cut to it
     const Shot big = loadShotFromString(
         sceneShot("", "      - mesh: {file: cube.obj, transform: {scale: 3, translate: [-1, -1, -1]}, height: 0.2}\n"),
