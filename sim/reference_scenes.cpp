@@ -122,9 +122,9 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
     r.substeps += solver->advanceTo(t, 0).substeps;
     std::map<int, double> pSum, dSum;
     std::map<int, int> count;
-    const int snaps = std::max(1, int(std::lround(d.averageSeconds / 0.02)));
+    const int snaps = std::max(1, int(std::lround(d.averageSeconds / d.sampleSeconds)));
     for (int k = 0; k < snaps; ++k) {
-        t += 0.02;
+        t += d.sampleSeconds;
         r.substeps += solver->advanceTo(t, 0).substeps;
         const ParticleFrame& q = solver->particles();
         double top = 0, err = 0;

@@ -53,12 +53,16 @@ struct FitError {
 FitError compareFront(const SeriesTZ& sim, const SeriesTZ& exp, double maxT, double shiftT = 0);
 
 /// Hydrostatic column at rest: depth `depth`, settled `settleSeconds`, then
-/// averaged over `averageSeconds` (snapshots every 0.02 s). Fluid 0 of
+/// averaged over `averageSeconds` (snapshots every `sampleSeconds`). WCSPH
+/// never quite rests: a slow breathing mode (~0.5 s for a 12 cm column) and
+/// the acoustic one (4 H / c) stay, so the average must span several
+/// breathing periods at a sampling that does not alias the acoustic mode
+/// (Solver.HydrostaticColumnSettles, README). Fluid 0 of
 /// `base` (its viscosity is raised to at least `minViscosity` to damp the
 /// start-up bounce).
 struct HydrostaticSetup {
     double depth = 0.12, width = 0.06, spacingDepthLayers = 0;  ///< layers: 0 = base spacing
-    double settleSeconds = 0.5, averageSeconds = 0.4;
+    double settleSeconds = 0.5, averageSeconds = 1.2, sampleSeconds = 0.01;
     double minViscosity = 0.5;
     SimParams base;
 };
