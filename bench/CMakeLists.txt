@@ -9,3 +9,5 @@ target_compile_definitions(validate_dam_break PRIVATE SPHFX_VALIDATION_DIR="${PR
 add_executable(bench_scene bench_scene.cpp)
 target_link_libraries(bench_scene PRIVATE sphfx_pipeline CGAL::CGAL TBB::tbb sphfx_warnings sphfx_opt)
 target_compile_definitions(bench_scene PRIVATE SPHFX_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs")
+add_executable(hydrostatic_modes hydrostatic_modes.cpp)
+target_link_libraries(hydrostatic_modes PRIVATE sphfx_sim TBB::tbb sphfx_warnings sphfx_opt)

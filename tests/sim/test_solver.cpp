@@ -89,9 +89,10 @@ TEST(Solver, HydrostaticColumnSettles) {
     // Column 0.06 x 0.12 x 0.024 on the floor of a closed box. Settle 0.5 s
     // (viscous, to damp the initial bounce), then average 120 snapshots over
     // 1.2 s. The column is never quite at rest: WCSPH keeps a slow breathing
-    // mode (period ~0.48 s; the centre of mass moves +-0.2 mm, the mean
-    // density 994-997 kg/m^3, the lower half's mean pressure 0.25-1.8 x
-    // rho0 g d; 0.5-2 Pa s of viscosity does not damp it), plus the acoustic
+    // mode (period ~0.48 s; the centre of mass moves +-0.2 mm, the lower
+    // half's mean pressure 0.24-1.98 x rho0 g d, the mean density 994-1001
+    // kg/m^3; 0.5-2 Pa s of viscosity does not damp it; bench/
+    // hydrostatic_modes prints it), plus the acoustic
     // mode (period 4 H / c ~ 0.024 s). This test once averaged 20 snapshots
     // every 0.02 s: that sampling aliases the acoustic mode into a slow beat
     // and 0.4 s is less than one breathing period, so the average measured
