@@ -56,7 +56,7 @@ void YamlReader::walk(const YAML::Node& map, const std::string& path, bool usedC
         if (usedCheck && !used_.count(p)) {
             const auto ctx = context_.find(path);
             fail(it->first, p, ctx != context_.end() ? "not used by " + ctx->second
-                                                      : std::string("not used here (an alternative key given above wins)"));
+                                                      : std::string("not used here"));
         }
         const YAML::Node child = it->second;
         if (spec->kind == KeyKind::Block && child.IsMap()) walk(child, p, usedCheck);
@@ -73,13 +73,18 @@ void YamlReader::checkKnownKeys(const YAML::Node& root) const {
 
 void YamlReader::checkAllUsed(const YAML::Node& root) const { walk(root, "", true); }
 
+const KeySpec& YamlReader::ask(const std::string& path) {
+    const KeySpec* spec = table_.find(KeyTable::patternOf(path));
+    if (!spec) throw std::logic_error("key read but not in the key table: " + KeyTable::patternOf(path));
+    seen_.insert(path);
+    return *spec;
+}
+
 YAML::Node YamlReader::take(const YAML::Node& map, const std::string& path, const char* key, KeyKind kind,
                             bool isRequired) {
     const std::string p = join(path, key);
-    const KeySpec* spec = table_.find(KeyTable::patternOf(p));
-    if (!spec) throw std::logic_error("key read but not in the key table: " + KeyTable::patternOf(p));
-    if (spec->kind != kind) throw std::logic_error("key read as another kind than its table entry: " + spec->path);
-    seen_.insert(p);
+    const KeySpec& spec = ask(p);
+    if (spec.kind != kind) throw std::logic_error("key read as another kind than its table entry: " + spec.path);
     if (!map.IsMap()) return YAML::Node(YAML::NodeType::Undefined);
     YAML::Node n = map[key];
     if (!n.IsDefined() || n.IsNull()) {
@@ -108,10 +113,7 @@ void YamlReader::record(const std::string& path, const std::string& value) {
 }
 
 bool YamlReader::has(const YAML::Node& map, const std::string& path, const char* key) {
-    const std::string p = join(path, key);
-    if (!table_.find(KeyTable::patternOf(p)))
-        throw std::logic_error("key read but not in the key table: " + KeyTable::patternOf(p));
-    seen_.insert(p);
+    ask(join(path, key));
     if (!map.IsMap()) return false;
     const YAML::Node n = map[key];
     return n.IsDefined() && !n.IsNull();

@@ -82,6 +82,8 @@ public:
     const std::set<std::string>& seen() const { return seen_; }
 
 private:
+    /// The table entry of a concrete key path (logic_error if none); noted as asked.
+    const KeySpec& ask(const std::string& path);
     YAML::Node take(const YAML::Node& map, const std::string& path, const char* key, KeyKind kind, bool isRequired);
     void put(const std::string& path, const std::string& value, bool given);
     void walk(const YAML::Node& map, const std::string& path, bool usedCheck) const;

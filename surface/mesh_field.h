@@ -47,9 +47,10 @@ public:
     /// voxels, and the peak bytes the build needs for them.
     double estimatedVoxels() const { return estimatedVoxels_; }
     double estimatedBytes() const { return estimatedVoxels_ * kBuildBytesPerVoxel; }
-    /// Peak bytes per estimated band voxel while meshToVolume builds: 15-18
-    /// measured (torus, voxel 1-2 mm, peak RSS 128-805 MB for 7-55 M
-    /// estimated voxels; the finished grid keeps a third of that).
+    /// Peak bytes per estimated band voxel while meshToVolume builds: 14-15
+    /// measured (torus, voxel 1-2 mm: 109 and 787 MB of peak RSS over a check
+    /// without the level set, for 7.1 M and 55 M estimated voxels; the
+    /// finished grid keeps a third of that).
     static constexpr double kBuildBytesPerVoxel = 20.0;
 
 private:
