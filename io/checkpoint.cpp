@@ -17,7 +17,7 @@ namespace sphfx {
 namespace fs = std::filesystem;
 
 namespace {
-constexpr char kMagic[8] = {'S', 'P', 'H', 'F', 'X', 'C', 'K', '2'};  // 2: + death times
+constexpr char kMagic[8] = {'S', 'P', 'H', 'F', 'X', 'C', 'K', '3'};  // 2: + death times, 3: + solver state
 
 template <class T>
 void put(std::string& b, const T& v) {
@@ -66,6 +66,8 @@ void writeCheckpoint(const fs::path& path, const SimCheckpoint& c) {
     putArray(b, p.id);
     putArray(b, p.fluid);
     putArray(b, p.death);
+    put(b, uint32_t(p.state.size()));
+    for (const auto& a : p.state) putArray(b, a);
     put(b, XXH64(b.data(), b.size(), 0));
     writeTextAtomically(path, b);
 }
@@ -92,6 +94,13 @@ SimCheckpoint readCheckpoint(const fs::path& path) {
     r.getArray(p.id, n);
     r.getArray(p.fluid, n);
     r.getArray(p.death, n);
+    const uint32_t states = r.get<uint32_t>();
+    if (states > 64) throw IoError(fmt::format("{}: checkpoint holds {} solver state arrays (corrupt)", path.string(), states));
+    p.state.resize(states);
+    for (auto& a : p.state) {
+        r.getArray(a, n);
+        if (a.size() != n) throw IoError(fmt::format("{}: checkpoint solver state has the wrong length", path.string()));
+    }
     p.density.assign(n, 0.f);
     return c;
 }

@@ -1,7 +1,7 @@
 /// @file checkpoint.h
 /// @brief Full simulation state on disk, for resuming bitwise-identically:
 /// particle arrays in the solver's order, ids, fluid indices, death times
-/// (emitter lifetimes), frame and time (double), plus the id counter (the
+/// (emitter lifetimes), the solver's per-particle state (DFSPH warm starts), frame and time (double), plus the id counter (the
 /// emitters' only other state: emission is a pure function of time). A trailing xxHash64 of the whole
 /// file makes truncation or a flipped byte an error, never data.
 #pragma once

@@ -1,5 +1,7 @@
 #include "shot_keys.h"
 
+#include "solver.h"
+
 #include <fmt/format.h>
 
 namespace sphfx {
@@ -49,7 +51,14 @@ std::vector<KeySpec> buildShotKeys() {
     add("particle_spacing", V, "number", "> 0", "required", Sim, "0.025", "lattice spacing s [m]");
 
     block("solver", B, "time stepping and the SPH scheme");
-    add("solver.method", V, "name", "wcsph", "wcsph", Sim, "", "the solver");
+    {
+        std::string names, lines;
+        for (const auto& m : solverMethods()) {
+            names += (names.empty() ? "" : ", ") + m.name;
+            lines += fmt::format("{}{}: {}", lines.empty() ? "" : "; ", m.name, m.summary);
+        }
+        add("solver.method", V, "name", names, "wcsph", Sim, "", "the solver (" + lines + ")");
+    }
     add("solver.cfl", V, "number", "(0, 1]", "0.4", Sim, "0.3", "dt <= cfl h / (c + |v|max)");
     add("solver.max_substeps", V, "integer", "[1, 1e8]", "20000", Sim, "30000",
         "substeps per frame before the frame fails (or is stretched)");
@@ -63,6 +72,8 @@ std::vector<KeySpec> buildShotKeys() {
     add("solver.force_factor", V, "number", "(0, 1]", "0.25", Sim, "0.1", "dt <= force_factor sqrt(h / |a|max)");
     add("solver.viscous_factor", V, "number", "(0, 1]", "0.5", Sim, "0.3", "dt <= viscous_factor h^2 / (15 nu)");
     add("solver.artificial_viscosity", V, "number", "[0, 1]", "0.05", Sim, "0.1", "Monaghan's alpha");
+    add("solver.collider_boundary", V, "boolean", "", "true", Sim, "false",
+        "mesh colliders add their solid to density and pressure (false: they only push particles out)");
 
     block("fluids", L, "one or more fluids (at most 255)", "required");
     add("fluids[].name", V, "name", "unique", "fluid<i>", None, "sea", "for --set fluids.NAME.key and messages");

@@ -221,11 +221,17 @@ std::string YamlReader::string(const YAML::Node& map, const std::string& path, c
 std::string YamlReader::choice(const YAML::Node& map, const std::string& path, const char* key,
                                const std::string& dflt, std::initializer_list<const char*> choices, const char* what,
                                bool isRequired) {
+    return choice(map, path, key, dflt, std::vector<std::string>(choices.begin(), choices.end()), what, isRequired);
+}
+
+std::string YamlReader::choice(const YAML::Node& map, const std::string& path, const char* key,
+                               const std::string& dflt, const std::vector<std::string>& choices, const char* what,
+                               bool isRequired) {
     const std::string v = string(map, path, key, dflt, isRequired);
     std::string list;
-    for (const char* c : choices) {
+    for (const auto& c : choices) {
         if (v == c) return v;
-        list += (list.empty() ? "" : ", ") + std::string(c);
+        list += (list.empty() ? "" : ", ") + c;
     }
     fail(map[key], join(path, key), fmt::format("unknown {} (got '{}', expected {})", what, v, list));
 }

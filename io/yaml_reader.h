@@ -65,6 +65,8 @@ public:
     /// One of `choices`.
     std::string choice(const YAML::Node& map, const std::string& path, const char* key, const std::string& dflt,
                        std::initializer_list<const char*> choices, const char* what, bool isRequired = false);
+    std::string choice(const YAML::Node& map, const std::string& path, const char* key, const std::string& dflt,
+                       const std::vector<std::string>& choices, const char* what, bool isRequired = false);
     std::array<float, 3> vec3(const YAML::Node& map, const std::string& path, const char* key,
                               std::array<float, 3> dflt, bool isRequired = false);
     /// A unit vector (normalised); zero is an error.

@@ -332,7 +332,16 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         fs::remove(failedPath(shot, f), ec);
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
-        const std::string record = json{{"type", "frame"},
+        json solves = json::object();
+        for (const auto& [name, ss] : {std::pair{"density_solve", &st.densitySolve},
+                                       std::pair{"divergence_solve", &st.divergenceSolve}})
+            if (ss->solves)
+                solves[name] = {{"iterations_mean", ss->meanIterations()},
+                                {"iterations_max", ss->maxIterations},
+                                {"error_last", ss->lastError},
+                                {"error_max", ss->maxError},
+                                {"unconverged", ss->unconverged}};
+        json rec = json{{"type", "frame"},
                     {"frame", f},
                     {"time", p.timeSeconds},
                     {"particles", p.size()},
@@ -340,7 +349,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"dt_min", st.minDtSeconds},
                     {"dt_max", st.maxDtSeconds},
                     {"max_density_error", st.maxDensityError},
-                    {"mean_density_error", st.meanDensityError},
+                    {"average_compression", st.meanDensityError},
                     {"max_speed", st.maxSpeed},
                     {"emitted", st.scene.emitted},
                     {"removed_outside", st.scene.removedOutside},
@@ -356,16 +365,17 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                       {"forces", st.phases.forces},
                       {"integrate", st.phases.integrate},
                       {"write", writeSeconds}}},
-                    {"cache", path.string()}}
-                   .dump();
+                    {"cache", path.string()}};
+        for (auto& [k, v] : solves.items()) rec[k] = v;
+        const std::string record = rec.dump();
         log << record << '\n';
         if (opt.verbose) fmt::print(stderr, "{}\n", record);
         log.flush();
         if (!log) throw IoError(fmt::format("frame {}: cannot append to the log {} (disk full?)", f,
                                             shot.logPath().string()));
         progress.update(res.framesWritten,
-                        fmt::format("frame {} | {} substeps | {} particles | max rho err {:.2f}%", f, st.substeps,
-                                    p.size(), 100.0 * st.maxDensityError));
+                        fmt::format("frame {} | {} substeps | {} particles | compression avg {:.3f}% max {:.2f}%", f,
+                                    st.substeps, p.size(), 100.0 * st.meanDensityError, 100.0 * st.maxDensityError));
     }
     progress.finish();
     res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -66,4 +66,39 @@ struct SphKernels {
     }
 };
 
+/// The cubic B-spline kernel (Monaghan 1992) with support h, the kernel of
+/// the DFSPH literature and of SPlisHSPlasH: one kernel for W and grad W, as
+/// DFSPH's linearised density needs (poly6's gradient vanishes at r -> 0,
+/// which lets particles pair up under pressure).
+///   W(q) = s (6 q^3 - 6 q^2 + 1) for q <= 1/2, s 2 (1 - q)^3 for q <= 1,
+///   q = r / h, s = 8 / (pi h^3).
+struct CubicKernel {
+    float h = 1, h2 = 1, invH = 1;
+    float coef = 0;      ///< 8 / (pi h^3)
+    float gradCoef = 0;  ///< 6 * 8 / (pi h^4)
+
+    explicit CubicKernel(double hMeters) {
+        const double pi = std::numbers::pi;
+        h = float(hMeters);
+        h2 = float(hMeters * hMeters);
+        invH = float(1.0 / hMeters);
+        coef = float(8.0 / (pi * hMeters * hMeters * hMeters));
+        gradCoef = float(48.0 / (pi * std::pow(hMeters, 4)));
+    }
+    float W(float r) const {
+        const float q = r * invH;
+        if (q >= 1.f) return 0.f;
+        if (q <= 0.5f) return coef * (6.f * q * q * (q - 1.f) + 1.f);
+        const float t = 1.f - q;
+        return coef * 2.f * t * t * t;
+    }
+    /// dW/dr divided by r (the gradient is this times the vector r_ij); 0 at r = 0.
+    float dWdrOverR(float r) const {
+        const float q = r * invH;
+        if (q >= 1.f || r <= 0.f) return 0.f;
+        const float d = q <= 0.5f ? q * (3.f * q - 2.f) : -(1.f - q) * (1.f - q);
+        return gradCoef * d / r;
+    }
+};
+
 } // namespace sphfx

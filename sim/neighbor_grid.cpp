@@ -87,5 +87,6 @@ void applyPermutation(std::vector<T>& a, const std::vector<uint32_t>& perm, std:
 template void applyPermutation<float>(std::vector<float>&, const std::vector<uint32_t>&, std::vector<float>&);
 template void applyPermutation<uint32_t>(std::vector<uint32_t>&, const std::vector<uint32_t>&, std::vector<uint32_t>&);
 template void applyPermutation<uint8_t>(std::vector<uint8_t>&, const std::vector<uint32_t>&, std::vector<uint8_t>&);
+template void applyPermutation<uint16_t>(std::vector<uint16_t>&, const std::vector<uint32_t>&, std::vector<uint16_t>&);
 
 } // namespace sphfx

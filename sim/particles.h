@@ -27,6 +27,11 @@ struct ParticleFrame {
     std::vector<uint32_t> id;        ///< stable global id
     std::vector<uint8_t> fluid;      ///< fluid index, optional (empty: all fluid 0)
     std::vector<float> death;        ///< time of death [s], optional (only if an emitter has a lifetime)
+    /// Per-particle solver state a resume needs (DFSPH's warm-start
+    /// pressures), opaque to every other stage: carried through sorting,
+    /// emission, removal and checkpoints, never written to caches. New
+    /// particles start at 0.
+    std::vector<std::vector<float>> state;
 
     int frame = 0;          ///< frame number this state belongs to
     double timeSeconds = 0; ///< simulated time [s]
@@ -42,6 +47,7 @@ struct ParticleFrame {
         if (!pressure.empty()) pressure.resize(n);
         if (!fluid.empty()) fluid.resize(n);
         if (!death.empty()) death.resize(n);
+        for (auto& a : state) a.resize(n, 0.f);
     }
     /// Append n particles (arrays uninitialised but for the optional ones)
     /// and return the index of the first. `fluid` is kept (or started, the

@@ -60,6 +60,7 @@ void compact(ParticleFrame& p, Keep&& keep) {
             if (pr) p.pressure[o] = p.pressure[i];
             if (fl) p.fluid[o] = p.fluid[i];
             if (de) p.death[o] = p.death[i];
+            for (auto& a : p.state) a[o] = a[i];
         }
         ++o;
     }

@@ -24,7 +24,7 @@ enum class NegativePressure { Clamp, Allow };
 
 struct SolverParams {
     std::string method = "wcsph";
-    double cfl = 0.4;               ///< dt <= cfl * h / (c + |v|max)
+    double cfl = 0.4;               ///< dt <= cfl * h / (c + |v|max) (wcsph), cfl * h / |v|max (dfsph)
     double forceFactor = 0.25;      ///< dt <= forceFactor * sqrt(h / |a|max)
     double viscousFactor = 0.5;     ///< dt <= viscousFactor * h^2 / (15 nu)  (see wcsph.cpp)
     int maxSubsteps = 20000;        ///< per frame; exceeding it is an error unless stretchSubsteps
@@ -36,8 +36,17 @@ struct SolverParams {
     float restitution = 0.f;        ///< normal-velocity restitution at the domain walls, [0,1]
     float kernelRatio = 2.f;        ///< h = kernelRatio * particle spacing
     double artificialViscosity = 0.05;  ///< Monaghan alpha (wcsph.cpp); 0 = the seed's equations only
-    bool wallGhosts = true;         ///< mirror particles behind the walls (wcsph.h)
+    bool wallGhosts = true;         ///< mirror particles behind the walls (sph_core.h)
+    /// Mesh colliders add their solid skin to density and pressure
+    /// (sph_core.h); off: they only project particles out (the seed's rule).
+    bool colliderBoundary = true;
     NegativePressure negativePressure = NegativePressure::Clamp;
+    // DFSPH (dfsph.h)
+    double maxDensityError = 0.0005;     ///< stop the density solve at this average compression
+    double maxDivergenceError = 0.001;   ///< stop the divergence solve at this average compression rate x dt
+    int minDensityIterations = 2, maxDensityIterations = 100;
+    int minDivergenceIterations = 1, maxDivergenceIterations = 100;
+    double maxDt = 0.005;                ///< [s] longest substep
 };
 
 struct SimParams {

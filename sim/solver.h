@@ -11,12 +11,33 @@
 #include "scene.h"
 #include "sim_params.h"
 
+#include <algorithm>
 #include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace sphfx {
+
+/// One pressure solve's iterations over a frame (DFSPH).
+struct SolveStats {
+    int solves = 0;             ///< substeps that ran it
+    long iterations = 0;        ///< summed over the solves
+    int maxIterations = 0;
+    int unconverged = 0;        ///< solves that stopped at the iteration limit
+    double lastError = 0;       ///< final error of the frame's last solve
+    double maxError = 0;        ///< largest final error over the frame
+    void add(int iters, double err, bool converged) {
+        ++solves;
+        iterations += iters;
+        maxIterations = std::max(maxIterations, iters);
+        unconverged += converged ? 0 : 1;
+        lastError = err;
+        maxError = std::max(maxError, err);
+    }
+    double meanIterations() const { return solves ? double(iterations) / solves : 0.0; }
+};
 
 struct PhaseSeconds {
     double sort = 0, density = 0, forces = 0, integrate = 0;
@@ -28,8 +49,9 @@ struct FrameStats {
     int substeps = 0;
     double minDtSeconds = std::numeric_limits<double>::infinity();
     double maxDtSeconds = 0;
-    double maxDensityError = 0;   ///< max over particles of rho/rho0 - 1 at frame end
-    double meanDensityError = 0;  ///< mean of |rho/rho0 - 1| at frame end
+    double maxDensityError = 0;   ///< largest rho/rho0 - 1 over the particles at frame end
+    double meanDensityError = 0;  ///< average compression: mean of max(rho/rho0 - 1, 0) at frame end
+    SolveStats densitySolve, divergenceSolve;  ///< DFSPH only (solves = 0 otherwise)
     double maxSpeed = 0;          ///< [m/s] at frame end
     PhaseSeconds phases;
     SceneCounts scene;            ///< emitted / removed / collisions during the frame
@@ -68,6 +90,18 @@ public:
 
 /// `nextId` for makeSolver: one past the largest id of the initial particles.
 inline constexpr uint32_t kNextIdFromParticles = ~0u;
+
+/// One solver method: its shot name, a line for `sphfx keys` and errors,
+/// and how to create it. The registry (solverMethods) is the one list of
+/// methods: the shot reader takes its choices from it.
+struct SolverMethod {
+    std::string name;
+    std::string summary;
+    std::unique_ptr<FluidSolver> (*create)(const SimParams&, ParticleFrame, uint32_t nextId);
+};
+const std::vector<SolverMethod>& solverMethods();
+/// Names of the registered methods, comma-separated (messages).
+std::string solverMethodNames();
 
 /// Create the solver named in params.solver.method. Throws
 /// std::invalid_argument for an unknown method.

@@ -451,3 +451,41 @@ TEST(Scene, BitwiseIdenticalForOneAndTwoThreads) {
     EXPECT_EQ(a.id, b.id);
     EXPECT_EQ(a.death, b.death);
 }
+
+TEST(Collider, SolidSkinCompletesTheDensityAtItsWall) {
+    // Fluid on the lattice against a collider face (a box on the lattice's
+    // cell faces) and against the domain floor: with the collider's
+    // boundary samples the particles next to its face sum to rho0 like
+    // those next to the domain wall (images); without them they are
+    // deficient, which is why a collider alone could not hold fluid.
+    const float s = 0.01f;
+    auto densities = [&](bool boundary) {
+        SimParams p = water(box(0, 0, 0, 0.2f, 0.1f, 0.1f), s);
+        p.solver.colliderBoundary = boundary;
+        p.gravity[1] = 0;
+        p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.1f, 0.1f, 0.1f));
+        ColliderParams c;
+        c.shape = BoxField::fromBounds(box(0.1f, -0.05f, -0.05f, 0.3f, 0.15f, 0.15f));
+        p.scene.colliders.push_back(c);
+        auto solver = makeSolver(p, initial(p));
+        solver->advanceTo(0.0, 1);  // no step: density at the initial lattice
+        const ParticleFrame& f = solver->particles();
+        double nearCollider = 0, nearFloor = 0;
+        int nc = 0, nf = 0;
+        for (std::size_t i = 0; i < f.size(); ++i) {
+            const bool interiorYZ = f.py[i] > 0.03f && f.py[i] < 0.07f && f.pz[i] > 0.03f && f.pz[i] < 0.07f;
+            if (interiorYZ && f.px[i] > 0.09f) nearCollider += f.density[i], ++nc;  // first layer at the collider
+            if (f.py[i] < 0.01f && f.px[i] > 0.03f && f.px[i] < 0.07f && f.pz[i] > 0.03f && f.pz[i] < 0.07f)
+                nearFloor += f.density[i], ++nf;
+        }
+        return std::pair{nearCollider / nc, nearFloor / nf};
+    };
+    const auto [withSkin, floor] = densities(true);
+    const auto [without, floor2] = densities(false);
+    std::printf("first layer at the collider: %.2f kg/m^3 with its solid skin, %.2f without; at the floor %.2f\n",
+                withSkin, without, floor);
+    EXPECT_NEAR(withSkin, 1000.0, 0.5);
+    EXPECT_NEAR(floor, 1000.0, 0.5);
+    EXPECT_LT(without, 900.0);
+    EXPECT_EQ(floor, floor2);
+}

@@ -1,0 +1,482 @@
+#include "dfsph.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fmt/format.h>
+
+namespace sphfx {
+
+using dfsph_internal::Cand;
+
+namespace {
+constexpr std::size_t kBlock = 4096;  // fixed blocks: error sums in a fixed order
+constexpr float kWarmStart = 0.5f;  // share of the previous step's kappa a solve starts from
+constexpr float kOmega = 0.5f;  // Jacobi relaxation (1 diverges: the diagonal is not dominant)
+
+/// Mass that makes a particle of the full cubic lattice sum (with the cubic
+/// spline) to exactly the rest density.
+float cubicLatticeMass(float restDensity, float spacing, const CubicKernel& k) {
+    const int n = int(std::ceil(k.h / spacing)) + 1;
+    double sum = 0;
+    for (int a = -n; a <= n; ++a)
+        for (int b = -n; b <= n; ++b)
+            for (int c = -n; c <= n; ++c)
+                sum += k.W(float(spacing * std::sqrt(double(a * a + b * b + c * c))));
+    return float(restDensity / sum);
+}
+
+/// sum over the full lattice of |grad W|^2 (times m^2: the Jacobi diagonal
+/// of an interior particle), and the number of neighbours within h.
+void latticeGradSums(float spacing, const CubicKernel& k, double& grad2, int& neighbours) {
+    const int n = int(std::ceil(k.h / spacing)) + 1;
+    grad2 = 0;
+    neighbours = 0;
+    for (int a = -n; a <= n; ++a)
+        for (int b = -n; b <= n; ++b)
+            for (int c = -n; c <= n; ++c) {
+                const double r = spacing * std::sqrt(double(a * a + b * b + c * c));
+                if (r >= k.h) continue;
+                ++neighbours;
+                const double g = double(k.dWdrOverR(float(r))) * r;
+                grad2 += g * g;
+            }
+}
+
+/// Sum of f(i) over [0, n) in double, in fixed blocks combined in order.
+template <class F>
+double deterministicSum(std::size_t n, F&& f) {
+    const std::size_t blocks = (n + kBlock - 1) / kBlock;
+    std::vector<double> part(blocks, 0.0);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        double s = 0;
+        for (std::size_t i = b * kBlock, e = std::min(n, i + kBlock); i < e; ++i) s += f(i);
+        part[b] = s;
+    });
+    double s = 0;
+    for (double v : part) s += v;
+    return s;
+}
+} // namespace
+
+DfsphSolver::DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId)
+    : SphCore(params, std::move(initial), nextId, kStateArrays, "DfsphSolver"),
+      kern_(params.kernelRadius()),
+      visc_(params.kernelRadius()) {
+    for (const auto& f : params_.fluids) {
+        mass_.push_back(cubicLatticeMass(f.restDensity, params_.particleSpacing, kern_));
+        viscosity_.push_back(f.viscosity);
+        kinematicViscosityMax_ = std::max(kinematicViscosityMax_, f.viscosity / f.restDensity);
+        anyViscosity_ = anyViscosity_ || f.viscosity > 0.f;
+    }
+    latticeVolume_ = mass_[0] / params_.fluids[0].restDensity;
+    accelerationsPending_ = false;
+    double g2;
+    latticeGradSums(params_.particleSpacing, kern_, g2, fullNeighbours_);
+    // Below this diagonal a particle has (next to) no neighbours: no pressure.
+    const float m = *std::min_element(mass_.begin(), mass_.end());
+    alphaMin_ = float(1e-5 * double(m) * m * g2);
+}
+
+double DfsphSolver::solverBytes() const {
+    std::size_t f = 0;
+    for (const auto* a : {&alpha_, &rate_, &source_, &change_, &kappa_, &kappaV_, &anx_, &any_, &anz_}) f += a->capacity();
+    return f * 4.0 + neighbors_.capacity() * 2.0;
+}
+
+template <DfsphSolver::Payload P, class Body>
+void DfsphSolver::forEach(Body&& body) {
+    const float h2 = kern_.h2;
+    const float vol = latticeVolume_;
+    const float* mass = mass_.data();
+    const float* mu = viscosity_.data();
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    const uint8_t* gfl = g_.fluid.empty() ? nullptr : g_.fluid.data();
+    forEachCell(
+        candidates_, true, true,
+        [&](Cand& c, Source src, uint32_t b, uint32_t e, const CellBox& box) {
+            if (src == Source::Boundary) {
+                c.reserveBoundary(c.nb + (e - b));
+                std::size_t k = c.nb;
+                for (uint32_t j = b; j < e; ++j) {
+                    c.bx[k] = b_.x[j];
+                    c.by[k] = b_.y[j];
+                    c.bz[k] = b_.z[j];
+                    c.bv[k] = b_.frac[j] * vol;
+                    if constexpr (P == Payload::Velocity || P == Payload::Viscous) {
+                        c.bq0[k] = b_.vx[j];
+                        c.bq1[k] = b_.vy[j];
+                        c.bq2[k] = b_.vz[j];
+                    }
+                    k += box.dist2(b_.x[j], b_.y[j], b_.z[j]) < h2 ? 1 : 0;
+                }
+                c.nb = k;
+                return;
+            }
+            const bool img = src == Source::Image;
+            const ParticleFrame& f = img ? g_ : p_;
+            const uint8_t* ff = img ? gfl : fl;
+            c.reserve(c.n + (e - b));
+            std::size_t k = c.n;
+            for (uint32_t j = b; j < e; ++j) {
+                const float px = f.px[j], py = f.py[j], pz = f.pz[j];
+                const int fj = ff ? ff[j] : 0;
+                const uint32_t s = img ? g_.id[j] : j;  // the source particle
+                c.x[k] = px;
+                c.y[k] = py;
+                c.z[k] = pz;
+                c.m[k] = mass[fj];
+                if constexpr (P == Payload::Velocity || P == Payload::Viscous) {
+                    c.q0[k] = f.vx[j];
+                    c.q1[k] = f.vy[j];
+                    c.q2[k] = f.vz[j];
+                }
+                if constexpr (P == Payload::Viscous) {
+                    c.q3[k] = mass[fj] / p_.density[s];
+                    c.q4[k] = mu[fj];
+                }
+                if constexpr (P == Payload::Kappa) c.q0[k] = kappaRead_[s];
+                if constexpr (P == Payload::Accel) {
+                    const uint8_t fx = img ? imageFlip_[j] : 0;
+                    c.q0[k] = fx & 1 ? -ax_[s] : ax_[s];
+                    c.q1[k] = fx & 2 ? -ay_[s] : ay_[s];
+                    c.q2[k] = fx & 4 ? -az_[s] : az_[s];
+                }
+                k += box.dist2(px, py, pz) < h2 ? 1 : 0;
+            }
+            c.n = k;
+        },
+        body);
+}
+
+void DfsphSolver::densityPass() {
+    const std::size_t n = p_.size();
+    for (auto* a : {&alpha_, &rate_}) a->resize(n);
+    neighbors_.resize(n);
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    const CubicKernel k = kern_;
+    forEach<Payload::Velocity>([&](uint32_t i, const Cand& c) {
+        const int fi = fl ? fl[i] : 0;
+        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+        const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
+        float rho = 0, gx = 0, gy = 0, gz = 0, g2 = 0, div = 0;
+        int count = 0;
+        for (std::size_t j = 0; j < c.n; ++j) {
+            const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
+            const float r2 = dx * dx + dy * dy + dz * dz;
+            if (r2 >= k.h2) continue;
+            const float r = std::sqrt(r2);
+            const float m = c.m[j];
+            rho += m * k.W(r);
+            const float d = k.dWdrOverR(r);
+            const float wx = d * dx, wy = d * dy, wz = d * dz;
+            gx += m * wx;
+            gy += m * wy;
+            gz += m * wz;
+            g2 += m * (wx * wx + wy * wy + wz * wz);
+            div += m * ((vxi - c.q0[j]) * wx + (vyi - c.q1[j]) * wy + (vzi - c.q2[j]) * wz);
+            ++count;
+        }
+        const float rho0 = restDensity_[fi];
+        float bx = 0, by = 0, bz = 0;
+        for (std::size_t j = 0; j < c.nb; ++j) {
+            const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
+            const float r2 = dx * dx + dy * dy + dz * dz;
+            if (r2 >= k.h2) continue;
+            const float r = std::sqrt(r2);
+            const float V = rho0 * c.bv[j];
+            rho += V * k.W(r);
+            const float d = k.dWdrOverR(r);
+            const float wx = d * dx, wy = d * dy, wz = d * dz;
+            bx += V * wx;
+            by += V * wy;
+            bz += V * wz;
+            div += V * ((vxi - c.bq0[j]) * wx + (vyi - c.bq1[j]) * wy + (vzi - c.bq2[j]) * wz);
+            ++count;
+        }
+        p_.density[i] = rho;
+        // alpha = (G_f + G_b) . (G_f + 2 G_b) + m_i sum_j m_j |grad W_ij|^2
+        const float Gx = gx + bx, Gy = gy + by, Gz = gz + bz;
+        alpha_[i] = Gx * (Gx + bx) + Gy * (Gy + by) + Gz * (Gz + bz) + mass_[fi] * g2;
+        rate_[i] = div;
+        neighbors_[i] = uint16_t(std::min(count, 65535));
+    });
+}
+
+void DfsphSolver::computeDensity() {
+    if (densityValid_) return;
+    const auto t0 = Clock::now();
+    densityPass();
+    densityValid_ = true;
+    phases_.density += since(t0);
+}
+
+void DfsphSolver::ratePass() {
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    const CubicKernel k = kern_;
+    forEach<Payload::Velocity>([&](uint32_t i, const Cand& c) {
+        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+        const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
+        float div = 0;
+        for (std::size_t j = 0; j < c.n; ++j) {
+            const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
+            const float r2 = dx * dx + dy * dy + dz * dz;
+            if (r2 >= k.h2) continue;
+            const float d = c.m[j] * k.dWdrOverR(std::sqrt(r2));
+            div += d * ((vxi - c.q0[j]) * dx + (vyi - c.q1[j]) * dy + (vzi - c.q2[j]) * dz);
+        }
+        float bdiv = 0;
+        for (std::size_t j = 0; j < c.nb; ++j) {
+            const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
+            const float r2 = dx * dx + dy * dy + dz * dz;
+            if (r2 >= k.h2) continue;
+            const float d = c.bv[j] * k.dWdrOverR(std::sqrt(r2));
+            bdiv += d * ((vxi - c.bq0[j]) * dx + (vyi - c.bq1[j]) * dy + (vzi - c.bq2[j]) * dz);
+        }
+        rate_[i] = div + restDensity_[fl ? fl[i] : 0] * bdiv;
+    });
+}
+
+void DfsphSolver::nonPressurePass() {
+    const std::size_t n = p_.size();
+    for (auto* a : {&anx_, &any_, &anz_}) a->resize(n);
+    const auto gt = scene_.uniformAcceleration(p_.timeSeconds);
+    if (!anyViscosity_) {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) anx_[i] = gt[0], any_[i] = gt[1], anz_[i] = gt[2];
+        });
+    } else {
+        // The seed's viscosity: mu sum_j m_j (v_j - v_i)/rho_j lap W_visc / rho_i
+        // (mu_ij the mean of the two fluids'); a solid moves with the body.
+        const bool multi = !p_.fluid.empty();
+        const uint8_t* fl = multi ? p_.fluid.data() : nullptr;
+        const float h = visc_.h, h2 = visc_.h2, cV = visc_.viscLapCoef;
+        forEach<Payload::Viscous>([&](uint32_t i, const Cand& c) {
+            const int fi = fl ? fl[i] : 0;
+            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+            const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
+            const float mui = viscosity_[fi];
+            float sx = 0, sy = 0, sz = 0;
+            for (std::size_t j = 0; j < c.n; ++j) {
+                const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
+                const float r2 = dx * dx + dy * dy + dz * dz;
+                if (r2 >= h2) continue;
+                const float muij = multi ? 0.5f * (mui + c.q4[j]) : mui;
+                const float fv = muij * c.q3[j] * cV * (h - std::sqrt(r2));
+                sx += fv * (c.q0[j] - vxi);
+                sy += fv * (c.q1[j] - vyi);
+                sz += fv * (c.q2[j] - vzi);
+            }
+            for (std::size_t j = 0; j < c.nb; ++j) {
+                const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
+                const float r2 = dx * dx + dy * dy + dz * dz;
+                if (r2 >= h2) continue;
+                const float fv = mui * c.bv[j] * cV * (h - std::sqrt(r2));
+                sx += fv * (c.bq0[j] - vxi);
+                sy += fv * (c.bq1[j] - vyi);
+                sz += fv * (c.bq2[j] - vzi);
+            }
+            const float inv = 1.f / p_.density[i];
+            anx_[i] = sx * inv + gt[0];
+            any_[i] = sy * inv + gt[1];
+            anz_[i] = sz * inv + gt[2];
+        });
+    }
+    scene_.addFieldAccelerations(p_, p_.timeSeconds, anx_.data(), any_.data(), anz_.data());
+    maxAccel_ = std::sqrt(parallelMax([&](std::size_t i) {
+        return anx_[i] * anx_[i] + any_[i] * any_[i] + anz_[i] * anz_[i];
+    }));
+}
+
+void DfsphSolver::accelPass(const std::vector<float>& kappa) {
+    kappaRead_ = kappa.data();
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    const CubicKernel k = kern_;
+    forEach<Payload::Kappa>([&](uint32_t i, const Cand& c) {
+        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+        const float ki = kappa[i];
+        float sx = 0, sy = 0, sz = 0;
+        for (std::size_t j = 0; j < c.n; ++j) {
+            const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
+            const float r2 = dx * dx + dy * dy + dz * dz;
+            if (r2 >= k.h2) continue;
+            const float d = c.m[j] * (ki + c.q0[j]) * k.dWdrOverR(std::sqrt(r2));
+            sx += d * dx;
+            sy += d * dy;
+            sz += d * dz;
+        }
+        if (c.nb && ki > 0.f) {
+            float bx = 0, by = 0, bz = 0;
+            for (std::size_t j = 0; j < c.nb; ++j) {
+                const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
+                const float r2 = dx * dx + dy * dy + dz * dz;
+                if (r2 >= k.h2) continue;
+                const float d = c.bv[j] * k.dWdrOverR(std::sqrt(r2));
+                bx += d * dx;
+                by += d * dy;
+                bz += d * dz;
+            }
+            const float f = 2.f * ki * restDensity_[fl ? fl[i] : 0];
+            sx += f * bx;
+            sy += f * by;
+            sz += f * bz;
+        }
+        ax_[i] = -sx;
+        ay_[i] = -sy;
+        az_[i] = -sz;
+    });
+}
+
+void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats& stats) {
+    const std::size_t n = p_.size();
+    const double dtk = k == 2 ? dt * dt : dt;
+    const float fdtk = float(dtk);
+    const bool densitySolve = k == 2;
+    const double eta = densitySolve ? params_.solver.maxDensityError : params_.solver.maxDivergenceError / dt;
+    const int minIt = densitySolve ? params_.solver.minDensityIterations : params_.solver.minDivergenceIterations;
+    const int maxIt = densitySolve ? params_.solver.maxDensityIterations : params_.solver.maxDivergenceIterations;
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    change_.resize(n);
+    const CubicKernel kk = kern_;
+    int it = 0;
+    double err = 0;
+    bool converged = false;
+    while (true) {
+        accelPass(kappa);
+        forEach<Payload::Accel>([&](uint32_t i, const Cand& c) {
+            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+            const float axi = ax_[i], ayi = ay_[i], azi = az_[i];
+            float s = 0;
+            for (std::size_t j = 0; j < c.n; ++j) {
+                const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
+                const float r2 = dx * dx + dy * dy + dz * dz;
+                if (r2 >= kk.h2) continue;
+                const float d = c.m[j] * kk.dWdrOverR(std::sqrt(r2));
+                s += d * ((axi - c.q0[j]) * dx + (ayi - c.q1[j]) * dy + (azi - c.q2[j]) * dz);
+            }
+            float sb = 0;
+            for (std::size_t j = 0; j < c.nb; ++j) {
+                const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
+                const float r2 = dx * dx + dy * dy + dz * dz;
+                if (r2 >= kk.h2) continue;
+                const float d = c.bv[j] * kk.dWdrOverR(std::sqrt(r2));
+                sb += d * (axi * dx + ayi * dy + azi * dz);
+            }
+            change_[i] = fdtk * (s + restDensity_[fl ? fl[i] : 0] * sb);
+        });
+        ++it;
+        err = n ? deterministicSum(n, [&](std::size_t i) {
+                      return double(std::max(change_[i] - source_[i], 0.f)) / restDensity_[fl ? fl[i] : 0];
+                  }) / double(n)
+                : 0.0;
+        converged = err <= eta;
+        if ((it >= minIt && converged) || it >= maxIt) break;
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const float a = alpha_[i];
+                kappa[i] = a > alphaMin_ ? std::max(kappa[i] - kOmega * (source_[i] - change_[i]) / (fdtk * a), 0.f)
+                                         : 0.f;
+            }
+        });
+    }
+    stats.add(it, densitySolve ? err : err * dt, converged);
+    // v += dt a(kappa): ax_ holds the acceleration of the final kappa.
+    const float fdt = float(dt);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            p_.vx[i] += fdt * ax_[i];
+            p_.vy[i] += fdt * ay_[i];
+            p_.vz[i] += fdt * az_[i];
+        }
+    });
+    refreshImageVelocities();
+}
+
+void DfsphSolver::prepare() {
+    computeDensity();
+    const auto t0 = Clock::now();
+    const std::size_t n = p_.size();
+    for (auto* a : {&source_, &kappa_, &kappaV_}) a->resize(n);
+    // The divergence solve's step: the flow-speed limit at the current
+    // velocities (its result barely depends on it: kappa_v scales as 1/dt).
+    boundaryMaxSpeed_ = 0;
+    for (std::size_t k = 0; boundaryMoves() && k < b_.size(); ++k)
+        boundaryMaxSpeed_ = std::max(boundaryMaxSpeed_, std::sqrt(b_.vx[k] * b_.vx[k] + b_.vy[k] * b_.vy[k] + b_.vz[k] * b_.vz[k]));
+    const double v0 = std::max(double(maxSpeed()), double(boundaryMaxSpeed_));
+    divergenceDt_ = params_.solver.maxDt;
+    if (v0 > 0) divergenceDt_ = std::min(divergenceDt_, params_.solver.cfl * kern_.h / v0);
+    // Full neighbourhood count (3D, h = 2 s: 33); fewer than 60 % of it and
+    // the particle is at a free surface: its divergence is not corrected.
+    const int minNeighbours = int(0.6 * fullNeighbours_);
+    std::vector<float>& warmV = p_.state[kWarmDivergence];
+    const float fdt = float(divergenceDt_);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            source_[i] = neighbors_[i] >= minNeighbours ? -std::max(rate_[i], 0.f) : 0.f;
+            kappaV_[i] = kWarmStart * warmV[i] / fdt;
+        }
+    });
+    if (n) solve(kappaV_, divergenceDt_, 1, divergence_);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) warmV[i] = kappaV_[i] * fdt;
+    });
+    phases_.forces += since(t0);
+    const auto t1 = Clock::now();
+    nonPressurePass();
+    maxSpeed_ = std::max(maxSpeed(), boundaryMaxSpeed_);
+    phases_.forces += since(t1);
+}
+
+double DfsphSolver::stableDt() const {
+    const double h = kern_.h;
+    double dt = params_.solver.maxDt;
+    if (maxSpeed_ > 0) dt = std::min(dt, params_.solver.cfl * h / maxSpeed_);
+    if (maxAccel_ > 0) dt = std::min(dt, params_.solver.forceFactor * std::sqrt(h / maxAccel_));
+    if (kinematicViscosityMax_ > 0)
+        dt = std::min(dt, params_.solver.viscousFactor * h * h / (15.0 * kinematicViscosityMax_));
+    return dt;
+}
+
+void DfsphSolver::finish(double dt) {
+    const auto t0 = Clock::now();
+    const std::size_t n = p_.size();
+    const float fdt = float(dt);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            p_.vx[i] += fdt * anx_[i];
+            p_.vy[i] += fdt * any_[i];
+            p_.vz[i] += fdt * anz_[i];
+        }
+    });
+    refreshImageVelocities();
+    ratePass();  // Drho*/Dt at v*
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    std::vector<float>& warm = p_.state[kWarmDensity];
+    const float dt2 = fdt * fdt;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            const float rho0 = restDensity_[fl ? fl[i] : 0];
+            const float rhoStar = p_.density[i] + fdt * rate_[i];
+            source_[i] = rho0 - rhoStar;
+            kappa_[i] = rhoStar > rho0 ? kWarmStart * warm[i] / dt2 : 0.f;
+        }
+    });
+    if (n) solve(kappa_, dt, 2, density_);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            warm[i] = kappa_[i] * dt2;
+            p_.pressure[i] = kappa_[i] * p_.density[i] * p_.density[i];
+        }
+    });
+    phases_.forces += since(t0);
+}
+
+void DfsphSolver::frameStats(FrameStats& s) {
+    s.densitySolve = density_;
+    s.divergenceSolve = divergence_;
+    density_ = {};
+    divergence_ = {};
+}
+
+} // namespace sphfx

@@ -1,0 +1,118 @@
+/// @file dfsph.h
+/// @brief Divergence-free SPH (Bender & Koschier, SCA 2015 / TVCG 2017), in
+/// the form SPlisHSPlasH implements today (design/dfsph-boundaries.md §1):
+/// per substep
+///   1. density rho_i = sum_j m_j W_ij + rho0_i sum_b V_b W_ib, the Jacobi
+///      diagonal alpha_i and the density rate Drho_i/Dt (one pass);
+///   2. divergence solve: pressures kappa_v (= p / rho^2) that remove the
+///      compression rate, v += dt a(kappa_v);
+///   3. non-pressure accelerations (gravity, viscosity, force fields), the
+///      step from the flow speed (dt <= cfl h / |v|max, max_dt), v* = v + dt a;
+///   4. constant-density solve: kappa with rho_i + dt Drho*_i/Dt + dt^2 (A kappa)_i
+///      = rho0, v += dt a(kappa);
+///   5. x += dt v (the core: walls, colliders, emitters).
+/// Both solves are relaxed Jacobi (omega = 1/2) on per-particle kappa >= 0,
+/// each iteration two gathers:
+///   a_i   = -sum_j m_j (kappa_i + kappa_j) grad W_ij - 2 kappa_i rho0_i sum_b V_b grad W_ib
+///   (A)_i = dt^k [sum_j m_j (a_i - a_j) . grad W_ij + rho0_i sum_b V_b a_i . grad W_ib]
+///   kappa_i <- max(kappa_i - omega (s_i - (A)_i) / (dt^k alpha_i), 0)
+/// (k = 2 density, 1 divergence), stopped when the average compression
+/// mean_i max((A)_i - s_i, 0) / rho0_i is at most max_density_error (density)
+/// or max_divergence_error / dt (divergence), after the minimum and before
+/// the maximum iterations. Warm start: each solve starts from half of the
+/// previous step's kappa dt^k (stored dt-scaled in the particle state, so it
+/// survives an adaptive step and a resume); the density warm start only
+/// where rho* > rho0.
+///
+/// Boundaries: domain walls by the core's mirror images (an image carries
+/// its source's kappa and its mirrored acceleration); collider solids by
+/// the core's boundary samples with the pressure mirrored (p_b = p_i: the
+/// factor 2 above), rigid (a_b = 0), moving with the body.
+///
+/// Kernel: the cubic spline for W and grad W (kernels.h); the viscosity is
+/// the seed's viscosity-kernel Laplacian, explicit, as in WCSPH.
+///
+/// Status: NOT registered as a shot method yet. Deterministic across thread
+/// counts and momentum-conserving (tests/sim/test_dfsph.cpp), but a column
+/// at rest (0.06 x 0.12 m, 2,700 particles, dt up to 5 ms) does not settle:
+/// from the rest lattice the Jacobi iterations stall (100 iterations take
+/// the average compression from 0.10 % to 0.07 %), the linear prediction
+/// then misses the measured compression (0.3 % predicted, 1.4 % measured at
+/// t = 15 ms) and the column ends up moving at ~1 m/s. See issue 11's note.
+#pragma once
+
+#include "kernels.h"
+#include "sph_core.h"
+
+namespace sphfx {
+
+namespace dfsph_internal {
+/// Candidates of one cell (see wcsph.h): positions, masses and up to five
+/// per-pass values (velocity, kappa, acceleration, ...); boundary samples
+/// in their own arrays.
+struct Cand {
+    std::vector<float> x, y, z, m, q0, q1, q2, q3, q4;
+    std::size_t n = 0;
+    std::vector<float> bx, by, bz, bv, bq0, bq1, bq2;
+    std::size_t nb = 0;
+    void clear() { n = nb = 0; }
+    void reserve(std::size_t c) {
+        if (x.size() < c)
+            for (auto* a : {&x, &y, &z, &m, &q0, &q1, &q2, &q3, &q4}) a->resize(2 * c);
+    }
+    void reserveBoundary(std::size_t c) {
+        if (bx.size() < c)
+            for (auto* a : {&bx, &by, &bz, &bv, &bq0, &bq1, &bq2}) a->resize(2 * c);
+    }
+};
+} // namespace dfsph_internal
+
+class DfsphSolver final : public SphCore {
+public:
+    DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId = kNextIdFromParticles);
+    float particleMass(int fluid) const override { return mass_[fluid]; }
+
+    /// Per-particle state arrays (ParticleFrame::state).
+    static constexpr int kWarmDensity = 0, kWarmDivergence = 1, kStateArrays = 2;
+
+private:
+    enum class Payload { None, Velocity, Kappa, Accel, Viscous };
+    void prepare() override;
+    double stableDt() const override;
+    void finish(double dt) override;
+    void computeDensity() override;
+    void frameStats(FrameStats& s) override;
+    double solverBytes() const override;
+
+    template <Payload P, class Body> void forEach(Body&& body);
+    void densityPass();
+    /// Drho/Dt at the current velocities into rate_.
+    void ratePass();
+    void nonPressurePass();
+    /// Pressure accelerations from kappa into ax_ (images read it mirrored).
+    void accelPass(const std::vector<float>& kappa);
+    /// One solve (density if k = 2, divergence if k = 1) from source_.
+    void solve(std::vector<float>& kappa, double dt, int k, SolveStats& stats);
+
+    CubicKernel kern_;
+    SphKernels visc_;  // viscosity-kernel Laplacian
+    tbb::enumerable_thread_specific<dfsph_internal::Cand> candidates_;
+    std::vector<float> viscosity_;
+    std::vector<float> alpha_;       // Jacobi diagonal / dt^k
+    std::vector<float> rate_;        // Drho/Dt [kg/m^3/s]
+    std::vector<float> source_;      // s_i of the current solve
+    std::vector<float> change_;      // (A kappa)_i of the current solve
+    std::vector<float> kappa_, kappaV_;
+    std::vector<float> anx_, any_, anz_;  // non-pressure accelerations
+    std::vector<uint16_t> neighbors_;
+    const float* kappaRead_ = nullptr;  // the kappa accelPass gathers
+    float alphaMin_ = 0;                // no pressure below this diagonal (isolated particles)
+    int fullNeighbours_ = 0;            // neighbours of an interior lattice particle
+    float boundaryMaxSpeed_ = 0;        // fastest collider sample [m/s] (CFL)
+    float kinematicViscosityMax_ = 0, maxAccel_ = 0, maxSpeed_ = 0;
+    bool anyViscosity_ = false;
+    double divergenceDt_ = 0;
+    SolveStats density_, divergence_;
+};
+
+} // namespace sphfx

@@ -1,0 +1,564 @@
+#include "sph_core.h"
+
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fmt/format.h>
+
+namespace sphfx {
+
+namespace {
+constexpr std::size_t kGrain = 1024;
+constexpr std::size_t kGhostBlock = 4096;
+
+Box3 expanded(const Box3& b, float by) {
+    Box3 e = b;
+    for (int a = 0; a < 3; ++a) {
+        e.min[a] -= by;
+        e.max[a] += by;
+    }
+    return e;
+}
+} // namespace
+
+BoundarySamples sampleColliderBoundaries(const SimParams& params) {
+    BoundarySamples out;
+    const float s = params.particleSpacing, h = params.kernelRadius();
+    const float inner = h + 0.5f * s;  // deepest sample a fluid particle can reach, and half a cell
+    for (std::size_t ci = 0; ci < params.scene.colliders.size(); ++ci) {
+        const ColliderParams& c = params.scene.colliders[ci];
+        if (!c.shape) continue;
+        // Rest-frame box to sample: the shape's bounds grown by half a cell;
+        // a collider that never moves only where the domain can reach it.
+        Box3 box = expanded(c.shape->bounds(), 0.5f * s);
+        if (!c.motion.animated()) {
+            const Pose pose = c.motion.at(0.0);
+            bool identity = true;
+            for (int a = 0; a < 3; ++a) {
+                identity = identity && pose.translate[a] == 0.f;
+                for (int b = 0; b < 3; ++b) identity = identity && pose.R[a][b] == (a == b ? 1.f : 0.f);
+            }
+            if (identity) {
+                const Box3 reach = expanded(params.domain, h + s);
+                for (int a = 0; a < 3; ++a) {
+                    box.min[a] = std::max(box.min[a], reach.min[a]);
+                    box.max[a] = std::min(box.max[a], reach.max[a]);
+                }
+            }
+        }
+        // Lattice of the domain (points at min + (k + 1/2) s), over the box.
+        int lo[3], n[3];
+        bool empty = false;
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = int(std::floor((box.min[a] - params.domain.min[a]) / s - 0.5f));
+            const int hi = int(std::ceil((box.max[a] - params.domain.min[a]) / s - 0.5f));
+            n[a] = hi - lo[a] + 1;
+            empty = empty || n[a] <= 0;
+        }
+        if (empty) continue;
+        // One slab of z per task, concatenated in z order: the samples' order
+        // does not depend on the thread count.
+        struct Slab {
+            std::vector<float> x, y, z, f;
+        };
+        std::vector<Slab> slabs(static_cast<std::size_t>(n[2]));
+        tbb::parallel_for(0, n[2], [&](int kz) {
+            auto q = c.shape->query();
+            Slab& sl = slabs[std::size_t(kz)];
+            for (int ky = 0; ky < n[1]; ++ky)
+                for (int kx = 0; kx < n[0]; ++kx) {
+                    const float p[3] = {params.domain.min[0] + (float(lo[0] + kx) + 0.5f) * s,
+                                        params.domain.min[1] + (float(lo[1] + ky) + 0.5f) * s,
+                                        params.domain.min[2] + (float(lo[2] + kz) + 0.5f) * s};
+                    const float phi = q->distance(p);
+                    if (!(phi < 0.5f * s) || phi < -inner) continue;
+                    const float frac = std::clamp(0.5f - phi / s, 0.f, 1.f);
+                    if (frac <= 0.f) continue;
+                    sl.x.push_back(p[0]);
+                    sl.y.push_back(p[1]);
+                    sl.z.push_back(p[2]);
+                    sl.f.push_back(frac);
+                }
+        });
+        for (const Slab& sl : slabs) {
+            out.rx.insert(out.rx.end(), sl.x.begin(), sl.x.end());
+            out.ry.insert(out.ry.end(), sl.y.begin(), sl.y.end());
+            out.rz.insert(out.rz.end(), sl.z.begin(), sl.z.end());
+            out.rfrac.insert(out.rfrac.end(), sl.f.begin(), sl.f.end());
+            out.collider.resize(out.rx.size(), uint16_t(ci));
+        }
+    }
+    out.x = out.rx;
+    out.y = out.ry;
+    out.z = out.rz;
+    out.frac = out.rfrac;
+    out.vx.assign(out.x.size(), 0.f);
+    out.vy.assign(out.x.size(), 0.f);
+    out.vz.assign(out.x.size(), 0.f);
+    return out;
+}
+
+SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId, int stateArrays, const char* name)
+    : params_(params),
+      scene_(params),
+      h_(params.kernelRadius()),
+      h2_(params.kernelRadius() * params.kernelRadius()),
+      grid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
+      ghostGrid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
+      boundaryGrid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
+      p_(std::move(initial)) {
+    if (params_.fluids.empty()) throw std::invalid_argument(fmt::format("{}: no fluids", name));
+    if (params_.fluids.size() > 255) throw std::invalid_argument(fmt::format("{}: more than 255 fluids", name));
+    const bool multi = params_.fluids.size() > 1;
+    if (multi && p_.fluid.size() != p_.size())
+        throw std::invalid_argument(fmt::format("{}: several fluids but no per-particle fluid index", name));
+    if (!multi) p_.fluid.clear();
+    for (const auto& f : params_.fluids) restDensity_.push_back(f.restDensity);
+    open_ = scene_.openFaces();
+    if (nextId == kNextIdFromParticles) {
+        nextId_ = 0;
+        for (uint32_t id : p_.id) nextId_ = std::max(nextId_, id + 1);
+    } else {
+        nextId_ = nextId;
+    }
+    if (scene_.needsDeathTimes() && p_.death.size() != p_.size())
+        p_.death.assign(p_.size(), std::numeric_limits<float>::infinity());
+    if (!scene_.needsDeathTimes()) p_.death.clear();
+    p_.density.resize(p_.size());
+    p_.pressure.resize(p_.size());
+    bool stateOk = int(p_.state.size()) == stateArrays;
+    for (const auto& a : p_.state) stateOk = stateOk && a.size() == p_.size();
+    if (!stateOk) p_.state.assign(std::size_t(stateArrays), std::vector<float>(p_.size(), 0.f));
+    // Fluid placed inside a collider (a fill box around an obstacle) is
+    // removed, not shot out of it; the first frame's log counts it.
+    counts_.removedInCollider = scene_.removeInsideColliders(p_, p_.timeSeconds);
+    if (params_.solver.colliderBoundary && scene_.hasColliders()) {
+        b_ = sampleColliderBoundaries(params_);
+        for (const auto& c : params_.scene.colliders) boundaryMoves_ = boundaryMoves_ || c.motion.animated();
+        Box3 r{};
+        for (int a = 0; a < 3; ++a) r.min[a] = 1e30f, r.max[a] = -1e30f;
+        if (!boundaryMoves_) {
+            for (std::size_t k = 0; k < b_.size(); ++k) {
+                const float q[3] = {b_.x[k], b_.y[k], b_.z[k]};
+                for (int a = 0; a < 3; ++a) r.min[a] = std::min(r.min[a], q[a]), r.max[a] = std::max(r.max[a], q[a]);
+            }
+            boundaryReach_ = expanded(r, h_);
+        } else {
+            boundaryReach_ = expanded(params_.domain, 2 * h_);  // anywhere
+        }
+        if (!boundaryMoves_ && !b_.empty()) moveBoundary(0.0);  // sort once
+    }
+}
+
+double SphCore::bytesPerParticle() const {
+    const double n = double(std::max<std::size_t>(p_.size(), 1));
+    auto frameBytes = [](const ParticleFrame& f) {
+        double b = (f.px.capacity() + f.py.capacity() + f.pz.capacity() + f.vx.capacity() + f.vy.capacity() +
+                    f.vz.capacity() + f.density.capacity() + f.pressure.capacity()) * 4.0 +
+                   f.id.capacity() * 4.0 + f.fluid.capacity() + f.death.capacity() * 4.0;
+        for (const auto& a : f.state) b += a.capacity() * 4.0;
+        return b;
+    };
+    const double bb = (b_.rx.capacity() * 11.0 + b_.collider.capacity() * 0.5) * 4.0;
+    const double bytes = frameBytes(p_) + frameBytes(g_) + imageFlip_.capacity() +
+                         (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 + idScratch_.capacity() * 4.0 +
+                         fluidScratch_.capacity() + grid_.bytesHeld() + ghostGrid_.bytesHeld() +
+                         boundaryGrid_.bytesHeld() + bb + solverBytes();
+    return bytes / n;
+}
+
+bool SphCore::nearWall(float x, float y, float z) const {
+    const Box3& d = params_.domain;
+    const float h = h_;
+    if (open_)
+        return (wallClosed(0) && x - d.min[0] < h) || (wallClosed(1) && d.max[0] - x < h) ||
+               (wallClosed(2) && y - d.min[1] < h) || (wallClosed(3) && d.max[1] - y < h) ||
+               (wallClosed(4) && z - d.min[2] < h) || (wallClosed(5) && d.max[2] - z < h);
+    return x - d.min[0] < h || d.max[0] - x < h || y - d.min[1] < h || d.max[1] - y < h || z - d.min[2] < h ||
+           d.max[2] - z < h;
+}
+
+bool SphCore::boxNearWall(const CellBox& b) const {
+    const Box3& d = params_.domain;
+    for (int a = 0; a < 3; ++a)
+        if ((wallClosed(2 * a) && b.lo[a] - d.min[a] < h_) || (wallClosed(2 * a + 1) && d.max[a] - b.hi[a] < h_))
+            return true;
+    return false;
+}
+
+bool SphCore::boxNearBoundary(const CellBox& b) const {
+    for (int a = 0; a < 3; ++a)
+        if (b.hi[a] < boundaryReach_.min[a] || b.lo[a] > boundaryReach_.max[a]) return false;
+    return true;
+}
+
+float SphCore::maxSpeed() const {
+    return std::sqrt(parallelMax([&](std::size_t i) {
+        return p_.vx[i] * p_.vx[i] + p_.vy[i] * p_.vy[i] + p_.vz[i] * p_.vz[i];
+    }));
+}
+
+void SphCore::sortByCell() {
+    // Density and pressure are not permuted: they are valid only for an
+    // order that has not changed since they were computed.
+    if (sorted_) return;
+    const auto t0 = Clock::now();
+    const std::size_t n = p_.size();
+    grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n);
+    const auto& perm = grid_.perm();
+    // The acceleration arrays are dead between substeps: use them as scratch.
+    applyPermutation(p_.px, perm, ax_);
+    applyPermutation(p_.py, perm, ax_);
+    applyPermutation(p_.pz, perm, ax_);
+    applyPermutation(p_.vx, perm, ax_);
+    applyPermutation(p_.vy, perm, ax_);
+    applyPermutation(p_.vz, perm, ax_);
+    applyPermutation(p_.id, perm, idScratch_);
+    if (!p_.fluid.empty()) applyPermutation(p_.fluid, perm, fluidScratch_);
+    if (!p_.death.empty()) applyPermutation(p_.death, perm, ax_);
+    for (auto& a : p_.state) applyPermutation(a, perm, ax_);
+    ax_.resize(n);
+    ay_.resize(n);
+    az_.resize(n);
+    buildCellRuns();
+    if (params_.solver.wallGhosts) buildImages();
+    if (boundaryMoves_ && boundaryTime_ != p_.timeSeconds) moveBoundary(p_.timeSeconds);
+    sorted_ = true;
+    densityValid_ = false;
+    phases_.sort += since(t0);
+}
+
+void SphCore::moveBoundary(double t) {
+    // World position and body velocity of every sample at t (velocity by a
+    // central difference of the pose over a microsecond; keyframed motion is
+    // piecewise linear), computed in the sampling order and then sorted into
+    // the boundary grid: the order depends on t only, not on the history.
+    const double dtv = 1e-6;
+    std::vector<Pose> pose, before, after;
+    for (const auto& c : params_.scene.colliders) {
+        pose.push_back(c.motion.at(t));
+        before.push_back(c.motion.at(t - dtv));
+        after.push_back(c.motion.at(t + dtv));
+    }
+    const std::size_t n = b_.rx.size();
+    std::vector<float> w[6];
+    for (auto& a : w) a.resize(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
+        for (std::size_t k = r.begin(); k != r.end(); ++k) {
+            const std::size_t c = b_.collider[k];
+            const float l[3] = {b_.rx[k], b_.ry[k], b_.rz[k]};
+            float x[3], x0[3], x1[3];
+            pose[c].toWorld(l, x);
+            before[c].toWorld(l, x0);
+            after[c].toWorld(l, x1);
+            for (int a = 0; a < 3; ++a) {
+                w[a][k] = x[a];
+                w[3 + a][k] = float((double(x1[a]) - x0[a]) / (2 * dtv));
+            }
+        }
+    });
+    boundaryGrid_.build(w[0].data(), w[1].data(), w[2].data(), n);
+    const auto& perm = boundaryGrid_.perm();
+    std::vector<float>* out[7] = {&b_.x, &b_.y, &b_.z, &b_.vx, &b_.vy, &b_.vz, &b_.frac};
+    for (auto* o : out) o->resize(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
+        for (std::size_t k = r.begin(); k != r.end(); ++k) {
+            const uint32_t j = perm[k];
+            for (int a = 0; a < 6; ++a) (*out[a])[k] = w[a][j];
+            b_.frac[k] = b_.rfrac[j];
+        }
+    });
+    boundaryTime_ = t;
+}
+
+void SphCore::buildImages() {
+    // Images of particle i: reflect in (or, on a periodic axis, shift across)
+    // every subset of the faces within h, except the empty subset. Counted
+    // per block, prefix-summed over blocks, then filled, so the image order
+    // is fixed whatever the thread count.
+    const std::size_t n = p_.size();
+    const std::size_t blocks = (n + kGhostBlock - 1) / kGhostBlock;
+    const Box3& d = params_.domain;
+    const float h = h_;
+    const float halfS = 0.5f * params_.particleSpacing;
+    const uint8_t periodic = params_.scene.periodicAxes;
+    // options: per axis the particle's own coordinate plus up to two images;
+    // face[a][c] says what image c is: -1 itself, 0..5 the mirror in that
+    // face, 6 a periodic copy.
+    auto options = [&](std::size_t i, float mirror[3][3], int count[3], int face[3][3]) {
+        const float pos[3] = {p_.px[i], p_.py[i], p_.pz[i]};
+        for (int a = 0; a < 3; ++a) {
+            int c = 0;
+            face[a][c] = -1;
+            mirror[a][c++] = pos[a];
+            if ((periodic >> a) & 1) {
+                // the fluid continues on the other side: a copy shifted by the extent
+                const float L = d.max[a] - d.min[a];
+                if (pos[a] - d.min[a] < h) face[a][c] = 6, mirror[a][c++] = pos[a] + L;
+                if (d.max[a] - pos[a] < h) face[a][c] = 6, mirror[a][c++] = pos[a] - L;
+                count[a] = c;
+                continue;
+            }
+            if (wallClosed(2 * a) && pos[a] - d.min[a] < h)
+                face[a][c] = 2 * a, mirror[a][c++] = std::min(2.f * d.min[a] - pos[a], d.min[a] - halfS);
+            if (wallClosed(2 * a + 1) && d.max[a] - pos[a] < h)
+                face[a][c] = 2 * a + 1, mirror[a][c++] = std::max(2.f * d.max[a] - pos[a], d.max[a] + halfS);
+            count[a] = c;
+        }
+    };
+    const bool freeSlipOnly = params_.scene.noSlipFaces == 0 && periodic == 0;
+    std::vector<std::size_t> offset(blocks + 1, 0);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::size_t c = 0;
+        for (std::size_t i = b * kGhostBlock, e = std::min(n, i + kGhostBlock); i < e; ++i) {
+            if (!nearWall(p_.px[i], p_.py[i], p_.pz[i])) continue;
+            float m[3][3];
+            int k[3], fc[3][3];
+            options(i, m, k, fc);
+            c += std::size_t(k[0] * k[1] * k[2] - 1);
+        }
+        offset[b + 1] = c;
+    });
+    for (std::size_t b = 0; b < blocks; ++b) offset[b + 1] += offset[b];
+    const bool multi = !p_.fluid.empty();
+    g_.fluid.clear();
+    g_.pressure.assign(1, 0.f);  // mark as in use so resize() sizes it
+    if (multi) g_.fluid.assign(1, 0);
+    g_.resize(offset[blocks]);
+    imageFlip_.resize(offset[blocks]);
+    imageFaces_.resize(offset[blocks]);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::size_t o = offset[b];
+        for (std::size_t i = b * kGhostBlock, e = std::min(n, i + kGhostBlock); i < e; ++i) {
+            if (!nearWall(p_.px[i], p_.py[i], p_.pz[i])) continue;
+            float m[3][3];
+            int k[3], fc[3][3];
+            options(i, m, k, fc);
+            const float v[3] = {p_.vx[i], p_.vy[i], p_.vz[i]};
+            for (int c = 0; c < k[2]; ++c)
+                for (int bb = 0; bb < k[1]; ++bb)
+                    for (int a = 0; a < k[0]; ++a) {
+                        if (a == 0 && bb == 0 && c == 0) continue;
+                        g_.px[o] = m[0][a];
+                        g_.py[o] = m[1][bb];
+                        g_.pz[o] = m[2][c];
+                        const uint16_t faces = uint16_t((fc[0][a] + 1) | (fc[1][bb] + 1) << 3 | (fc[2][c] + 1) << 6);
+                        imageFaces_[o] = faces;
+                        if (freeSlipOnly) {  // the common case: reflected components reverse
+                            g_.vx[o] = a ? -v[0] : v[0];
+                            g_.vy[o] = bb ? -v[1] : v[1];
+                            g_.vz[o] = c ? -v[2] : v[2];
+                        } else {
+                            float w[3];
+                            imageVelocity(v, faces, w);
+                            g_.vx[o] = w[0];
+                            g_.vy[o] = w[1];
+                            g_.vz[o] = w[2];
+                        }
+                        // mirrored axes (a periodic copy is not a mirror)
+                        imageFlip_[o] = uint8_t((fc[0][a] >= 0 && fc[0][a] < 6 ? 1 : 0) |
+                                                (fc[1][bb] >= 0 && fc[1][bb] < 6 ? 2 : 0) |
+                                                (fc[2][c] >= 0 && fc[2][c] < 6 ? 4 : 0));
+                        g_.id[o] = uint32_t(i);
+                        if (multi) g_.fluid[o] = p_.fluid[i];
+                        ++o;
+                    }
+        }
+    });
+    ghostGrid_.build(g_.px.data(), g_.py.data(), g_.pz.data(), g_.size());
+    const auto& perm = ghostGrid_.perm();
+    applyPermutation(g_.px, perm, g_.density);
+    applyPermutation(g_.py, perm, g_.density);
+    applyPermutation(g_.pz, perm, g_.density);
+    applyPermutation(g_.vx, perm, g_.density);
+    applyPermutation(g_.vy, perm, g_.density);
+    applyPermutation(g_.vz, perm, g_.density);
+    applyPermutation(g_.id, perm, idScratch_);
+    applyPermutation(imageFlip_, perm, fluidScratch_);
+    {
+        std::vector<uint16_t> scratch;
+        applyPermutation(imageFaces_, perm, scratch);
+    }
+    if (multi) applyPermutation(g_.fluid, perm, fluidScratch_);
+    g_.density.resize(g_.size());
+}
+
+void SphCore::imageVelocity(const float v[3], uint16_t faces, float out[3]) const {
+    // Free slip reverses the normal component; no slip reflects the whole
+    // velocity about the wall's (2 u_wall - v), so the viscous sum sees the
+    // wall's velocity at the wall; a periodic copy keeps it. Corners
+    // compose the walls in axis order.
+    const uint8_t noSlip = params_.scene.noSlipFaces;
+    const auto& wallV = params_.scene.wallVelocity;
+    out[0] = v[0], out[1] = v[1], out[2] = v[2];
+    for (int a = 0; a < 3; ++a) {
+        const int f = int((faces >> (3 * a)) & 7) - 1;
+        if (f < 0 || f == 6) continue;
+        if ((noSlip >> f) & 1) {
+            for (int q = 0; q < 3; ++q) out[q] = 2.f * wallV[std::size_t(f)][std::size_t(q)] - out[q];
+        } else {
+            out[f / 2] = -out[f / 2];
+        }
+    }
+}
+
+void SphCore::refreshImageVelocities() {
+    if (!hasImages()) return;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, g_.size(), kGrain), [&](const auto& r) {
+        for (std::size_t k = r.begin(); k != r.end(); ++k) {
+            const uint32_t s = g_.id[k];
+            const float v[3] = {p_.vx[s], p_.vy[s], p_.vz[s]};
+            float w[3];
+            imageVelocity(v, imageFaces_[k], w);
+            g_.vx[k] = w[0];
+            g_.vy[k] = w[1];
+            g_.vz[k] = w[2];
+        }
+    });
+}
+
+void SphCore::buildCellRuns() {
+    // Start index of every occupied cell in the sorted order (+ end).
+    cellRuns_.clear();
+    const std::size_t n = p_.size();
+    uint32_t prev = ~0u;
+    for (std::size_t i = 0; i < n; ++i) {
+        const uint32_t k = grid_.keyOf(p_.px[i], p_.py[i], p_.pz[i]);
+        if (k != prev) cellRuns_.push_back(uint32_t(i));
+        prev = k;
+    }
+    cellRuns_.push_back(uint32_t(n));
+}
+
+bool SphCore::integrate(float dt, const float* ax, const float* ay, const float* az) {
+    const auto t0 = Clock::now();
+    const Box3& dom = params_.domain;
+    const float e = params_.solver.restitution;
+    const uint8_t periodic = params_.scene.periodicAxes;
+    float* pos[3] = {p_.px.data(), p_.py.data(), p_.pz.data()};
+    float* vel[3] = {p_.vx.data(), p_.vy.data(), p_.vz.data()};
+    const float* acc[3] = {ax, ay, az};
+    const bool withAcc = ax != nullptr;
+    const float bad = parallelMax([&](std::size_t i) {
+        float nonFinite = 0.f;
+        for (int a = 0; a < 3; ++a) {
+            float v = withAcc ? vel[a][i] + dt * acc[a][i] : vel[a][i];
+            float x = pos[a][i] + dt * v;
+            // Seed 3.4: a collision reflects the velocity component normal to
+            // the wall (scaled by the restitution); the particle goes back
+            // onto the wall. Open faces let the particle out
+            // (SceneDynamics::removeDead); periodic axes wrap it round.
+            if ((periodic >> a) & 1) {
+                const float L = dom.max[a] - dom.min[a];
+                if (x < dom.min[a]) x += L;
+                else if (x >= dom.max[a]) x -= L;
+            } else if (x < dom.min[a] && wallClosed(2 * a)) {
+                x = dom.min[a];
+                if (v < 0.f) v = -e * v;
+            } else if (x > dom.max[a] && wallClosed(2 * a + 1)) {
+                x = dom.max[a];
+                if (v > 0.f) v = -e * v;
+            }
+            if (!std::isfinite(x) || !std::isfinite(v)) nonFinite = 1.f;
+            pos[a][i] = x;
+            vel[a][i] = v;
+        }
+        return nonFinite;
+    });
+    densityValid_ = false;
+    sorted_ = false;
+    phases_.integrate += since(t0);
+    return bad == 0.f;
+}
+
+double SphCore::chooseDt(double remaining) const {
+    const double dt = stableDt();
+    // Land exactly on the frame boundary without leaving a sliver step.
+    if (dt >= remaining) return remaining;
+    if (2 * dt > remaining) return 0.5 * remaining;
+    return dt;
+}
+
+void SphCore::measureDensityError(FrameStats& s) const {
+    // The literature's measures (and DFSPH's stopping rule): the largest
+    // rho/rho0 - 1, and the average compression, the mean over particles of
+    // max(rho/rho0 - 1, 0) (free-surface particles, under-dense by
+    // construction, count as 0, not as an error).
+    const std::size_t n = p_.size();
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    auto err = [&](std::size_t i) { return p_.density[i] / restDensity_[fl ? fl[i] : 0] - 1.f; };
+    s.maxDensityError = n ? tbb::parallel_reduce(
+                                tbb::blocked_range<std::size_t>(0, n, kGrain), -1e30f,
+                                [&](const auto& r, float m) {
+                                    for (std::size_t i = r.begin(); i != r.end(); ++i) m = std::max(m, err(i));
+                                    return m;
+                                },
+                                [](float a, float b) { return std::max(a, b); })
+                          : 0.0;
+    double sum = 0;  // serial: a fixed summation order keeps logs reproducible
+    for (std::size_t i = 0; i < n; ++i) sum += std::max(err(i), 0.f);
+    s.meanDensityError = n ? sum / double(n) : 0.0;
+}
+
+FrameStats SphCore::advanceTo(double endSeconds, int frame) {
+    FrameStats s;
+    phases_ = {};
+    int sub = 0;
+    const bool stretch = params_.solver.stretchSubsteps;
+    const double minDt = (endSeconds - p_.timeSeconds) / params_.solver.maxSubsteps;
+    while (p_.timeSeconds < endSeconds) {
+        if (sub >= params_.solver.maxSubsteps + (stretch ? 2 : 0))  // (+2: rounding of the last steps)
+            throw SimulationError(fmt::format("frame {}: needed more than max_substeps = {} substeps (t = {:.6g} s "
+                                              "of {:.6g} s); raise solver.max_substeps or soften the fluid",
+                                              frame, params_.solver.maxSubsteps, p_.timeSeconds, endSeconds),
+                                  frame, sub);
+        sortByCell();
+        prepare();
+        const double remaining = endSeconds - p_.timeSeconds;
+        double dt = chooseDt(remaining);
+        if (stretch && dt < minDt && dt < remaining) {
+            const double stable = dt;
+            dt = std::min(minDt, remaining);
+            ++s.stretchedSubsteps;
+            s.maxStretch = std::max(s.maxStretch, dt / stable);
+        }
+        finish(dt);
+        const bool ok = accelerationsPending_ ? integrate(float(dt), ax_.data(), ay_.data(), az_.data())
+                                              : integrate(float(dt), nullptr, nullptr, nullptr);
+        if (!ok)
+            throw SimulationError(fmt::format("frame {} substep {}: particle state became non-finite (NaN/inf) at "
+                                              "t = {:.6g} s, dt = {:.3g} s; consider a smaller solver.cfl or a "
+                                              "softer stiffness",
+                                              frame, sub, p_.timeSeconds, dt),
+                                  frame, sub);
+        const double t0 = p_.timeSeconds;
+        p_.timeSeconds = (dt == remaining) ? endSeconds : p_.timeSeconds + dt;
+        if (scene_.hasColliders() || scene_.hasEmitters() || open_ || !p_.death.empty()) {
+            const auto ts = Clock::now();
+            counts_.collisions += scene_.collide(p_, t0, p_.timeSeconds);
+            counts_.emitted += scene_.emit(p_, t0, p_.timeSeconds, nextId_);
+            scene_.removeDead(p_, p_.timeSeconds, counts_);
+            phases_.integrate += since(ts);
+        }
+        s.minDtSeconds = std::min(s.minDtSeconds, dt);
+        s.maxDtSeconds = std::max(s.maxDtSeconds, dt);
+        ++sub;
+    }
+    // Make density and pressure match the frame's positions (reused by the
+    // next substep, so this costs nothing extra over a run).
+    sortByCell();
+    computeDensity();
+    p_.frame = frame;
+    s.substeps = sub;
+    if (sub == 0) s.minDtSeconds = 0;
+    s.maxSpeed = maxSpeed();
+    measureDensityError(s);
+    frameStats(s);
+    s.phases = phases_;
+    s.scene = counts_;
+    counts_ = {};
+    return s;
+}
+
+} // namespace sphfx

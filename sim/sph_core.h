@@ -1,0 +1,231 @@
+/// @file sph_core.h
+/// @brief What every particle solver here shares, whatever its pressure
+/// model: the particle state and its order, the cell sort and per-cell
+/// candidate gather, the domain walls (mirror images and the hard wall
+/// rule), the solid boundary samples of mesh colliders, the scene hooks of
+/// a substep in their fixed order, the frame loop with its substep limits,
+/// and the density error measures of the frame log.
+///
+/// A solver derives from SphCore and supplies three steps of a substep:
+///   prepare()           forces at the current positions (after the sort)
+///   stableDt()          its time step limit
+///   finish(dt)          anything that needs dt before the move (DFSPH's
+///                       pressure solves); velocities are final after it
+/// The core then moves the particles (x += dt v, or v += dt a first when
+/// the solver leaves accelerations in acc()), applies the walls, and runs
+/// the scene hooks: collide with the colliders, emit, remove the dead.
+///
+/// Domain walls. Every particle within h of a closed face gets a mirror
+/// image behind it (behind two or three faces at edges and corners) with
+/// its velocity reflected (free slip: normal component reversed; no slip:
+/// 2 u_wall - v; a periodic axis: the particle shifted by the extent). An
+/// image is never closer than half a spacing behind the wall, so a particle
+/// pressed onto the wall never meets its own image at r = 0. On the initial
+/// lattice the images are exactly the missing lattice, so a box filled to
+/// its walls starts at rest density. Each image knows its source particle
+/// (imageSource) and which axes it mirrors (imageFlip), so a solver reads
+/// any per-particle quantity of the source through it.
+///
+/// Collider boundary samples. A mesh collider's solid skin (the points of
+/// the fluid lattice, in the collider's rest frame, within h + s/2 inside
+/// its surface and up to s/2 outside) is sampled once; each sample carries
+/// the fraction of its lattice cell inside the solid (1/2 - phi/s, clamped to
+/// [0, 1]), so a flat wall at any offset or tilt has the right volume.
+/// A solver adds the samples to density and pressure as solid volume
+/// (vol = fraction * s^3 of the lattice); moving colliders move their
+/// samples with the pose each substep, with the body's velocity. The
+/// projection of SceneDynamics::collide stays the hard limit.
+///
+/// Every pass is a gather (each particle writes only itself) in a fixed
+/// order, so results are bitwise the same whatever the thread count.
+#pragma once
+
+#include "neighbor_grid.h"
+#include "solver.h"
+
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+
+#include <chrono>
+#include <vector>
+
+namespace sphfx {
+
+struct CellBox {
+    float lo[3], hi[3];
+    /// Squared distance from a point to the box (0 inside).
+    float dist2(float px, float py, float pz) const {
+        const float dx = std::max({lo[0] - px, 0.f, px - hi[0]});
+        const float dy = std::max({lo[1] - py, 0.f, py - hi[1]});
+        const float dz = std::max({lo[2] - pz, 0.f, pz - hi[2]});
+        return dx * dx + dy * dy + dz * dz;
+    }
+};
+
+/// Where a gathered range comes from.
+enum class Source { Real, Image, Boundary };
+
+/// Solid boundary samples of the colliders (see the file comment).
+struct BoundarySamples {
+    // As sampled (a fixed order, whatever the history: resumes stay bitwise).
+    std::vector<float> rx, ry, rz;  ///< rest-frame position [m]
+    std::vector<float> rfrac;       ///< fraction of the lattice cell inside the solid
+    std::vector<uint16_t> collider; ///< index into SceneParams::colliders
+    // At the current substep, sorted by cell (the boundary grid's order).
+    std::vector<float> x, y, z;     ///< world position [m]
+    std::vector<float> vx, vy, vz;  ///< body velocity there [m/s]
+    std::vector<float> frac;        ///< rfrac of the sample
+    std::size_t size() const { return x.size(); }
+    bool empty() const { return x.empty(); }
+};
+
+/// Build the boundary samples of every collider (rest frame = world at
+/// rest). Used by SphCore; public for tests and `sphfx check`.
+BoundarySamples sampleColliderBoundaries(const SimParams& params);
+
+class SphCore : public FluidSolver {
+public:
+    FrameStats advanceTo(double endSeconds, int frame) override;
+    const ParticleFrame& particles() const override { return p_; }
+    uint32_t nextId() const override { return nextId_; }
+    double bytesPerParticle() const override;
+
+    /// Boundary samples in use (empty without colliders or when off).
+    const BoundarySamples& boundary() const { return b_; }
+
+protected:
+    /// `stateArrays`: how many per-particle state arrays the solver keeps
+    /// in particles().state (created as zeros if the initial frame has none).
+    SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId, int stateArrays, const char* name);
+
+    virtual void prepare() = 0;
+    /// The solver's stable step [s] at the current state.
+    virtual double stableDt() const = 0;
+    virtual void finish(double dt) { (void)dt; }
+    /// Density (and pressure) at the current positions, for the frame's end.
+    virtual void computeDensity() = 0;
+    /// Per-solver fields added to the frame stats at the end of a frame.
+    virtual void frameStats(FrameStats& s) { (void)s; }
+    /// Bytes of solver-specific arrays (beyond the core's).
+    virtual double solverBytes() const { return 0; }
+
+    /// Sort by cell (if positions moved), rebuild images and move boundary
+    /// samples. Invalidates anything stored per sorted index except the
+    /// particle arrays and state (which are permuted).
+    void sortByCell();
+    bool sorted() const { return sorted_; }
+
+    /// For every occupied cell: gather(cand, source, begin, end, box) over
+    /// the real, image and boundary ranges around it (the caller's gather
+    /// filters by distance to the box), then body(i, cand) for each
+    /// particle i of the cell.
+    template <class Cand, class Gather, class Body>
+    void forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withImages, bool withBoundary,
+                     Gather&& gather, Body&& body) const;
+
+    /// x += dt v (v += dt a first when acc is given), then the domain walls.
+    /// Returns false if a position or velocity became non-finite.
+    bool integrate(float dt, const float* ax, const float* ay, const float* az);
+
+    /// max over particles of f(i), exact and order-independent.
+    template <class F>
+    float parallelMax(F&& f) const;
+
+    /// Images take their sources' current velocities again (reflected as
+    /// when built): after a solver changes velocities within a substep.
+    void refreshImageVelocities();
+
+    bool hasImages() const { return params_.solver.wallGhosts && !g_.empty(); }
+    bool hasBoundary() const { return !b_.empty(); }
+    bool boundaryMoves() const { return boundaryMoves_; }
+    float maxSpeed() const;
+    /// Lattice volume s^3 as the solver's kernel counts it (m / rho0).
+    float latticeVolume() const { return latticeVolume_; }
+
+    SimParams params_;
+    SceneDynamics scene_;
+    float h_, h2_;
+    NeighborGrid grid_, ghostGrid_, boundaryGrid_;
+    ParticleFrame p_;
+    ParticleFrame g_;                 ///< images: id = index of the source particle
+    std::vector<uint8_t> imageFlip_;  ///< per image: bit a = mirrored along axis a
+    std::vector<uint16_t> imageFaces_;  ///< per image, 3 bits per axis: 1 + what it is (-1 itself, 0..5 face, 6 periodic)
+    BoundarySamples b_;
+    std::vector<float> ax_, ay_, az_;  ///< accelerations; permutation scratch between substeps
+    std::vector<uint32_t> cellRuns_;   ///< first sorted index of each occupied cell, then N
+    std::vector<uint32_t> idScratch_;
+    std::vector<uint8_t> fluidScratch_;
+    std::vector<float> mass_, restDensity_;
+    float latticeVolume_ = 0;
+    bool densityValid_ = false;         ///< density matches the positions and order
+    bool accelerationsPending_ = true;  ///< integrate applies acc() (WCSPH); false: finish() set v (DFSPH)
+    uint8_t open_ = 0;
+    uint32_t nextId_ = 0;
+    PhaseSeconds phases_;
+    SceneCounts counts_;
+    using Clock = std::chrono::steady_clock;
+    static double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+private:
+    void buildImages();
+    /// An image's velocity from its source's: reflected in the face of each
+    /// axis in axis order (free slip: the normal component; no slip: 2 u_wall - v).
+    void imageVelocity(const float v[3], uint16_t faces, float out[3]) const;
+    void moveBoundary(double t);
+    void buildCellRuns();
+    bool nearWall(float x, float y, float z) const;
+    bool boxNearWall(const CellBox& b) const;
+    bool boxNearBoundary(const CellBox& b) const;
+    bool wallClosed(int face) const { return !((open_ >> face) & 1); }
+    double chooseDt(double remaining) const;
+    void measureDensityError(FrameStats& s) const;
+
+    bool sorted_ = false;
+    bool boundaryMoves_ = false;
+    Box3 boundaryReach_{};  ///< boundary samples' bounds grown by h (cells outside skip them)
+    double boundaryTime_ = -1;
+};
+
+// ---- templates --------------------------------------------------------------
+
+template <class Cand, class Gather, class Body>
+void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withImages, bool withBoundary,
+                          Gather&& gather, Body&& body) const {
+    const bool images = withImages && hasImages();
+    const bool bound = withBoundary && hasBoundary();
+    const std::size_t cells = cellRuns_.size() - 1;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 16), [&](const auto& r) {
+        Cand& c = tls.local();
+        for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
+            const uint32_t s = cellRuns_[ci], e = cellRuns_[ci + 1];
+            const uint32_t key = grid_.keyOf(p_.px[s], p_.py[s], p_.pz[s]);
+            CellBox box;
+            grid_.cellBounds(key, box.lo, box.hi);
+            c.clear();
+            grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t en) { gather(c, Source::Real, b, en, box); });
+            if (images && boxNearWall(box))
+                ghostGrid_.forEachNeighborRange(key,
+                                                [&](uint32_t b, uint32_t en) { gather(c, Source::Image, b, en, box); });
+            if (bound && boxNearBoundary(box))
+                boundaryGrid_.forEachNeighborRange(
+                    key, [&](uint32_t b, uint32_t en) { gather(c, Source::Boundary, b, en, box); });
+            for (uint32_t i = s; i < e; ++i) body(i, c);
+        }
+    });
+}
+
+template <class F>
+float SphCore::parallelMax(F&& f) const {
+    return tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, p_.size(), 1024), 0.f,
+        [&](const tbb::blocked_range<std::size_t>& r, float m) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) m = std::max(m, f(i));
+            return m;
+        },
+        [](float a, float b) { return std::max(a, b); });
+}
+
+} // namespace sphfx

@@ -1,0 +1,142 @@
+// DFSPH (not yet a shot method: dfsph.h says why): determinism across
+// thread counts, the stopping rule in a short dam break, momentum, a lone
+// particle. The hydrostatic and Martin & Moyce tests come with the fix.
+#include "dfsph.h"
+#include "solver.h"
+#include "sources.h"
+
+#include <gtest/gtest.h>
+#include <tbb/task_arena.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+using namespace sphfx;
+
+namespace {
+Box3 box(float x0, float y0, float z0, float x1, float y1, float z1) {
+    Box3 b;
+    b.min[0] = x0, b.min[1] = y0, b.min[2] = z0;
+    b.max[0] = x1, b.max[1] = y1, b.max[2] = z1;
+    return b;
+}
+
+SimParams dfsphWater(const Box3& domain, float spacing, float mu = 0.01f) {
+    SimParams p;
+    p.domain = domain;
+    p.particleSpacing = spacing;
+    p.solver.method = "dfsph";
+    p.solver.cfl = 0.2;
+    FluidParams f;
+    f.restDensity = 1000.f;
+    f.viscosity = mu;
+    p.fluids.push_back(f);
+    return p;
+}
+
+ParticleFrame initial(const SimParams& p) {
+    uint32_t id = 0;
+    return buildInitialParticles(p, id);
+}
+
+std::unique_ptr<FluidSolver> make(const SimParams& p, ParticleFrame init) {
+    return std::make_unique<DfsphSolver>(p, std::move(init));
+}
+} // namespace
+
+namespace {
+ParticleFrame dfsphDamBreak(int threads, FrameStats* stats = nullptr) {
+    SimParams p = dfsphWater(box(0, 0, 0, 0.16f, 0.1f, 0.02f), 0.004f, 0.001f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.04f, 0.08f, 0.02f));
+    ParticleFrame out;
+    tbb::task_arena arena(threads);
+    arena.execute([&] {
+        auto s = make(p, initial(p));
+        for (int f = 1; f <= 5; ++f) {
+            const FrameStats st = s->advanceTo(0.02 * f, f);
+            if (stats) *stats = st;
+        }
+        out = s->particles();
+    });
+    return out;
+}
+} // namespace
+
+TEST(Dfsph, BitwiseIdenticalAcrossThreadCounts) {
+    FrameStats st;
+    const ParticleFrame a = dfsphDamBreak(2, &st);
+    const ParticleFrame b = dfsphDamBreak(1);
+    ASSERT_EQ(a.size(), b.size());
+    EXPECT_EQ(a.px, b.px);
+    EXPECT_EQ(a.py, b.py);
+    EXPECT_EQ(a.pz, b.pz);
+    EXPECT_EQ(a.vx, b.vx);
+    EXPECT_EQ(a.vy, b.vy);
+    EXPECT_EQ(a.vz, b.vz);
+    EXPECT_EQ(a.density, b.density);
+    EXPECT_EQ(a.state, b.state);
+    double maxV = 0;
+    for (float v : a.vx) maxV = std::max(maxV, double(std::fabs(v)));
+    EXPECT_GT(maxV, 0.1);  // it moved
+    EXPECT_GT(st.densitySolve.solves, 0);
+    EXPECT_GT(st.divergenceSolve.solves, 0);
+    // the stopping rule held: no solve ran out of iterations, final average
+    // compression at or below the 0.05 % default
+    EXPECT_EQ(st.densitySolve.unconverged, 0);
+    EXPECT_LE(st.densitySolve.maxError, 0.0005);
+    std::printf("dfsph dam break frame: %d substeps, density iterations mean %.1f max %d, divergence %.1f / %d, "
+                "average compression %.4f%%, max %.3f%%\n",
+                st.substeps, st.densitySolve.meanIterations(), st.densitySolve.maxIterations,
+                st.divergenceSolve.meanIterations(), st.divergenceSolve.maxIterations, 100 * st.meanDensityError,
+                100 * st.maxDensityError);
+}
+
+TEST(Dfsph, MomentumConservedWithoutGravityAndWalls) {
+    // A compressed blob with random velocities, far from every wall, no
+    // gravity: pressure and viscosity forces are pairwise antisymmetric.
+    SimParams p = dfsphWater(box(-1, -1, -1, 1, 1, 1), 0.01f, 0.01f);
+    p.gravity[1] = 0;
+    p.fluids[0].boxSources.push_back(box(-0.05f, -0.05f, -0.05f, 0.05f, 0.05f, 0.05f));
+    ParticleFrame init = initial(p);
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-0.3f, 0.3f), jit(-0.002f, 0.002f);
+    for (std::size_t i = 0; i < init.size(); ++i) {
+        init.vx[i] = u(rng), init.vy[i] = u(rng), init.vz[i] = u(rng);
+        init.px[i] += jit(rng), init.py[i] += jit(rng), init.pz[i] += jit(rng);
+    }
+    auto momentum = [](const ParticleFrame& f) {
+        std::array<double, 3> m{0, 0, 0};
+        for (std::size_t i = 0; i < f.size(); ++i) m[0] += f.vx[i], m[1] += f.vy[i], m[2] += f.vz[i];
+        return m;
+    };
+    const auto m0 = momentum(init);
+    auto solver = make(p, init);
+    const FrameStats st = solver->advanceTo(0.1, 1);
+    const auto m1 = momentum(solver->particles());
+    double speedSum = 0;
+    for (std::size_t i = 0; i < init.size(); ++i) speedSum += std::fabs(init.vx[i]);
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(m1[a], m0[a], 1e-4 * speedSum) << "axis " << a;
+    EXPECT_GT(st.densitySolve.iterations, 0);
+    // and the pressure did act: the blob is no longer compressed
+    EXPECT_LE(st.maxDensityError, 0.01);
+}
+
+TEST(Dfsph, EmptyAndSingleParticleRun) {
+    SimParams p = dfsphWater(box(0, 0, 0, 0.1f, 0.1f, 0.1f), 0.01f);
+    auto empty = make(p, ParticleFrame{});
+    EXPECT_NO_THROW(empty->advanceTo(0.05, 1));
+    ParticleFrame one;
+    one.resize(1);
+    one.px[0] = 0.05f, one.py[0] = 0.09f, one.pz[0] = 0.05f;
+    one.vx[0] = one.vy[0] = one.vz[0] = 0;
+    one.id[0] = 0;
+    auto single = make(p, one);
+    single->advanceTo(0.1, 1);
+    // free fall, no pressure on a lone particle: symplectic Euler lands
+    // between y = 0.09 - g t^2 / 2 and that minus g t dt_max
+    const double exact = 0.09 - 0.5 * 9.81 * 0.01;
+    EXPECT_LE(single->particles().py[0], exact + 1e-6);
+    EXPECT_GE(single->particles().py[0], exact - 9.81 * 0.1 * p.solver.maxDt);
+    EXPECT_EQ(single->particles().pressure[0], 0.f);
+}
