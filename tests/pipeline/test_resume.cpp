@@ -15,6 +15,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <algorithm>
@@ -279,5 +280,33 @@ TEST(Resume, SigkillDuringSurfacingLosesNothing) {
         for (const auto& e : fs::directory_iterator(d / "out/surface"))
             EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
     }
+    fs::remove_all(d);
+}
+
+TEST(Resume, CheckpointKeepsTheSolversPerParticleState) {
+    // DFSPH keeps warm-start pressures per particle (ParticleFrame::state):
+    // a checkpoint must give them back bit for bit, and a state array of
+    // the wrong length is corruption, not data.
+    const fs::path d = fs::temp_directory_path() / ("sphfx_ckpt_state_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    SimCheckpoint c;
+    c.particles.resize(3);
+    for (int i = 0; i < 3; ++i) {
+        c.particles.px[i] = float(i), c.particles.py[i] = c.particles.pz[i] = 0.5f;
+        c.particles.vx[i] = c.particles.vy[i] = c.particles.vz[i] = 0.f;
+        c.particles.id[i] = uint32_t(10 + i);
+    }
+    c.particles.state = {{1.5f, -0.0f, 3e-7f}, {0.f, 2.f, 1e30f}};
+    c.nextId = 13;
+    c.particles.timeSeconds = 0.25;
+    writeCheckpoint(d / "a.ckpt", c);
+    const SimCheckpoint r = readCheckpoint(d / "a.ckpt");
+    ASSERT_EQ(r.particles.state.size(), 2u);
+    for (std::size_t k = 0; k < 2; ++k)
+        for (std::size_t i = 0; i < 3; ++i)
+            EXPECT_EQ(std::memcmp(&r.particles.state[k][i], &c.particles.state[k][i], sizeof(float)), 0);
+    c.particles.state[1].resize(2);
+    writeCheckpoint(d / "b.ckpt", c);
+    EXPECT_THROW(readCheckpoint(d / "b.ckpt"), IoError);
     fs::remove_all(d);
 }
