@@ -50,13 +50,25 @@ BoundarySamples sampleColliderBoundaries(const SimParams& params) {
         // Lattice of the domain (points at min + (k + 1/2) s), over the box.
         int lo[3], n[3];
         bool empty = false;
+        double points = 1;
         for (int a = 0; a < 3; ++a) {
-            lo[a] = int(std::floor((box.min[a] - params.domain.min[a]) / s - 0.5f));
-            const int hi = int(std::ceil((box.max[a] - params.domain.min[a]) / s - 0.5f));
-            n[a] = hi - lo[a] + 1;
+            const double l = std::floor((double(box.min[a]) - params.domain.min[a]) / s - 0.5);
+            const double u = std::ceil((double(box.max[a]) - params.domain.min[a]) / s - 0.5);
+            if (!(u - l < 1e6)) {  // also NaN or infinite bounds: never convert them to int
+                throw GeometryError(fmt::format("colliders[{}] ({}): its solid spans {:.3g} particle spacings along "
+                                                "{}; too large to sample its boundary",
+                                                ci, c.name, u - l, "xyz"[a]));
+            }
+            lo[a] = int(l);
+            n[a] = int(u - l) + 1;
+            points *= std::max(n[a], 0);
             empty = empty || n[a] <= 0;
         }
         if (empty) continue;
+        if (points > 2e9)
+            throw GeometryError(fmt::format("colliders[{}] ({}): {:.3g} lattice points to sample its boundary over "
+                                            "its bounds; too many (a collider far larger than the domain?)",
+                                            ci, c.name, points));
         // One slab of z per task, concatenated in z order: the samples' order
         // does not depend on the thread count.
         struct Slab {
