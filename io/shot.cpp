@@ -320,7 +320,6 @@ private:
         std::vector<std::string> methods;
         for (const auto& m : solverMethods()) methods.push_back(m.name);
         sp.method = r_.choice(s, "solver", "method", sp.method, methods, "solver");
-        r_.setContext("solver", fmt::format("method '{}'", sp.method));
         sp.cfl = r_.number(s, "solver", "cfl", sp.cfl, 0.0, 1.0, true);
         sp.forceFactor = r_.number(s, "solver", "force_factor", sp.forceFactor, 0.0, 1.0, true);
         sp.viscousFactor = r_.number(s, "solver", "viscous_factor", sp.viscousFactor, 0.0, 1.0, true);
@@ -330,8 +329,6 @@ private:
         sp.wallGhosts = r_.boolean(s, "solver", "wall_ghosts", sp.wallGhosts);
         sp.colliderBoundary = r_.boolean(s, "solver", "collider_boundary", sp.colliderBoundary);
         sp.stretchSubsteps = r_.choice(s, "solver", "max_substeps_policy", "error", {"error", "stretch"}, "policy") == "stretch";
-        // keys of WCSPH only (the only registered method today; the shot
-        // reader takes the methods from the registry)
         sp.artificialViscosity = r_.number(s, "solver", "artificial_viscosity", sp.artificialViscosity, 0.0, 1.0, false);
         sp.negativePressure = r_.choice(s, "solver", "negative_pressure", "clamp", {"clamp", "allow"}, "mode") == "allow"
                                   ? NegativePressure::Allow
@@ -360,10 +357,7 @@ private:
             if (!names.insert(fp.name).second) r_.fail(f["name"], p + ".name", fmt::format("duplicate fluid name (got '{}')", fp.name));
             fp.restDensity = float(r_.number(f, p, "rest_density", 0, 0.0, HUGE_VAL, true, true));
             fp.viscosity = float(r_.number(f, p, "viscosity", 0, 0.0, HUGE_VAL, false, true));
-            if (sim().solver.method == "wcsph")  // a WCSPH key: an error under another method
-                fp.stiffness = float(r_.number(f, p, "stiffness", 0, 0.0, HUGE_VAL, true, true));
-            else
-                r_.setContext(p, fmt::format("solver.method '{}' (stiffness is a wcsph key)", sim().solver.method));
+            fp.stiffness = float(r_.number(f, p, "stiffness", 0, 0.0, HUGE_VAL, true, true));
             parseSources(f, p, fp);
             parseEmitters(f, p, uint8_t(i));
             sim().fluids.push_back(std::move(fp));

@@ -52,12 +52,9 @@ std::vector<KeySpec> buildShotKeys() {
 
     block("solver", B, "time stepping and the SPH scheme");
     {
-        std::string names, lines;
-        for (const auto& m : solverMethods()) {
-            names += (names.empty() ? "" : ", ") + m.name;
-            lines += fmt::format("{}{}: {}", lines.empty() ? "" : "; ", m.name, m.summary);
-        }
-        add("solver.method", V, "name", names, "wcsph", Sim, "", "the solver (" + lines + ")");
+        std::string lines;
+        for (const auto& m : solverMethods()) lines += fmt::format("{}{}: {}", lines.empty() ? "" : "; ", m.name, m.summary);
+        add("solver.method", V, "name", solverMethodNames(), "wcsph", Sim, "", "the solver (" + lines + ")");
     }
     add("solver.cfl", V, "number", "(0, 1]", "0.4", Sim, "0.3", "dt <= cfl h / (c + |v|max)");
     add("solver.max_substeps", V, "integer", "[1, 1e8]", "20000", Sim, "30000",

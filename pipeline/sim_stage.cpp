@@ -349,7 +349,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"dt_min", st.minDtSeconds},
                     {"dt_max", st.maxDtSeconds},
                     {"max_density_error", st.maxDensityError},
-                    {"average_compression", st.meanDensityError},
+                    {"average_compression", st.averageCompression},
                     {"max_speed", st.maxSpeed},
                     {"emitted", st.scene.emitted},
                     {"removed_outside", st.scene.removedOutside},
@@ -375,7 +375,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                                             shot.logPath().string()));
         progress.update(res.framesWritten,
                         fmt::format("frame {} | {} substeps | {} particles | compression avg {:.3f}% max {:.2f}%", f,
-                                    st.substeps, p.size(), 100.0 * st.meanDensityError, 100.0 * st.maxDensityError));
+                                    st.substeps, p.size(), 100.0 * st.averageCompression, 100.0 * st.maxDensityError));
     }
     progress.finish();
     res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -50,7 +50,7 @@ struct FrameStats {
     double minDtSeconds = std::numeric_limits<double>::infinity();
     double maxDtSeconds = 0;
     double maxDensityError = 0;   ///< largest rho/rho0 - 1 over the particles at frame end
-    double meanDensityError = 0;  ///< average compression: mean of max(rho/rho0 - 1, 0) at frame end
+    double averageCompression = 0;  ///< mean of max(rho/rho0 - 1, 0) over the particles at frame end
     SolveStats densitySolve, divergenceSolve;  ///< DFSPH only (solves = 0 otherwise)
     double maxSpeed = 0;          ///< [m/s] at frame end
     PhaseSeconds phases;

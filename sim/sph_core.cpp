@@ -510,7 +510,7 @@ void SphCore::measureDensityError(FrameStats& s) const {
                           : 0.0;
     double sum = 0;  // serial: a fixed summation order keeps logs reproducible
     for (std::size_t i = 0; i < n; ++i) sum += std::max(err(i), 0.f);
-    s.meanDensityError = n ? sum / double(n) : 0.0;
+    s.averageCompression = n ? sum / double(n) : 0.0;
 }
 
 FrameStats SphCore::advanceTo(double endSeconds, int frame) {

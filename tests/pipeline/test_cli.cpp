@@ -1,5 +1,6 @@
 // The sphfx binary end to end: exit codes, what is (not) written, logs.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <signal.h>
 #include <sys/mount.h>
@@ -83,8 +84,22 @@ TEST(Cli, SimWritesOneCachePerFrameAndALogLine) {
     std::ifstream log(d / "out/logs/sim.jsonl");
     std::string all((std::istreambuf_iterator<char>(log)), {});
     for (const char* key : {"\"substeps\"", "\"dt_min\"", "\"dt_max\"", "\"max_density_error\"", "\"max_speed\"",
-                            "\"seconds\"", "\"particles\""})
+                            "\"seconds\"", "\"particles\"", "\"average_compression\""})
         EXPECT_NE(all.find(key), std::string::npos) << key;
+    // The average compression (mean of max(rho/rho0 - 1, 0)) is never
+    // negative and never above the largest rho/rho0 - 1 (the old mean of
+    // |rho/rho0 - 1| could be: the free surface counted as error).
+    std::istringstream frames(all);
+    int frameRecords = 0;
+    for (std::string line; std::getline(frames, line);) {
+        const auto j = nlohmann::json::parse(line);
+        if (j["type"] != "frame") continue;
+        ++frameRecords;
+        const double avg = j["average_compression"], mx = j["max_density_error"];
+        EXPECT_GE(avg, 0.0);
+        EXPECT_LE(avg, std::max(mx, 0.0));
+    }
+    EXPECT_EQ(frameRecords, 3);
     // no temporary files left next to the caches
     for (const auto& e : fs::directory_iterator(d / "out/cache"))
         EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << e.path();

@@ -88,7 +88,7 @@ TEST(Dfsph, BitwiseIdenticalAcrossThreadCounts) {
     std::printf("dfsph dam break frame: %d substeps, density iterations mean %.1f max %d, divergence %.1f / %d, "
                 "average compression %.4f%%, max %.3f%%\n",
                 st.substeps, st.densitySolve.meanIterations(), st.densitySolve.maxIterations,
-                st.divergenceSolve.meanIterations(), st.divergenceSolve.maxIterations, 100 * st.meanDensityError,
+                st.divergenceSolve.meanIterations(), st.divergenceSolve.maxIterations, 100 * st.averageCompression,
                 100 * st.maxDensityError);
 }
 
