@@ -58,6 +58,26 @@ double deterministicSum(std::size_t n, F&& f) {
     for (double v : part) s += v;
     return s;
 }
+/// f(j, dx, dy, dz, r) for each of the n candidates within h of (x, y, z)
+/// (positions X, Y, Z; d = x_i - x_j).
+template <class F>
+inline void forNear(const float* X, const float* Y, const float* Z, std::size_t n, float x, float y, float z,
+                    float h2, F&& f) {
+    for (std::size_t j = 0; j < n; ++j) {
+        const float dx = x - X[j], dy = y - Y[j], dz = z - Z[j];
+        const float r2 = dx * dx + dy * dy + dz * dz;
+        if (r2 < h2) f(j, dx, dy, dz, std::sqrt(r2));
+    }
+}
+/// The fluid candidates (real and images) and the solid ones of a cell.
+template <class F>
+inline void fluidNear(const Cand& c, float x, float y, float z, float h2, F&& f) {
+    forNear(c.x.data(), c.y.data(), c.z.data(), c.n, x, y, z, h2, f);
+}
+template <class F>
+inline void solidNear(const Cand& c, float x, float y, float z, float h2, F&& f) {
+    forNear(c.bx.data(), c.by.data(), c.bz.data(), c.nb, x, y, z, h2, f);
+}
 } // namespace
 
 DfsphSolver::DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId)
@@ -86,7 +106,7 @@ double DfsphSolver::solverBytes() const {
 }
 
 template <DfsphSolver::Payload P, class Body>
-void DfsphSolver::forEach(Body&& body) {
+void DfsphSolver::forEach(Body&& body, const float* kappa) {
     const float h2 = kern_.h2;
     const float vol = latticeVolume_;
     const float* mass = mass_.data();
@@ -136,9 +156,9 @@ void DfsphSolver::forEach(Body&& body) {
                     c.q3[k] = mass[fj] / p_.density[s];
                     c.q4[k] = mu[fj];
                 }
-                if constexpr (P == Payload::Kappa) c.q0[k] = kappaRead_[s];
+                if constexpr (P == Payload::Kappa) c.q0[k] = kappa[s];
                 if constexpr (P == Payload::Accel) {
-                    const uint8_t fx = img ? imageFlip_[j] : 0;
+                    const uint8_t fx = img ? mirroredAxes(imageFaces_[j]) : 0;
                     c.q0[k] = fx & 1 ? -ax_[s] : ax_[s];
                     c.q1[k] = fx & 2 ? -ay_[s] : ay_[s];
                     c.q2[k] = fx & 4 ? -az_[s] : az_[s];
@@ -162,11 +182,7 @@ void DfsphSolver::densityPass() {
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
         float rho = 0, gx = 0, gy = 0, gz = 0, g2 = 0, div = 0;
         int count = 0;
-        for (std::size_t j = 0; j < c.n; ++j) {
-            const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
-            const float r2 = dx * dx + dy * dy + dz * dz;
-            if (r2 >= k.h2) continue;
-            const float r = std::sqrt(r2);
+        fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
             const float m = c.m[j];
             rho += m * k.W(r);
             const float d = k.dWdrOverR(r);
@@ -177,14 +193,10 @@ void DfsphSolver::densityPass() {
             g2 += m * (wx * wx + wy * wy + wz * wz);
             div += m * ((vxi - c.q0[j]) * wx + (vyi - c.q1[j]) * wy + (vzi - c.q2[j]) * wz);
             ++count;
-        }
+        });
         const float rho0 = restDensity_[fi];
         float bx = 0, by = 0, bz = 0;
-        for (std::size_t j = 0; j < c.nb; ++j) {
-            const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
-            const float r2 = dx * dx + dy * dy + dz * dz;
-            if (r2 >= k.h2) continue;
-            const float r = std::sqrt(r2);
+        solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
             const float V = rho0 * c.bv[j];
             rho += V * k.W(r);
             const float d = k.dWdrOverR(r);
@@ -194,7 +206,7 @@ void DfsphSolver::densityPass() {
             bz += V * wz;
             div += V * ((vxi - c.bq0[j]) * wx + (vyi - c.bq1[j]) * wy + (vzi - c.bq2[j]) * wz);
             ++count;
-        }
+        });
         p_.density[i] = rho;
         // alpha = (G_f + G_b) . (G_f + 2 G_b) + m_i sum_j m_j |grad W_ij|^2
         const float Gx = gx + bx, Gy = gy + by, Gz = gz + bz;
@@ -218,22 +230,15 @@ void DfsphSolver::ratePass() {
     forEach<Payload::Velocity>([&](uint32_t i, const Cand& c) {
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
-        float div = 0;
-        for (std::size_t j = 0; j < c.n; ++j) {
-            const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
-            const float r2 = dx * dx + dy * dy + dz * dz;
-            if (r2 >= k.h2) continue;
-            const float d = c.m[j] * k.dWdrOverR(std::sqrt(r2));
+        float div = 0, bdiv = 0;
+        fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
+            const float d = c.m[j] * k.dWdrOverR(r);
             div += d * ((vxi - c.q0[j]) * dx + (vyi - c.q1[j]) * dy + (vzi - c.q2[j]) * dz);
-        }
-        float bdiv = 0;
-        for (std::size_t j = 0; j < c.nb; ++j) {
-            const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
-            const float r2 = dx * dx + dy * dy + dz * dz;
-            if (r2 >= k.h2) continue;
-            const float d = c.bv[j] * k.dWdrOverR(std::sqrt(r2));
+        });
+        solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
+            const float d = c.bv[j] * k.dWdrOverR(r);
             bdiv += d * ((vxi - c.bq0[j]) * dx + (vyi - c.bq1[j]) * dy + (vzi - c.bq2[j]) * dz);
-        }
+        });
         rate_[i] = div + restDensity_[fl ? fl[i] : 0] * bdiv;
     });
 }
@@ -258,25 +263,19 @@ void DfsphSolver::nonPressurePass() {
             const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
             const float mui = viscosity_[fi];
             float sx = 0, sy = 0, sz = 0;
-            for (std::size_t j = 0; j < c.n; ++j) {
-                const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
-                const float r2 = dx * dx + dy * dy + dz * dz;
-                if (r2 >= h2) continue;
+            fluidNear(c, xi, yi, zi, h2, [&](std::size_t j, float, float, float, float r) {
                 const float muij = multi ? 0.5f * (mui + c.q4[j]) : mui;
-                const float fv = muij * c.q3[j] * cV * (h - std::sqrt(r2));
+                const float fv = muij * c.q3[j] * cV * (h - r);
                 sx += fv * (c.q0[j] - vxi);
                 sy += fv * (c.q1[j] - vyi);
                 sz += fv * (c.q2[j] - vzi);
-            }
-            for (std::size_t j = 0; j < c.nb; ++j) {
-                const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
-                const float r2 = dx * dx + dy * dy + dz * dz;
-                if (r2 >= h2) continue;
-                const float fv = mui * c.bv[j] * cV * (h - std::sqrt(r2));
+            });
+            solidNear(c, xi, yi, zi, h2, [&](std::size_t j, float, float, float, float r) {
+                const float fv = mui * c.bv[j] * cV * (h - r);
                 sx += fv * (c.bq0[j] - vxi);
                 sy += fv * (c.bq1[j] - vyi);
                 sz += fv * (c.bq2[j] - vzi);
-            }
+            });
             const float inv = 1.f / p_.density[i];
             anx_[i] = sx * inv + gt[0];
             any_[i] = sy * inv + gt[1];
@@ -290,42 +289,32 @@ void DfsphSolver::nonPressurePass() {
 }
 
 void DfsphSolver::accelPass(const std::vector<float>& kappa) {
-    kappaRead_ = kappa.data();
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const CubicKernel k = kern_;
-    forEach<Payload::Kappa>([&](uint32_t i, const Cand& c) {
-        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
-        const float ki = kappa[i];
-        float sx = 0, sy = 0, sz = 0;
-        for (std::size_t j = 0; j < c.n; ++j) {
-            const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
-            const float r2 = dx * dx + dy * dy + dz * dz;
-            if (r2 >= k.h2) continue;
-            const float d = c.m[j] * (ki + c.q0[j]) * k.dWdrOverR(std::sqrt(r2));
-            sx += d * dx;
-            sy += d * dy;
-            sz += d * dz;
-        }
-        if (c.nb && ki > 0.f) {
-            float bx = 0, by = 0, bz = 0;
-            for (std::size_t j = 0; j < c.nb; ++j) {
-                const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
-                const float r2 = dx * dx + dy * dy + dz * dz;
-                if (r2 >= k.h2) continue;
-                const float d = c.bv[j] * k.dWdrOverR(std::sqrt(r2));
-                bx += d * dx;
-                by += d * dy;
-                bz += d * dz;
-            }
-            const float f = 2.f * ki * restDensity_[fl ? fl[i] : 0];
-            sx += f * bx;
-            sy += f * by;
-            sz += f * bz;
-        }
-        ax_[i] = -sx;
-        ay_[i] = -sy;
-        az_[i] = -sz;
-    });
+    forEach<Payload::Kappa>(
+        [&](uint32_t i, const Cand& c) {
+            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+            const float ki = kappa[i];
+            float sx = 0, sy = 0, sz = 0, bx = 0, by = 0, bz = 0;
+            fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
+                const float d = c.m[j] * (ki + c.q0[j]) * k.dWdrOverR(r);
+                sx += d * dx;
+                sy += d * dy;
+                sz += d * dz;
+            });
+            if (ki > 0.f)
+                solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
+                    const float d = c.bv[j] * k.dWdrOverR(r);
+                    bx += d * dx;
+                    by += d * dy;
+                    bz += d * dz;
+                });
+            const float f = 2.f * ki * restDensity_[fl ? fl[i] : 0];  // mirrored: p_b = p_i
+            ax_[i] = -(sx + f * bx);
+            ay_[i] = -(sy + f * by);
+            az_[i] = -(sz + f * bz);
+        },
+        kappa.data());
 }
 
 void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats& stats) {
@@ -347,22 +336,14 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
         forEach<Payload::Accel>([&](uint32_t i, const Cand& c) {
             const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
             const float axi = ax_[i], ayi = ay_[i], azi = az_[i];
-            float s = 0;
-            for (std::size_t j = 0; j < c.n; ++j) {
-                const float dx = xi - c.x[j], dy = yi - c.y[j], dz = zi - c.z[j];
-                const float r2 = dx * dx + dy * dy + dz * dz;
-                if (r2 >= kk.h2) continue;
-                const float d = c.m[j] * kk.dWdrOverR(std::sqrt(r2));
+            float s = 0, sb = 0;
+            fluidNear(c, xi, yi, zi, kk.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
+                const float d = c.m[j] * kk.dWdrOverR(r);
                 s += d * ((axi - c.q0[j]) * dx + (ayi - c.q1[j]) * dy + (azi - c.q2[j]) * dz);
-            }
-            float sb = 0;
-            for (std::size_t j = 0; j < c.nb; ++j) {
-                const float dx = xi - c.bx[j], dy = yi - c.by[j], dz = zi - c.bz[j];
-                const float r2 = dx * dx + dy * dy + dz * dz;
-                if (r2 >= kk.h2) continue;
-                const float d = c.bv[j] * kk.dWdrOverR(std::sqrt(r2));
-                sb += d * (axi * dx + ayi * dy + azi * dz);
-            }
+            });
+            solidNear(c, xi, yi, zi, kk.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
+                sb += c.bv[j] * kk.dWdrOverR(r) * (axi * dx + ayi * dy + azi * dz);
+            });
             change_[i] = fdtk * (s + restDensity_[fl ? fl[i] : 0] * sb);
         });
         ++it;

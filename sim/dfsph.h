@@ -84,7 +84,9 @@ private:
     void frameStats(FrameStats& s) override;
     double solverBytes() const override;
 
-    template <Payload P, class Body> void forEach(Body&& body);
+    /// forEachCell with the payload P gathered; `kappa` (Payload::Kappa)
+    /// is the per-particle kappa the candidates carry.
+    template <Payload P, class Body> void forEach(Body&& body, const float* kappa = nullptr);
     void densityPass();
     /// Drho/Dt at the current velocities into rate_.
     void ratePass();
@@ -105,7 +107,6 @@ private:
     std::vector<float> kappa_, kappaV_;
     std::vector<float> anx_, any_, anz_;  // non-pressure accelerations
     std::vector<uint16_t> neighbors_;
-    const float* kappaRead_ = nullptr;  // the kappa accelPass gathers
     float alphaMin_ = 0;                // no pressure below this diagonal (isolated particles)
     int fullNeighbours_ = 0;            // neighbours of an interior lattice particle
     float boundaryMaxSpeed_ = 0;        // fastest collider sample [m/s] (CFL)

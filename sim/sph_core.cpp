@@ -20,8 +20,8 @@ Box3 expanded(const Box3& b, float by) {
     }
     return e;
 }
-} // namespace
-
+/// The boundary samples of every collider, in their rest frames (see
+/// sph_core.h), in a fixed order.
 BoundarySamples sampleColliderBoundaries(const SimParams& params) {
     BoundarySamples out;
     const float s = params.particleSpacing, h = params.kernelRadius();
@@ -110,6 +110,7 @@ BoundarySamples sampleColliderBoundaries(const SimParams& params) {
     out.vz.assign(out.x.size(), 0.f);
     return out;
 }
+} // namespace
 
 SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId, int stateArrays, const char* name)
     : params_(params),
@@ -172,8 +173,9 @@ double SphCore::bytesPerParticle() const {
         for (const auto& a : f.state) b += a.capacity() * 4.0;
         return b;
     };
-    const double bb = (b_.rx.capacity() * 11.0 + b_.collider.capacity() * 0.5) * 4.0;
-    const double bytes = frameBytes(p_) + frameBytes(g_) + imageFlip_.capacity() +
+    double bb = (b_.rx.capacity() * 11.0 + b_.collider.capacity() * 0.5) * 4.0;
+    for (const auto& a : boundaryScratch_) bb += a.capacity() * 4.0;
+    const double bytes = frameBytes(p_) + frameBytes(g_) + imageFaces_.capacity() * 2.0 +
                          (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 + idScratch_.capacity() * 4.0 +
                          fluidScratch_.capacity() + grid_.bytesHeld() + ghostGrid_.bytesHeld() +
                          boundaryGrid_.bytesHeld() + bb + solverBytes();
@@ -254,7 +256,7 @@ void SphCore::moveBoundary(double t) {
         after.push_back(c.motion.at(t + dtv));
     }
     const std::size_t n = b_.rx.size();
-    std::vector<float> w[6];
+    auto& w = boundaryScratch_;
     for (auto& a : w) a.resize(n);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
         for (std::size_t k = r.begin(); k != r.end(); ++k) {
@@ -338,7 +340,6 @@ void SphCore::buildImages() {
     g_.pressure.assign(1, 0.f);  // mark as in use so resize() sizes it
     if (multi) g_.fluid.assign(1, 0);
     g_.resize(offset[blocks]);
-    imageFlip_.resize(offset[blocks]);
     imageFaces_.resize(offset[blocks]);
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
         std::size_t o = offset[b];
@@ -368,10 +369,6 @@ void SphCore::buildImages() {
                             g_.vy[o] = w[1];
                             g_.vz[o] = w[2];
                         }
-                        // mirrored axes (a periodic copy is not a mirror)
-                        imageFlip_[o] = uint8_t((fc[0][a] >= 0 && fc[0][a] < 6 ? 1 : 0) |
-                                                (fc[1][bb] >= 0 && fc[1][bb] < 6 ? 2 : 0) |
-                                                (fc[2][c] >= 0 && fc[2][c] < 6 ? 4 : 0));
                         g_.id[o] = uint32_t(i);
                         if (multi) g_.fluid[o] = p_.fluid[i];
                         ++o;
@@ -387,7 +384,6 @@ void SphCore::buildImages() {
     applyPermutation(g_.vy, perm, g_.density);
     applyPermutation(g_.vz, perm, g_.density);
     applyPermutation(g_.id, perm, idScratch_);
-    applyPermutation(imageFlip_, perm, fluidScratch_);
     {
         std::vector<uint16_t> scratch;
         applyPermutation(imageFaces_, perm, scratch);

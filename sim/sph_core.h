@@ -23,8 +23,8 @@
 /// pressed onto the wall never meets its own image at r = 0. On the initial
 /// lattice the images are exactly the missing lattice, so a box filled to
 /// its walls starts at rest density. Each image knows its source particle
-/// (imageSource) and which axes it mirrors (imageFlip), so a solver reads
-/// any per-particle quantity of the source through it.
+/// (the image's id) and what it is along each axis (imageFaces_), so a
+/// solver reads any per-particle quantity of the source through it.
 ///
 /// Collider boundary samples. A mesh collider's solid skin (the points of
 /// the fluid lattice, in the collider's rest frame, within h + s/2 inside
@@ -81,10 +81,6 @@ struct BoundarySamples {
     std::size_t size() const { return x.size(); }
     bool empty() const { return x.empty(); }
 };
-
-/// Build the boundary samples of every collider (rest frame = world at
-/// rest). Used by SphCore; public for tests and `sphfx check`.
-BoundarySamples sampleColliderBoundaries(const SimParams& params);
 
 class SphCore : public FluidSolver {
 public:
@@ -151,10 +147,21 @@ protected:
     NeighborGrid grid_, ghostGrid_, boundaryGrid_;
     ParticleFrame p_;
     ParticleFrame g_;                 ///< images: id = index of the source particle
-    std::vector<uint8_t> imageFlip_;  ///< per image: bit a = mirrored along axis a
-    std::vector<uint16_t> imageFaces_;  ///< per image, 3 bits per axis: 1 + what it is (-1 itself, 0..5 face, 6 periodic)
+    /// Per image, 3 bits per axis: 1 + what the image is along it (-1 the
+    /// source's own coordinate, 0..5 the mirror in that face, 6 a periodic copy).
+    std::vector<uint16_t> imageFaces_;
+    /// Bit a set: the image mirrors its source along axis a.
+    static uint8_t mirroredAxes(uint16_t faces) {
+        uint8_t m = 0;
+        for (int a = 0; a < 3; ++a) {
+            const int f = int((faces >> (3 * a)) & 7) - 1;
+            m |= uint8_t((f >= 0 && f < 6 ? 1 : 0) << a);
+        }
+        return m;
+    }
     BoundarySamples b_;
     std::vector<float> ax_, ay_, az_;  ///< accelerations; permutation scratch between substeps
+    std::vector<float> boundaryScratch_[6];  ///< moving samples' world position and velocity, sampling order
     std::vector<uint32_t> cellRuns_;   ///< first sorted index of each occupied cell, then N
     std::vector<uint32_t> idScratch_;
     std::vector<uint8_t> fluidScratch_;
