@@ -5,6 +5,8 @@
 #include "solver.h"
 #include "sources.h"
 
+#include "sim_test_util.h"
+
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
 
@@ -13,15 +15,11 @@
 #include <random>
 
 using namespace sphfx;
+using test::box;
+using test::expectBitwiseEqual;
+using test::initial;
 
 namespace {
-Box3 box(float x0, float y0, float z0, float x1, float y1, float z1) {
-    Box3 b;
-    b.min[0] = x0, b.min[1] = y0, b.min[2] = z0;
-    b.max[0] = x1, b.max[1] = y1, b.max[2] = z1;
-    return b;
-}
-
 SimParams dfsphWater(const Box3& domain, float spacing, float mu = 0.01f) {
     SimParams p;
     p.domain = domain;
@@ -33,11 +31,6 @@ SimParams dfsphWater(const Box3& domain, float spacing, float mu = 0.01f) {
     f.viscosity = mu;
     p.fluids.push_back(f);
     return p;
-}
-
-ParticleFrame initial(const SimParams& p) {
-    uint32_t id = 0;
-    return buildInitialParticles(p, id);
 }
 
 std::unique_ptr<FluidSolver> make(const SimParams& p, ParticleFrame init) {
@@ -67,15 +60,8 @@ TEST(Dfsph, BitwiseIdenticalAcrossThreadCounts) {
     FrameStats st;
     const ParticleFrame a = dfsphDamBreak(2, &st);
     const ParticleFrame b = dfsphDamBreak(1);
-    ASSERT_EQ(a.size(), b.size());
-    EXPECT_EQ(a.px, b.px);
-    EXPECT_EQ(a.py, b.py);
-    EXPECT_EQ(a.pz, b.pz);
-    EXPECT_EQ(a.vx, b.vx);
-    EXPECT_EQ(a.vy, b.vy);
-    EXPECT_EQ(a.vz, b.vz);
-    EXPECT_EQ(a.density, b.density);
-    EXPECT_EQ(a.state, b.state);
+    expectBitwiseEqual(a, b);
+    EXPECT_EQ(a.state.size(), 2u);  // the warm starts are compared too
     double maxV = 0;
     for (float v : a.vx) maxV = std::max(maxV, double(std::fabs(v)));
     EXPECT_GT(maxV, 0.1);  // it moved

@@ -7,6 +7,8 @@
 #include "solver.h"
 #include "sources.h"
 
+#include "sim_test_util.h"
+
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
 
@@ -16,15 +18,11 @@
 #include <numbers>
 
 using namespace sphfx;
+using test::box;
+using test::expectBitwiseEqual;
+using test::initial;
 
 namespace {
-Box3 box(float x0, float y0, float z0, float x1, float y1, float z1) {
-    Box3 b;
-    b.min[0] = x0, b.min[1] = y0, b.min[2] = z0;
-    b.max[0] = x1, b.max[1] = y1, b.max[2] = z1;
-    return b;
-}
-
 using test::BoxField;
 
 SimParams water(const Box3& domain, float spacing, float stiffness = 400.f) {
@@ -37,11 +35,6 @@ SimParams water(const Box3& domain, float spacing, float stiffness = 400.f) {
     f.stiffness = stiffness;
     p.fluids.push_back(f);
     return p;
-}
-
-ParticleFrame initial(const SimParams& p) {
-    uint32_t id = 0;
-    return buildInitialParticles(p, id);
 }
 
 float minDistance(const ParticleFrame& p, const ColliderParams& c, double t) {
@@ -484,8 +477,8 @@ TEST(Collider, SolidSkinCompletesTheDensityAtItsWall) {
     const auto [without, floor2] = densities(false);
     std::printf("first layer at the collider: %.2f kg/m^3 with its solid skin, %.2f without; at the floor %.2f\n",
                 withSkin, without, floor);
-    EXPECT_NEAR(withSkin, 1000.0, 0.5);
-    EXPECT_NEAR(floor, 1000.0, 0.5);
+    EXPECT_NEAR(withSkin, 1000.0, 0.01);
+    EXPECT_NEAR(floor, 1000.0, 0.01);
     EXPECT_LT(without, 900.0);
     EXPECT_EQ(floor, floor2);
 }
