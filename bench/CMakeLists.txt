@@ -11,3 +11,5 @@ target_link_libraries(bench_scene PRIVATE sphfx_pipeline CGAL::CGAL TBB::tbb sph
 target_compile_definitions(bench_scene PRIVATE SPHFX_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs")
 add_executable(hydrostatic_modes hydrostatic_modes.cpp)
 target_link_libraries(hydrostatic_modes PRIVATE sphfx_sim TBB::tbb sphfx_warnings sphfx_opt)
+add_executable(dfsph_column dfsph_column.cpp)
+target_link_libraries(dfsph_column PRIVATE sphfx_sim TBB::tbb sphfx_warnings sphfx_opt)

@@ -34,11 +34,9 @@
 ///
 /// Status: NOT registered as a shot method yet. Deterministic across thread
 /// counts and momentum-conserving (tests/sim/test_dfsph.cpp), but a column
-/// at rest (0.06 x 0.12 m, 2,700 particles, dt up to 5 ms) does not settle:
-/// from the rest lattice the Jacobi iterations stall (100 iterations take
-/// the average compression from 0.10 % to 0.07 %), the linear prediction
-/// then misses the measured compression (0.3 % predicted, 1.4 % measured at
-/// t = 15 ms) and the column ends up moving at ~1 m/s. See issue 11's note.
+/// at rest does not settle: bench/dfsph_column shows the first density
+/// solve stalling at its 100 iterations and the measured compression
+/// leaving the predicted one (frame 3: 0.30 % predicted, 1.44 % measured).
 #pragma once
 
 #include "kernels.h"
