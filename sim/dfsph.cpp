@@ -92,6 +92,7 @@ DfsphSolver::DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_
     }
     latticeVolume_ = mass_[0] / params_.fluids[0].restDensity;
     accelerationsPending_ = false;
+    keepImageFaces_ = true;  // images read kappa, accelerations and velocities of their sources
     double g2;
     latticeGradSums(params_.particleSpacing, kern_, g2, fullNeighbours_);
     // Below this diagonal a particle has (next to) no neighbours: no pressure.

@@ -119,7 +119,6 @@ SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId
       h2_(params.kernelRadius() * params.kernelRadius()),
       grid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
       ghostGrid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
-      boundaryGrid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
       p_(std::move(initial)) {
     if (params_.fluids.empty()) throw std::invalid_argument(fmt::format("{}: no fluids", name));
     if (params_.fluids.size() > 255) throw std::invalid_argument(fmt::format("{}: more than 255 fluids", name));
@@ -178,7 +177,7 @@ double SphCore::bytesPerParticle() const {
     const double bytes = frameBytes(p_) + frameBytes(g_) + imageFaces_.capacity() * 2.0 +
                          (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 + idScratch_.capacity() * 4.0 +
                          fluidScratch_.capacity() + grid_.bytesHeld() + ghostGrid_.bytesHeld() +
-                         boundaryGrid_.bytesHeld() + bb + solverBytes();
+                         (boundaryGrid_ ? boundaryGrid_->bytesHeld() : 0) + bb + solverBytes();
     return bytes / n;
 }
 
@@ -272,8 +271,9 @@ void SphCore::moveBoundary(double t) {
             }
         }
     });
-    boundaryGrid_.build(w[0].data(), w[1].data(), w[2].data(), n);
-    const auto& perm = boundaryGrid_.perm();
+    if (!boundaryGrid_) boundaryGrid_.emplace(expanded(params_.domain, h_), h_);
+    boundaryGrid_->build(w[0].data(), w[1].data(), w[2].data(), n);
+    const auto& perm = boundaryGrid_->perm();
     std::vector<float>* out[7] = {&b_.x, &b_.y, &b_.z, &b_.vx, &b_.vy, &b_.vz, &b_.frac};
     for (auto* o : out) o->resize(n);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
@@ -340,7 +340,7 @@ void SphCore::buildImages() {
     g_.pressure.assign(1, 0.f);  // mark as in use so resize() sizes it
     if (multi) g_.fluid.assign(1, 0);
     g_.resize(offset[blocks]);
-    imageFaces_.resize(offset[blocks]);
+    imageFaces_.resize(keepImageFaces_ ? offset[blocks] : 0);
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
         std::size_t o = offset[b];
         for (std::size_t i = b * kGhostBlock, e = std::min(n, i + kGhostBlock); i < e; ++i) {
@@ -357,7 +357,7 @@ void SphCore::buildImages() {
                         g_.py[o] = m[1][bb];
                         g_.pz[o] = m[2][c];
                         const uint16_t faces = uint16_t((fc[0][a] + 1) | (fc[1][bb] + 1) << 3 | (fc[2][c] + 1) << 6);
-                        imageFaces_[o] = faces;
+                        if (keepImageFaces_) imageFaces_[o] = faces;
                         if (freeSlipOnly) {  // the common case: reflected components reverse
                             g_.vx[o] = a ? -v[0] : v[0];
                             g_.vy[o] = bb ? -v[1] : v[1];
@@ -384,7 +384,7 @@ void SphCore::buildImages() {
     applyPermutation(g_.vy, perm, g_.density);
     applyPermutation(g_.vz, perm, g_.density);
     applyPermutation(g_.id, perm, idScratch_);
-    {
+    if (keepImageFaces_) {
         std::vector<uint16_t> scratch;
         applyPermutation(imageFaces_, perm, scratch);
     }
@@ -413,6 +413,7 @@ void SphCore::imageVelocity(const float v[3], uint16_t faces, float out[3]) cons
 
 void SphCore::refreshImageVelocities() {
     if (!hasImages()) return;
+    if (!keepImageFaces_) throw std::logic_error("refreshImageVelocities: the solver did not ask to keep image faces");
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, g_.size(), kGrain), [&](const auto& r) {
         for (std::size_t k = r.begin(); k != r.end(); ++k) {
             const uint32_t s = g_.id[k];

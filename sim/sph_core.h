@@ -50,6 +50,7 @@
 #include <algorithm>
 
 #include <chrono>
+#include <optional>
 #include <vector>
 
 namespace sphfx {
@@ -144,12 +145,14 @@ protected:
     SimParams params_;
     SceneDynamics scene_;
     float h_, h2_;
-    NeighborGrid grid_, ghostGrid_, boundaryGrid_;
+    NeighborGrid grid_, ghostGrid_;
+    std::optional<NeighborGrid> boundaryGrid_;  ///< only with boundary samples
     ParticleFrame p_;
     ParticleFrame g_;                 ///< images: id = index of the source particle
     /// Per image, 3 bits per axis: 1 + what the image is along it (-1 the
     /// source's own coordinate, 0..5 the mirror in that face, 6 a periodic copy).
-    std::vector<uint16_t> imageFaces_;
+    std::vector<uint16_t> imageFaces_;  ///< kept only when keepImageFaces_ (a solver reads through images)
+    bool keepImageFaces_ = false;
     /// Bit a set: the image mirrors its source along axis a.
     static uint8_t mirroredAxes(uint16_t faces) {
         uint8_t m = 0;
@@ -217,7 +220,7 @@ void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withI
                 ghostGrid_.forEachNeighborRange(key,
                                                 [&](uint32_t b, uint32_t en) { gather(c, Source::Image, b, en, box); });
             if (bound && boxNearBoundary(box))
-                boundaryGrid_.forEachNeighborRange(
+                boundaryGrid_->forEachNeighborRange(
                     key, [&](uint32_t b, uint32_t en) { gather(c, Source::Boundary, b, en, box); });
             for (uint32_t i = s; i < e; ++i) body(i, c);
         }
