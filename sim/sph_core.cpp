@@ -101,14 +101,7 @@ BoundarySamples sampleColliderBoundaries(const SimParams& params) {
             out.collider.resize(out.rx.size(), uint16_t(ci));
         }
     }
-    out.x = out.rx;
-    out.y = out.ry;
-    out.z = out.rz;
-    out.frac = out.rfrac;
-    out.vx.assign(out.x.size(), 0.f);
-    out.vy.assign(out.x.size(), 0.f);
-    out.vz.assign(out.x.size(), 0.f);
-    return out;
+    return out;  // world positions: SphCore::moveBoundary
 }
 } // namespace
 
@@ -116,7 +109,6 @@ SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId
     : params_(params),
       scene_(params),
       h_(params.kernelRadius()),
-      h2_(params.kernelRadius() * params.kernelRadius()),
       grid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
       ghostGrid_(expanded(params.domain, params.kernelRadius()), params.kernelRadius()),
       p_(std::move(initial)) {
@@ -148,9 +140,13 @@ SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId
     if (params_.solver.colliderBoundary && scene_.hasColliders()) {
         b_ = sampleColliderBoundaries(params_);
         for (const auto& c : params_.scene.colliders) boundaryMoves_ = boundaryMoves_ || c.motion.animated();
-        Box3 r{};
-        for (int a = 0; a < 3; ++a) r.min[a] = 1e30f, r.max[a] = -1e30f;
         if (!boundaryMoves_) {
+            // Placed once (a collider that never moves may still have a
+            // constant pose) and sorted once; cells beyond the samples'
+            // world bounds grown by h skip them.
+            moveBoundary(0.0);
+            Box3 r{};
+            for (int a = 0; a < 3; ++a) r.min[a] = 1e30f, r.max[a] = -1e30f;
             for (std::size_t k = 0; k < b_.size(); ++k) {
                 const float q[3] = {b_.x[k], b_.y[k], b_.z[k]};
                 for (int a = 0; a < 3; ++a) r.min[a] = std::min(r.min[a], q[a]), r.max[a] = std::max(r.max[a], q[a]);
@@ -159,7 +155,6 @@ SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId
         } else {
             boundaryReach_ = expanded(params_.domain, 2 * h_);  // anywhere
         }
-        if (!boundaryMoves_ && !b_.empty()) moveBoundary(0.0);  // sort once
     }
 }
 

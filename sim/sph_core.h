@@ -144,7 +144,7 @@ protected:
 
     SimParams params_;
     SceneDynamics scene_;
-    float h_, h2_;
+    float h_;
     NeighborGrid grid_, ghostGrid_;
     std::optional<NeighborGrid> boundaryGrid_;  ///< only with boundary samples
     ParticleFrame p_;

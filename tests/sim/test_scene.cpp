@@ -452,13 +452,16 @@ TEST(Collider, SolidSkinCompletesTheDensityAtItsWall) {
     // those next to the domain wall (images); without them they are
     // deficient, which is why a collider alone could not hold fluid.
     const float s = 0.01f;
-    auto densities = [&](bool boundary) {
+    auto densities = [&](bool boundary, float placedBy = 0) {
         SimParams p = water(box(0, 0, 0, 0.2f, 0.1f, 0.1f), s);
         p.solver.colliderBoundary = boundary;
         p.gravity[1] = 0;
         p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.1f, 0.1f, 0.1f));
         ColliderParams c;
-        c.shape = BoxField::fromBounds(box(0.1f, -0.05f, -0.05f, 0.3f, 0.15f, 0.15f));
+        // placedBy: the shape sits that far along +x in its rest frame and a
+        // constant motion brings it back (a pose that never changes)
+        c.shape = BoxField::fromBounds(box(0.1f + placedBy, -0.05f, -0.05f, 0.3f + placedBy, 0.15f, 0.15f));
+        c.motion.translate = Track<3>::constant({-placedBy, 0, 0});
         p.scene.colliders.push_back(c);
         auto solver = makeSolver(p, initial(p));
         solver->advanceTo(0.0, 1);  // no step: density at the initial lattice
@@ -481,4 +484,10 @@ TEST(Collider, SolidSkinCompletesTheDensityAtItsWall) {
     EXPECT_NEAR(floor, 1000.0, 0.01);
     EXPECT_LT(without, 900.0);
     EXPECT_EQ(floor, floor2);
+    // The same wall placed by a constant motion from 1 m away: its samples
+    // are where the pose puts them (this found them being culled at their
+    // rest position).
+    const auto [placed, floor3] = densities(true, 1.0f);
+    EXPECT_NEAR(placed, 1000.0, 0.01);
+    EXPECT_EQ(floor3, floor);
 }
