@@ -46,6 +46,7 @@ find_package(fmt REQUIRED)
 find_library(XXHASH_LIB xxhash REQUIRED)
 find_package(assimp REQUIRED)
 find_package(CGAL REQUIRED)
+find_package(PNG REQUIRED)
 
 add_subdirectory(sim)
 add_subdirectory(surface)

@@ -3,10 +3,12 @@ add_library(sphfx_io STATIC
   checkpoint.cpp
   content_hash.cpp
   frame_range.cpp
+  image.cpp
   key_table.cpp
   mesh_check.cpp
   mesh_import.cpp
   particle_cache.cpp
+  render.cpp
   shot.cpp
   shot_keys.cpp
   surface_io.cpp
@@ -15,4 +17,4 @@ add_library(sphfx_io STATIC
 target_include_directories(sphfx_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(sphfx_io
   PUBLIC sphfx_sim sphfx_surface
-  PRIVATE OpenVDB::openvdb yaml-cpp fmt::fmt ${XXHASH_LIB} assimp::assimp CGAL::CGAL sphfx_warnings)
+  PRIVATE OpenVDB::openvdb yaml-cpp fmt::fmt ${XXHASH_LIB} assimp::assimp CGAL::CGAL PNG::PNG sphfx_warnings)

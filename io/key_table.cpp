@@ -8,6 +8,7 @@ const char* affectsName(Affects a) {
     switch (a) {
     case Affects::Simulation: return "simulation";
     case Affects::Surface: return "surface";
+    case Affects::Preview: return "preview";
     case Affects::OutputNames: return "output names";
     case Affects::Nothing: return "nothing";
     }

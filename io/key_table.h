@@ -15,10 +15,11 @@ namespace sphfx {
 enum class KeyKind { Block, List, Value };
 
 /// Which outputs a key decides. Simulation: the trajectory, so the caches and
-/// everything made from them; Surface: meshes and volumes only; OutputNames:
-/// where files go (no hash: other names are other files); Nothing: no output
-/// (names used in messages, log paths).
-enum class Affects { Simulation, Surface, OutputNames, Nothing };
+/// everything made from them; Surface: meshes and volumes (and the previews
+/// of them); Preview: the preview images only; OutputNames: where files go
+/// (no hash: other names are other files); Nothing: no output (names used in
+/// messages, log paths).
+enum class Affects { Simulation, Surface, Preview, OutputNames, Nothing };
 const char* affectsName(Affects a);
 
 struct KeySpec {

@@ -50,6 +50,7 @@ public:
         parseColliders();
         parseForces();
         parseSurface();
+        parsePreview();
         parseOutputs();
         r_.checkAllUsed(root_);
         shot_.keys = r_.values();
@@ -165,6 +166,7 @@ private:
         info.reversed = m.report.reversed;
         info.volume = m.report.volume;
         info.where = r_.where(map[key], keyPath);
+        info.placement = placement;
         r_.record(keyPath, fmt::format("{} (xxh64 {})", file, info.fileHash));
         const std::string where = r_.where(map[key], keyPath);
         if (m.report.degenerateDropped)
@@ -527,6 +529,7 @@ private:
                     r_.where(cn["mesh"], q + ".mesh"), q));
                 continue;
             }
+            shot_.meshes.back().collider = int(sim().scene.colliders.size());
             sim().scene.colliders.push_back(c);
         }
     }
@@ -631,6 +634,49 @@ private:
                                                             sf.kernelRadius, sf.voxelSize));
     }
 
+    void parsePreview() {
+        ShotPreview& pv = shot_.preview;
+        const YAML::Node n = r_.block(root_, "", "preview");
+        const YAML::Node res = r_.value(n, "preview", "resolution");
+        if (res.IsDefined()) {
+            if (!res.IsSequence() || res.size() != 2)
+                r_.fail(res, "preview.resolution",
+                        fmt::format("wrong type (got {}, expected [width, height])", YamlReader::show(res)));
+            for (std::size_t k = 0; k < 2; ++k) {
+                const double v = r_.numberNode(res[k], "preview.resolution");
+                if (!(v >= 64 && v <= 8192 && v == std::floor(v) && std::fmod(v, 2.0) == 0))
+                    r_.fail(res[k], "preview.resolution",
+                            fmt::format("out of range (got {}, expected an even number of pixels from 64 to 8192: "
+                                        "movies need even sizes)", v));
+                (k == 0 ? pv.width : pv.height) = int(v);
+            }
+        }
+        const std::string src = r_.choice(n, "preview", "source", "auto", {"auto", "surface", "particles"}, "source");
+        pv.source = src == "surface" ? ShotPreview::Source::Surface
+                    : src == "particles" ? ShotPreview::Source::Particles : ShotPreview::Source::Auto;
+        const Box3& d = sim().domain;
+        const float g = std::sqrt(sim().gravity[0] * sim().gravity[0] + sim().gravity[1] * sim().gravity[1] +
+                                  sim().gravity[2] * sim().gravity[2]);
+        float height = 0;
+        for (int a = 0; a < 3; ++a) height = std::max(height, d.max[a] - d.min[a]);
+        if (g > 0) {  // the extent along gravity
+            height = 0;
+            for (int a = 0; a < 3; ++a) height += std::fabs(sim().gravity[a] / g) * (d.max[a] - d.min[a]);
+        }
+        const double freeFall = g > 0 ? std::sqrt(2.0 * g * height) : 1.0;
+        pv.speedMax = float(r_.number(n, "preview", "speed_max", freeFall, 0.0, HUGE_VAL, true));
+        const YAML::Node cam = r_.block(n, "preview", "camera");
+        pv.hasPosition = r_.has(cam, "preview.camera", "position");
+        pv.hasTarget = r_.has(cam, "preview.camera", "target");
+        pv.position = r_.vec3(cam, "preview.camera", "position", pv.position);
+        pv.target = r_.vec3(cam, "preview.camera", "target", pv.target);
+        pv.fovDegrees = float(r_.number(cam, "preview.camera", "fov", 40.0, 1.0, 170.0, true));
+        if (pv.fovDegrees >= 170.f)
+            r_.fail(cam["fov"], "preview.camera.fov", fmt::format("out of range (got {}, expected in (1, 170))", pv.fovDegrees));
+        if (pv.hasPosition && pv.hasTarget && pv.position == pv.target)
+            r_.fail(cam["target"], "preview.camera.target", "the camera looks at its own position (expected a point apart from it)");
+    }
+
     void parseOutputs() {
         const YAML::Node o = r_.block(root_, "", "outputs");
         ShotOutputs& out = shot_.outputs;
@@ -639,13 +685,20 @@ private:
         out.mesh = r_.string(o, "outputs", "mesh", out.mesh);
         out.volume = r_.string(o, "outputs", "volume", out.volume);
         out.surfaceLog = r_.string(o, "outputs", "surface_log", out.surfaceLog);
-        for (const char* key : {"particles", "mesh", "volume"}) {
-            const std::string& pat = key[0] == 'p' ? out.particles : key[0] == 'm' ? out.mesh : out.volume;
+        out.preview = r_.string(o, "outputs", "preview", out.preview);
+        out.previewLog = r_.string(o, "outputs", "preview_log", out.previewLog);
+        for (const char* key : {"particles", "mesh", "volume", "preview"}) {
+            const std::string k = key;
+            const std::string& pat =
+                k == "particles" ? out.particles : k == "mesh" ? out.mesh : k == "volume" ? out.volume : out.preview;
             if (!hasFrameToken(pat))
                 r_.fail(o[key] ? o[key] : o, std::string("outputs.") + key,
                         fmt::format("pattern has no frame token, every frame would overwrite one file (got '{}', expected "
                                     "e.g. name.$F4.ext or name.####.ext)", pat));
         }
+        if (fs::path(out.preview).extension() != ".png")
+            r_.fail(o["preview"] ? o["preview"] : o, "outputs.preview",
+                    fmt::format("previews are PNG images (got '{}', expected a name ending in .png)", out.preview));
         const std::string ext = fs::path(out.mesh).extension().string();
         if (!isMeshExtension(ext))
             r_.fail(o["mesh"] ? o["mesh"] : o, "outputs.mesh",
@@ -678,6 +731,8 @@ fs::path Shot::logPath() const { return outputDir / outputs.log; }
 fs::path Shot::meshPath(int frame) const { return outputDir / expandFramePattern(outputs.mesh, frame); }
 fs::path Shot::volumePath(int frame) const { return outputDir / expandFramePattern(outputs.volume, frame); }
 fs::path Shot::surfaceLogPath() const { return outputDir / outputs.surfaceLog; }
+fs::path Shot::previewPath(int frame) const { return outputDir / expandFramePattern(outputs.preview, frame); }
+fs::path Shot::previewLogPath() const { return outputDir / outputs.previewLog; }
 
 std::string Shot::keysText(Affects a) const {
     std::string s;

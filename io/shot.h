@@ -9,6 +9,7 @@
 #pragma once
 
 #include "key_table.h"
+#include "mesh_import.h"
 #include "sim_params.h"
 
 #include <filesystem>
@@ -24,6 +25,18 @@ struct ShotOutputs {
     std::string mesh = "surface/surface.$F4.obj";       ///< per-frame surface mesh
     std::string volume = "surface/surface.$F4.vdb";     ///< per-frame density + level set
     std::string surfaceLog = "logs/surface.jsonl";
+    std::string preview = "preview/preview.$F4.png";    ///< per-frame preview image
+    std::string previewLog = "logs/preview.jsonl";
+};
+
+/// The `preview:` block, resolved.
+struct ShotPreview {
+    int width = 960, height = 540;
+    enum class Source { Auto, Surface, Particles } source = Source::Auto;
+    float speedMax = 1;  ///< [m/s], drawn red; default sqrt(2 |g| H)
+    bool hasPosition = false, hasTarget = false;
+    std::array<float, 3> position{0, 0, 0}, target{0, 0, 0};
+    float fovDegrees = 40;
 };
 
 /// The `surface:` block, resolved (defaults from the particle spacing s).
@@ -51,6 +64,8 @@ struct ShotMeshInfo {
     bool clipped = false;       ///< the level set covers only the part within reach of the domain
     std::size_t trianglesInReach = 0;
     double areaInReach = 0;     ///< [m^2] of surface the level set is built around
+    MeshTransform placement;    ///< as the shot places it (previews import it again)
+    int collider = -1;          ///< index into sim.scene.colliders, if it is one
 };
 
 struct Shot {
@@ -60,6 +75,7 @@ struct Shot {
     std::vector<int> frames;           ///< sorted, unique; first = time 0
     SimParams sim;
     ShotSurface surface;
+    ShotPreview preview;
     ShotOutputs outputs;
     std::vector<std::string> warnings;    ///< shown by every command, logged by the sim stage
     std::vector<ShotMeshInfo> meshes;
@@ -82,6 +98,8 @@ struct Shot {
     std::filesystem::path meshPath(int frame) const;
     std::filesystem::path volumePath(int frame) const;
     std::filesystem::path surfaceLogPath() const;
+    std::filesystem::path previewPath(int frame) const;
+    std::filesystem::path previewLogPath() const;
 };
 
 /// Load and validate. `overrides` are "key.path=value" strings; a path

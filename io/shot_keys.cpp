@@ -10,7 +10,7 @@ namespace {
 
 constexpr KeyKind B = KeyKind::Block, L = KeyKind::List, V = KeyKind::Value;
 constexpr Affects Sim = Affects::Simulation, Surf = Affects::Surface, Names = Affects::OutputNames,
-                  None = Affects::Nothing;
+                  None = Affects::Nothing, Prev = Affects::Preview;
 
 std::vector<KeySpec> buildShotKeys() {
     std::vector<KeySpec> k;
@@ -166,6 +166,18 @@ std::vector<KeySpec> buildShotKeys() {
     add("surface.velocity", V, "boolean", "", "false", Surf, "true",
         "write a `vel` grid and, with a .ply mesh, every vertex's velocity (vx vy vz)");
 
+    block("preview", B, "`sphfx preview`: one PNG per frame, a contact sheet, an mp4 with ffmpeg");
+    add("preview.resolution", V, "[width, height]", "even, 64-8192", "[960, 540]", Prev, "[640, 360]",
+        "image size [pixels]");
+    add("preview.source", V, "name", "auto, surface, particles", "auto", Prev, "particles",
+        "auto: the surface where it is up to date, else the particles (coloured by speed)");
+    add("preview.speed_max", V, "number", "> 0", "sqrt(2 g H)", Prev, "3",
+        "speed drawn red [m/s]; default: free fall over the domain height H");
+    block("preview.camera", B, "default: framed on the domain from the front, above");
+    add("preview.camera.position", V, "[x, y, z]", "", "framed on the domain", Prev, "[2, 1, 3]", "eye [m]");
+    add("preview.camera.target", V, "[x, y, z]", "", "domain centre", Prev, "[0.3, 0.1, 0]", "looked at [m]");
+    add("preview.camera.fov", V, "number", "(1, 170)", "40", Prev, "60", "vertical field of view [degrees]");
+
     block("outputs", B, "file names, relative to output; $F4, $F, #### are the frame");
     add("outputs.particles", V, "pattern", "with a frame token", "cache/particles.$F4.vdb", Names,
         "cache/p.$F4.vdb", "particle cache per frame");
@@ -173,8 +185,11 @@ std::vector<KeySpec> buildShotKeys() {
         "surface/m.$F4.ply", "surface mesh per frame (PLY also carries vertex velocity)");
     add("outputs.volume", V, "pattern", "with a frame token", "surface/surface.$F4.vdb", Names, "surface/v.$F4.vdb",
         "density fog and level set per frame");
+    add("outputs.preview", V, "pattern", "with a frame token; .png", "preview/preview.$F4.png", Names,
+        "preview/p.$F4.png", "preview image per frame (contact sheet and mp4 beside it)");
     add("outputs.log", V, "path", "", "logs/sim.jsonl", None, "logs/other.jsonl", "simulation log (JSON lines)");
     add("outputs.surface_log", V, "path", "", "logs/surface.jsonl", None, "logs/s2.jsonl", "surfacing log");
+    add("outputs.preview_log", V, "path", "", "logs/preview.jsonl", None, "logs/p2.jsonl", "preview log");
     return k;
 }
 

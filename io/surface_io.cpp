@@ -8,6 +8,8 @@
 #include <bit>
 #include <cstdint>
 #include <cstdio>
+#include <charconv>
+#include <fstream>
 #include <limits>
 #include <fmt/format.h>
 
@@ -93,6 +95,139 @@ void writeMesh(const fs::path& path, const TriangleMesh& m, const SurfaceMetadat
     const std::string ext = path.extension().string();
     if (ext == ".ply") return writePly(path, m, meta);
     if (ext == ".obj") return writeObj(path, m, meta);
+    throw IoError(fmt::format("{}: unknown mesh format '{}' (expected .obj or .ply)", path.string(), ext));
+}
+
+namespace {
+
+/// Numbers of one OBJ line, read with from_chars (sscanf is ~5x slower on
+/// million-triangle meshes).
+struct ObjLine {
+    const char* p;
+    const char* end;
+    void skipSpaces() {
+        while (p < end && (*p == ' ' || *p == '\t')) ++p;
+    }
+    bool number(float& v) {
+        skipSpaces();
+        const auto r = std::from_chars(p, end, v);
+        p = r.ptr;
+        return r.ec == std::errc();
+    }
+    bool index(unsigned& v) {
+        skipSpaces();
+        const auto r = std::from_chars(p, end, v);
+        p = r.ptr;
+        return r.ec == std::errc();
+    }
+    /// Consume `s` if the line continues with it; otherwise leave the position.
+    bool literal(const char* s) {
+        const char* q = p;
+        for (; *s; ++s, ++q)
+            if (q >= end || *q != *s) return false;
+        p = q;
+        return true;
+    }
+};
+
+TriangleMesh readObj(const fs::path& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw IoError(fmt::format("{}: cannot open mesh", path.string()));
+    const std::string text((std::istreambuf_iterator<char>(in)), {});
+    TriangleMesh m;
+    std::size_t lineNo = 0;
+    auto bad = [&](const char* what) {
+        throw IoError(fmt::format("{}:{}: not an sphfx OBJ mesh ({})", path.string(), lineNo, what));
+    };
+    unsigned long nv = 0, nt = 0;
+    bool counted = false;
+    for (std::size_t at = 0; at < text.size();) {
+        const std::size_t eol = std::min(text.find('\n', at), text.size());
+        ObjLine l{text.data() + at, text.data() + eol};
+        at = eol + 1;
+        ++lineNo;
+        if (l.end - l.p < 2) continue;
+        std::array<float, 3> a{};
+        if (l.p[0] == '#') {
+            if (std::sscanf(std::string(l.p, l.end).c_str(), "# %lu vertices, %lu triangles", &nv, &nt) == 2) counted = true;
+        } else if (l.literal("v ")) {
+            if (!l.number(a[0]) || !l.number(a[1]) || !l.number(a[2])) bad("bad vertex");
+            m.vertices.push_back(a);
+        } else if (l.literal("vn ")) {
+            if (!l.number(a[0]) || !l.number(a[1]) || !l.number(a[2])) bad("bad normal");
+            m.normals.push_back(a);
+        } else if (l.literal("f ")) {
+            std::array<uint32_t, 3> t{};
+            for (int k = 0; k < 3; ++k) {
+                unsigned i = 0, n = 0;
+                if (!l.index(i) || !l.literal("//") || !l.index(n)) bad("bad face");
+                if (i == 0 || i > m.vertices.size()) bad("face index out of range");
+                t[std::size_t(k)] = i - 1;
+            }
+            m.triangles.push_back(t);
+        }
+    }
+    // writeObj states the counts up front: fewer lines is a truncated file.
+    if (counted && (m.vertices.size() != nv || m.triangles.size() != nt))
+        throw IoError(fmt::format("{}: truncated OBJ mesh ({} of {} vertices, {} of {} triangles)", path.string(),
+                                  m.vertices.size(), nv, m.triangles.size(), nt));
+    if (!m.normals.empty() && m.normals.size() != m.vertices.size()) {
+        throw IoError(fmt::format("{}: not an sphfx OBJ mesh ({} normals for {} vertices)", path.string(),
+                                  m.normals.size(), m.vertices.size()));
+    }
+    return m;
+}
+
+TriangleMesh readPly(const fs::path& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw IoError(fmt::format("{}: cannot open mesh", path.string()));
+    auto bad = [&](const std::string& what) {
+        throw IoError(fmt::format("{}: not an sphfx PLY mesh ({})", path.string(), what));
+    };
+    std::string line;
+    std::size_t nv = 0, nf = 0, props = 0;
+    bool inVertex = false, binary = false;
+    while (std::getline(in, line) && line != "end_header") {
+        if (line == "format binary_little_endian 1.0") binary = true;
+        if (line.rfind("element vertex ", 0) == 0) nv = std::stoul(line.substr(15)), inVertex = true;
+        else if (line.rfind("element face ", 0) == 0) nf = std::stoul(line.substr(13)), inVertex = false;
+        else if (inVertex && line.rfind("property float ", 0) == 0) ++props;
+    }
+    if (!in || !binary || (props != 6 && props != 9)) bad("header");
+    const auto body = std::uintmax_t(fs::file_size(path)) - std::uintmax_t(in.tellg());
+    if (double(nv) * double(4 * props) + double(nf) * 13.0 > double(body)) bad("truncated");
+    TriangleMesh m;
+    m.vertices.resize(nv);
+    m.normals.resize(nv);
+    if (props == 9) m.velocities.resize(nv);
+    for (std::size_t i = 0; i < nv; ++i) {
+        in.read(reinterpret_cast<char*>(m.vertices[i].data()), 12);
+        in.read(reinterpret_cast<char*>(m.normals[i].data()), 12);
+        if (props == 9) in.read(reinterpret_cast<char*>(m.velocities[i].data()), 12);
+    }
+    m.triangles.resize(nf);
+    for (std::size_t i = 0; i < nf; ++i) {
+        uint8_t count = 0;
+        int32_t idx[3];
+        in.read(reinterpret_cast<char*>(&count), 1);
+        in.read(reinterpret_cast<char*>(idx), 12);
+        if (!in) bad("truncated");
+        if (count != 3) bad("a face is not a triangle");
+        for (int k = 0; k < 3; ++k) {
+            if (idx[k] < 0 || std::size_t(idx[k]) >= nv) bad("face index out of range");
+            m.triangles[i][std::size_t(k)] = uint32_t(idx[k]);
+        }
+    }
+    if (!in) bad("truncated");
+    return m;
+}
+
+} // namespace
+
+TriangleMesh readMesh(const fs::path& path) {
+    const std::string ext = path.extension().string();
+    if (ext == ".ply") return readPly(path);
+    if (ext == ".obj") return readObj(path);
     throw IoError(fmt::format("{}: unknown mesh format '{}' (expected .obj or .ply)", path.string(), ext));
 }
 

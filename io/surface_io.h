@@ -26,6 +26,10 @@ void writeObj(const std::filesystem::path& path, const TriangleMesh& mesh, const
 void writePly(const std::filesystem::path& path, const TriangleMesh& mesh, const SurfaceMetadata& meta);
 /// OBJ or PLY by the path's extension (.obj, .ply).
 void writeMesh(const std::filesystem::path& path, const TriangleMesh& mesh, const SurfaceMetadata& meta);
+/// Read back what writeMesh wrote (OBJ with v/vn/f triangles, or the binary
+/// PLY above, velocities included). IoError naming the file when it is
+/// missing, truncated or not in that form.
+TriangleMesh readMesh(const std::filesystem::path& path);
 /// Mesh file formats writeMesh knows, by extension.
 bool isMeshExtension(const std::string& ext);
 void writeSurfaceVdb(const std::filesystem::path& path, const SurfaceResult& r, const SurfaceMetadata& meta);

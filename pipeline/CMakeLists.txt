@@ -4,6 +4,7 @@ add_library(sphfx_pipeline STATIC
   farm.cpp
   file_lock.cpp
   interrupt.cpp
+  preview_stage.cpp
   progress.cpp
   sim_stage.cpp
   study.cpp

@@ -4,6 +4,7 @@
 #include "errors.h"
 #include "frame_range.h"
 #include "sim_stage.h"
+#include "preview_stage.h"
 #include "surface_stage.h"
 
 #include <cstdio>
@@ -42,13 +43,14 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
     if (opt.engine != "slurm") throw ShotError(fmt::format("--engine: unknown farm engine (got '{}', expected slurm)", opt.engine));
     if (opt.chunk < 1) throw ShotError(fmt::format("--chunk: must be >= 1 (got {})", opt.chunk));
     const std::vector<int> frames = opt.frames ? *opt.frames : shot.frames;
-    const uint64_t simHash = simParamsHash(shot), surfHash = surfaceParamsHash(shot);
+    const uint64_t simHash = simParamsHash(shot), surfHash = surfaceParamsHash(shot), prevHash = previewParamsHash(shot);
     FarmPlan plan;
     std::vector<int> surf;
     for (int f : frames) {
         const bool simOk = simFrameUpToDate(shot, f, simHash);
         plan.needSim = plan.needSim || !simOk;
-        if (!simOk || !surfaceFrameUpToDate(shot, f, surfHash)) surf.push_back(f);
+        if (!simOk || !surfaceFrameUpToDate(shot, f, surfHash) || !previewFrameUpToDate(shot, f, prevHash))
+            surf.push_back(f);
     }
     for (std::size_t i = 0; i < surf.size(); i += std::size_t(opt.chunk))
         plan.chunks.push_back(formatFrameList(
@@ -69,10 +71,12 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
     plan.surfaceScript = fmt::format(
         "#!/bin/bash\n#SBATCH --job-name=sphfx-surface\n#SBATCH --output={}/slurm-surface-%A_%a.out\n"
         "#SBATCH --array=0-{}\n"
-        "# one chunk of frames per task, listed here (not derived from SLURM_ARRAY_TASK_MAX)\n"
-        "CHUNKS=({})\nexec {} surface {} --frames \"${{CHUNKS[$SLURM_ARRAY_TASK_ID]}}\" -q{}\n",
-        logs, plan.chunks.empty() ? 0 : plan.chunks.size() - 1, list, quote(binary),
-        quote(shotPath), setArgs(opt));
+        "# one chunk of frames per task, listed here (not derived from SLURM_ARRAY_TASK_MAX);\n"
+        "# surface it, then draw its previews (the last task to finish makes the contact sheet)\n"
+        "CHUNKS=({})\nF=\"${{CHUNKS[$SLURM_ARRAY_TASK_ID]}}\"\n"
+        "{} surface {} --frames \"$F\" -q{} && exec {} preview {} --frames \"$F\" -q{}\n",
+        logs, plan.chunks.empty() ? 0 : plan.chunks.size() - 1, list, quote(binary), quote(shotPath), setArgs(opt),
+        quote(binary), quote(shotPath), setArgs(opt));
     return plan;
 }
 

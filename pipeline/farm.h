@@ -1,7 +1,8 @@
 /// @file farm.h
 /// @brief Farm submission (Slurm): one job simulates, then a job array
-/// surfaces chunks of frames once the simulation succeeded. Every task
-/// calls the same idempotent `sphfx sim|surface --frames ...` a user would,
+/// surfaces chunks of frames and draws their previews once the simulation
+/// succeeded. Every task calls the same idempotent
+/// `sphfx sim|surface|preview --frames ...` a user would,
 /// so a resubmission after a failure only does the frames still missing.
 #pragma once
 

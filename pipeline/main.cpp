@@ -10,6 +10,7 @@
 #include "shot.h"
 #include "shot_keys.h"
 #include "peak_rss.h"
+#include "preview_stage.h"
 #include "sim_stage.h"
 #include "study.h"
 #include "surface_stage.h"
@@ -184,19 +185,50 @@ int runSurface(const Common& c) {
     return 0;
 }
 
+int runPreview(const Common& c, bool noMovie) {
+    const Shot shot = loadShot(c.shot, c.sets);
+    PreviewStageOptions opt;
+    opt.quiet = c.quiet;
+    opt.verbose = c.verbose;
+    opt.force = c.force;
+    opt.frames = framesOption(c);
+    opt.movie = !noMovie;
+    const PreviewStageResult r = runPreviewStage(shot, opt);
+    if (!c.quiet) {
+        fmt::print(stderr, "preview: {} frame(s) written, {} up to date, {:.2f} s ({:.3f} s per frame drawing), peak RSS "
+                           "{:.0f} MiB -> {}\n",
+                   r.framesWritten, r.framesUpToDate, r.seconds,
+                   r.framesWritten ? r.renderSeconds / r.framesWritten : 0.0, r.peakRssBytes / kMiB,
+                   shot.previewPath(shot.firstFrame()).parent_path().string());
+        if (!r.contactSheet.empty()) fmt::print(stderr, "contact sheet: {}\n", r.contactSheet);
+        if (!r.movie.empty()) fmt::print(stderr, "movie: {}\n", r.movie);
+        if (!r.note.empty()) fmt::print(stderr, "{}\n", r.note);
+    }
+    return 0;
+}
+
 int runStatus(const Common& c, bool asJson) {
     const Shot shot = loadShot(c.shot, c.sets);
-    const uint64_t simHash = simParamsHash(shot), surfHash = surfaceParamsHash(shot);
+    const uint64_t simHash = simParamsHash(shot), surfHash = surfaceParamsHash(shot), prevHash = previewParamsHash(shot);
     nlohmann::json j;
     j["shot"] = c.shot;
-    for (const char* stage : {"sim", "surface"}) {
+    for (const std::string stage : {"sim", "surface", "preview"}) {
         std::vector<int> done, stale, missing, failed;
         for (int f : shot.frames) {
-            const bool isSim = stage[1] == 'i';
-            const bool ok = isSim ? simFrameUpToDate(shot, f, simHash) : surfaceFrameUpToDate(shot, f, surfHash);
-            const bool bad = isSim ? simFrameFailed(shot, f) : surfaceFrameFailed(shot, f);
-            const bool exists = isSim ? std::filesystem::exists(shot.particlePath(f))
-                                      : std::filesystem::exists(shot.meshPath(f)) || std::filesystem::exists(shot.volumePath(f));
+            namespace fs = std::filesystem;
+            bool ok = false, bad = false, exists = false;
+            if (stage == "sim") {
+                ok = simFrameUpToDate(shot, f, simHash);
+                bad = simFrameFailed(shot, f);
+                exists = fs::exists(shot.particlePath(f));
+            } else if (stage == "surface") {
+                ok = surfaceFrameUpToDate(shot, f, surfHash);
+                bad = surfaceFrameFailed(shot, f);
+                exists = fs::exists(shot.meshPath(f)) || fs::exists(shot.volumePath(f));
+            } else {
+                ok = previewFrameUpToDate(shot, f, prevHash);
+                exists = fs::exists(shot.previewPath(f));
+            }
             (ok ? done : bad ? failed : exists ? stale : missing).push_back(f);
         }
         j[stage] = {{"done", formatFrameList(done)},       {"stale", formatFrameList(stale)},
@@ -258,6 +290,11 @@ int main(int argc, char** argv) {
     addShotOptions(run, c, true);
     std::string stage = "all";
     run->add_option("--stage", stage, "Stages to run")->check(CLI::IsMember({"sim", "surface", "all"}));
+    CLI::App* preview = app.add_subcommand("preview", "Draw each frame to a PNG (surface, else particles by speed), "
+                                                     "a contact sheet and an mp4 (with ffmpeg)");
+    addShotOptions(preview, c, true);
+    bool noMovie = false;
+    preview->add_flag("--no-movie", noMovie, "Do not make the mp4 even when ffmpeg is installed");
     CLI::App* status = app.add_subcommand("status", "Per stage: frames done, stale, missing");
     addShotOptions(status, c, false);
     bool asJson = false;
@@ -309,6 +346,7 @@ int main(int argc, char** argv) {
         }
         if (*sim) return runSim(c);
         if (*surface) return runSurface(c);
+        if (*preview) return runPreview(c, noMovie);
         if (*run) return runShot(c, stage);
         if (*submit) {
             const Shot shot = loadShot(c.shot, c.sets);

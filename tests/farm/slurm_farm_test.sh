@@ -108,7 +108,7 @@ wait_idle() {  # until no job is pending or running
 }
 check_frames() {
   for f in 0001 0002 0003 0004 0005 0006; do
-    for p in "cache/particles.$f.vdb" "surface/surface.$f.obj" "surface/surface.$f.vdb"; do
+    for p in "cache/particles.$f.vdb" "surface/surface.$f.obj" "surface/surface.$f.vdb" "preview/preview.$f.png"; do
       [ -s "$OUT/$p" ] || { echo "FAIL: missing $p"; ls -R "$OUT"; exit 1; }
     done
   done
@@ -122,6 +122,8 @@ wait_idle
 check_frames
 "$BIN" status "$SHOTF" | tee "$T/status1.txt"
 grep -q "surface  done     6" "$T/status1.txt"
+grep -q "preview  done     6" "$T/status1.txt"
+[ -s "$OUT/preview/contact_sheet.png" ] || { echo "FAIL: no contact sheet"; exit 1; }
 
 echo "== one task fails"
 rm -f "$OUT/surface/surface.0003.obj" "$OUT/surface/surface.0004.obj"

@@ -5,6 +5,7 @@
 #include "shot.h"
 #include "shot_keys.h"
 #include "sim_stage.h"
+#include "preview_stage.h"
 #include "surface_stage.h"
 #include "yaml_reader.h"
 
@@ -129,7 +130,7 @@ TEST(ShotKeys, AReaderAskingForAKeyOutsideItsTableIsAProgrammingError) {
 // solver.viscous_factor (not in the old hand-kept hash) would have failed.
 TEST(ShotKeys, WalkingTheTableEveryKeyInvalidatesExactlyItsStages) {
     const Shot base = load();
-    const uint64_t simBase = simParamsHash(base), surfBase = surfaceParamsHash(base);
+    const uint64_t simBase = simParamsHash(base), surfBase = surfaceParamsHash(base), prevBase = previewParamsHash(base);
     int walked = 0;
     std::vector<std::string> noExample;
     for (const auto& k : shotKeyTable().keys()) {
@@ -158,8 +159,10 @@ TEST(ShotKeys, WalkingTheTableEveryKeyInvalidatesExactlyItsStages) {
             EXPECT_NE(valueOf(changed, at), valueOf(base, at)) << k.path << ": example equals the base value";
         }
         const bool simStale = simParamsHash(changed) != simBase, surfStale = surfaceParamsHash(changed) != surfBase;
+        const bool prevStale = previewParamsHash(changed) != prevBase;
         const bool namesMoved = changed.particlePath(2) != base.particlePath(2) ||
-                                changed.meshPath(2) != base.meshPath(2) || changed.volumePath(2) != base.volumePath(2);
+                                changed.meshPath(2) != base.meshPath(2) || changed.volumePath(2) != base.volumePath(2) ||
+                                changed.previewPath(2) != base.previewPath(2);
         switch (k.affects) {
         case Affects::Simulation:
             EXPECT_TRUE(simStale) << k.path << ": a simulation key left the caches valid";
@@ -168,13 +171,18 @@ TEST(ShotKeys, WalkingTheTableEveryKeyInvalidatesExactlyItsStages) {
         case Affects::Surface:
             EXPECT_FALSE(simStale) << k.path << ": a surfacing key made the caches stale";
             EXPECT_TRUE(surfStale) << k.path << ": a surfacing key left the surfaces valid";
+            EXPECT_TRUE(prevStale) << k.path << ": a surfacing key left the previews of the surfaces valid";
+            break;
+        case Affects::Preview:
+            EXPECT_FALSE(simStale || surfStale) << k.path << ": a preview key made a cache or surface stale";
+            EXPECT_TRUE(prevStale) << k.path << ": a preview key left the previews valid";
             break;
         case Affects::OutputNames:
-            EXPECT_FALSE(simStale || surfStale) << k.path;
+            EXPECT_FALSE(simStale || surfStale || prevStale) << k.path;
             EXPECT_TRUE(namesMoved) << k.path << ": an output-name key moved no output";
             break;
         case Affects::Nothing:
-            EXPECT_FALSE(simStale || surfStale || namesMoved) << k.path;
+            EXPECT_FALSE(simStale || surfStale || prevStale || namesMoved) << k.path;
             break;
         }
         ++walked;

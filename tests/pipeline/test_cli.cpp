@@ -1,4 +1,9 @@
 // The sphfx binary end to end: exit codes, what is (not) written, logs.
+#include "image.h"
+#include "preview_stage.h"
+#include "render.h"
+#include "shot.h"
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -199,6 +204,100 @@ TEST(Cli, RunStatusAndAChangedIsoResurfacesWithoutResimulating) {
     // status with the old iso now reports the surfaces stale
     st = run("status " + shot);
     EXPECT_NE(st.out.find("surface  done     0 []  stale     3 [1-3]"), std::string::npos) << st.out;
+    fs::remove_all(d);
+}
+
+TEST(Cli, PreviewDrawsEveryFrameSkipsThemAndRedrawsFromTheSurface) {
+    const fs::path d = makeShot("preview", "preview: {resolution: [320, 180]}\nsurface: {voxel_size: 0.0025}\n");
+    const std::string shot = (d / "shot.yaml").string();
+    CmdResult r = run("preview " + shot + " -q");
+    EXPECT_EQ(r.code, 3) << r.out;  // nothing simulated yet: say what to run
+    EXPECT_NE(r.out.find("frame 1: nothing to preview"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("sphfx sim"), std::string::npos) << r.out;
+    ASSERT_EQ(run("sim " + shot + " -q").code, 0);
+    r = run("preview " + shot + " --no-movie");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("preview: 3 frame(s) written, 0 up to date"), std::string::npos) << r.out;
+    // where the camera sees the block of water at rest (frame 1), the image
+    // shows the slowest colour of the ramp (blue); the sky above is grey
+    const sphfx::Shot s = sphfx::loadShot(shot);
+    sphfx::Rasterizer view(320, 180, sphfx::previewCamera(s));
+    float sx, sy, depth;
+    ASSERT_TRUE(view.project({0.02f, 0.03f, 0.02f}, sx, sy, depth));  // the block's face towards the camera
+    for (int f = 1; f <= 3; ++f) {
+        const sphfx::Image img = sphfx::readPng(d / ("out/preview/preview.000" + std::to_string(f) + ".png"));
+        ASSERT_EQ(img.width, 320);
+        ASSERT_EQ(img.height, 180);
+        const sphfx::Rgb water = img.at(int(sx), int(sy)), sky = img.at(160, 40);
+        EXPECT_GT(int(water[2]) - int(water[0]), 60) << "frame " << f << " at " << sx << ", " << sy;
+        EXPECT_LT(std::abs(int(sky[2]) - int(sky[0])), 30) << "frame " << f;
+    }
+    const sphfx::Image sheet = sphfx::readPng(d / "out/preview/contact_sheet.png");
+    EXPECT_EQ(sheet.width, 3 * 320 + 4 * 4);  // three tiles and four gaps
+    EXPECT_EQ(sheet.height, 180 + 2 * 4);
+    std::ifstream log(d / "out/logs/preview.jsonl");
+    int records = 0;
+    for (std::string l; std::getline(log, l);) {
+        const auto j = nlohmann::json::parse(l);
+        if (j["type"] != "frame") continue;
+        ++records;
+        EXPECT_EQ(j["source"], "particles");
+        EXPECT_GT(j["seconds"]["render"].get<double>(), 0);
+    }
+    EXPECT_EQ(records, 3);
+    EXPECT_NE(run("preview " + shot + " --no-movie").out.find("0 frame(s) written, 3 up to date"), std::string::npos);
+    EXPECT_NE(run("status " + shot).out.find("preview  done     3 [1-3]"), std::string::npos);
+    // surfaced frames are drawn from their surface instead
+    ASSERT_EQ(run("surface " + shot + " -q").code, 0);
+    EXPECT_NE(run("status " + shot).out.find("preview  done     0 []  stale     3 [1-3]"), std::string::npos);
+    r = run("preview " + shot + " --no-movie");
+    EXPECT_NE(r.out.find("preview: 3 frame(s) written"), std::string::npos) << r.out;
+    std::ifstream manifest(d / "out/.sphfx/preview/frame.0002.json");
+    EXPECT_EQ(nlohmann::json::parse(manifest)["source"], "surface");
+    // a preview key redraws, and only the previews
+    r = run("run " + shot + " --set preview.camera.fov=60");
+    EXPECT_NE(r.out.find("surface: 0 frame(s) written, 3 up to date"), std::string::npos) << r.out;
+    r = run("preview " + shot + " --no-movie --set preview.camera.fov=60");
+    EXPECT_NE(r.out.find("preview: 3 frame(s) written"), std::string::npos) << r.out;
+    // bad preview keys are shot errors
+    r = run("check " + shot + " --set preview.resolution=[321,180]");
+    EXPECT_EQ(r.code, 2);
+    EXPECT_NE(r.out.find("preview.resolution: out of range (got 321, expected an even number"), std::string::npos) << r.out;
+    r = run("check " + shot + " --set outputs.preview=p.####.jpg");
+    EXPECT_EQ(r.code, 2);
+    EXPECT_NE(r.out.find("outputs.preview: previews are PNG images"), std::string::npos) << r.out;
+    fs::remove_all(d);
+}
+
+TEST(Cli, PreviewMovieHasEveryFrameWhenFfmpegIsInstalled) {
+    if (std::system("command -v ffmpeg >/dev/null 2>&1 && command -v ffprobe >/dev/null 2>&1") != 0)
+        GTEST_SKIP() << "ffmpeg is not installed: previews make no mp4 (the message is tested below)";
+    const fs::path d = makeShot("movie", "preview: {resolution: [160, 90]}\n", "1-5");
+    const std::string shot = (d / "shot.yaml").string();
+    ASSERT_EQ(run("sim " + shot + " -q").code, 0);
+    const CmdResult r = run("preview " + shot);
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("movie: " + (d / "out/preview/preview.mp4").string()), std::string::npos) << r.out;
+    const std::string probe = "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
+                              "stream=nb_read_frames,width,height,r_frame_rate -of csv=p=0 " +
+                              (d / "out/preview/preview.mp4").string();
+    FILE* p = ::popen(probe.c_str(), "r");
+    char buf[256] = {};
+    const std::size_t n = std::fread(buf, 1, sizeof buf - 1, p);
+    ::pclose(p);
+    EXPECT_EQ(std::string(buf, n), "160,90,60/1,5\n");  // every frame, at the shot's fps
+    fs::remove_all(d);
+}
+
+TEST(Cli, PreviewWithoutFfmpegSaysHowToGetTheMovie) {
+    const fs::path d = makeShot("nomovie", "preview: {resolution: [160, 90]}\n", "1-2");
+    const std::string shot = (d / "shot.yaml").string();
+    ASSERT_EQ(run("sim " + shot + " -q").code, 0);
+    const CmdResult r = timedRun("PATH=/nonexistent", "preview " + shot).r;
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("no mp4: ffmpeg is not installed (apt-get install ffmpeg)"), std::string::npos) << r.out;
+    EXPECT_TRUE(fs::exists(d / "out/preview/contact_sheet.png"));
+    EXPECT_FALSE(fs::exists(d / "out/preview/preview.mp4"));
     fs::remove_all(d);
 }
 

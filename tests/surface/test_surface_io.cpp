@@ -151,6 +151,26 @@ TEST(SurfaceIo, PlyReadsBackWithNormalsVelocitiesAndFaces) {
     fs::remove_all(dir);
 }
 
+TEST(SurfaceIo, ReadMeshGivesBackWhatEitherFormatWrote) {
+    const fs::path dir = fs::temp_directory_path() / ("sphfx_rm_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    const SurfaceResult r = surfaceParticles(ball(0.01f, 0.05f), ballParams(true));
+    ASSERT_FALSE(r.mesh.empty());
+    for (const char* name : {"s.obj", "s.ply"}) {
+        writeMesh(dir / name, r.mesh, {1, 0.5, "c.vdb"});
+        const TriangleMesh back = readMesh(dir / name);
+        EXPECT_EQ(back.vertices, r.mesh.vertices) << name;  // OBJ: shortest round-trip decimals
+        EXPECT_EQ(back.normals, r.mesh.normals) << name;
+        EXPECT_EQ(back.triangles, r.mesh.triangles) << name;
+        EXPECT_EQ(back.velocities.empty(), std::string(name) == "s.obj") << name;
+        if (!back.velocities.empty()) EXPECT_EQ(back.velocities, r.mesh.velocities);
+        fs::resize_file(dir / name, fs::file_size(dir / name) - 20);  // a truncated file is an error, not a mesh
+        EXPECT_THROW(readMesh(dir / name), IoError) << name;
+    }
+    EXPECT_THROW(readMesh(dir / "missing.obj"), IoError);
+    fs::remove_all(dir);
+}
+
 TEST(SurfaceIo, SameFrameGivesIdenticalFiles) {
     const fs::path dir = fs::temp_directory_path() / ("sphfx_sio2_" + std::to_string(::getpid()));
     fs::remove_all(dir);
