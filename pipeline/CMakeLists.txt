@@ -3,6 +3,7 @@ configure_file(version.h.in ${CMAKE_CURRENT_BINARY_DIR}/version.h @ONLY)
 add_library(sphfx_pipeline STATIC
   farm.cpp
   file_lock.cpp
+  frame_jobs.cpp
   interrupt.cpp
   preview_stage.cpp
   progress.cpp

@@ -8,6 +8,7 @@
 #include "content_hash.h"
 #include "errors.h"
 #include "file_lock.h"
+#include "frame_jobs.h"
 #include "frame_range.h"
 #include "image.h"
 #include "interrupt.h"
@@ -24,7 +25,6 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
-#include <set>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -269,12 +269,7 @@ bool previewFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
 PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& opt) {
     const auto t0 = Clock::now();
     resetPeakRss();
-    const std::vector<int> frames = opt.frames ? *opt.frames : shot.frames;
-    const std::set<int> inShot(shot.frames.begin(), shot.frames.end());
-    for (int f : frames)
-        if (!inShot.count(f))
-            throw ShotError(fmt::format("--frames: frame {} is not in the shot's range {} ({})", f, shot.framesText,
-                                        shot.file.string()));
+    const std::vector<int> frames = requestedFrames(shot, opt.frames);
     const uint64_t paramsHash = previewParamsHash(shot);
     removeStaleTemporaries(shot.previewPath(shot.firstFrame()).parent_path());
     const Camera cam = previewCamera(shot);
@@ -329,11 +324,7 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
                                         {"peak_rss_mib", peakRssBytes() / kMiB},
                                         {"image", shot.previewPath(f).string()}}
                                        .dump();
-        log << record << '\n';
-        if (opt.verbose) fmt::print(stderr, "{}\n", record);
-        log.flush();
-        if (!log) throw IoError(fmt::format("frame {}: cannot append to the preview log {} (disk full?)", f,
-                                            shot.previewLogPath().string()));
+        appendFrameRecord(log, shot.previewLogPath(), f, record, opt.verbose);
         progress.update(res.framesWritten, fmt::format("frame {} | {} | {:.2f} s", f, sourceName(src), d.renderSeconds));
     }
     progress.finish();

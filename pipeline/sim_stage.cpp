@@ -5,6 +5,7 @@
 #include "atomic_file.h"
 #include "errors.h"
 #include "file_lock.h"
+#include "frame_jobs.h"
 #include "interrupt.h"
 #include "mesh_field.h"
 #include "frame_range.h"
@@ -196,12 +197,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     for (const auto& m : shot.meshes)
         if (m.field && m.key.rfind("colliders", 0) == 0) m.field->get();
     const ShotSummary summary = summarizeShot(shot);
-    std::vector<int> want = opt.frames ? *opt.frames : shot.frames;
-    const std::set<int> shotFrames(shot.frames.begin(), shot.frames.end());
-    for (int f : want)
-        if (!shotFrames.count(f))
-            throw ShotError(fmt::format("--frames: frame {} is not in the shot's range {} ({})", f, shot.framesText,
-                                        shot.file.string()));
+    std::vector<int> want = requestedFrames(shot, opt.frames);
     const std::set<int> wanted(want.begin(), want.end());
     const int last = want.empty() ? shot.firstFrame() : *wanted.rbegin();
 
@@ -371,11 +367,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"cache", path.string()}};
         for (auto& [k, v] : solves.items()) rec[k] = v;
         const std::string record = rec.dump();
-        log << record << '\n';
-        if (opt.verbose) fmt::print(stderr, "{}\n", record);
-        log.flush();
-        if (!log) throw IoError(fmt::format("frame {}: cannot append to the log {} (disk full?)", f,
-                                            shot.logPath().string()));
+        appendFrameRecord(log, shot.logPath(), f, record, opt.verbose);
         progress.update(res.framesWritten,
                         fmt::format("frame {} | {} substeps | {} particles | compression avg {:.3f}% max {:.2f}%", f,
                                     st.substeps, p.size(), 100.0 * st.averageCompression, 100.0 * st.maxDensityError));

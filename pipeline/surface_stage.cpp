@@ -7,6 +7,7 @@
 #include "content_hash.h"
 #include "errors.h"
 #include "file_lock.h"
+#include "frame_jobs.h"
 #include "interrupt.h"
 #include "version.h"
 #include "particle_cache.h"
@@ -19,7 +20,6 @@
 
 #include <chrono>
 #include <fstream>
-#include <set>
 
 #include <unistd.h>
 
@@ -75,12 +75,7 @@ bool surfaceFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
 SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& opt) {
     const auto t0 = std::chrono::steady_clock::now();
     resetPeakRss();
-    const std::vector<int> frames = opt.frames ? *opt.frames : shot.frames;
-    const std::set<int> inShot(shot.frames.begin(), shot.frames.end());
-    for (int f : frames)
-        if (!inShot.count(f))
-            throw ShotError(fmt::format("--frames: frame {} is not in the shot's range {} ({})", f, shot.framesText,
-                                        shot.file.string()));
+    const std::vector<int> frames = requestedFrames(shot, opt.frames);
     const SurfaceParams sp = paramsOf(shot);
     const uint64_t paramsHash = surfaceParamsHash(shot);
     for (const fs::path& dir : {shot.meshPath(shot.firstFrame()).parent_path(),
@@ -159,11 +154,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                     {"mesh", shot.meshPath(f).string()},
                     {"volume", shot.volumePath(f).string()}}
                    .dump();
-        log << record << '\n';
-        if (opt.verbose) fmt::print(stderr, "{}\n", record);
-        log.flush();
-        if (!log) throw IoError(fmt::format("frame {}: cannot append to the surfacing log {} (disk full?)", f,
-                                            shot.surfaceLogPath().string()));
+        appendFrameRecord(log, shot.surfaceLogPath(), f, record, opt.verbose);
         progress.update(res.framesWritten, fmt::format("frame {} | {} particles | {} triangles", f, p.size(),
                                                        r.mesh.triangles.size()));
     }
