@@ -210,7 +210,7 @@ std::string keyTableMarkdown(const KeyTable& table) {
     for (const auto& k : table.keys()) {
         const bool leaf = k.kind == KeyKind::Value;
         out += fmt::format("| `{}` | {} | {} | {} | {} | {} | {} |\n", cell(k.path), cell(k.type), cell(k.range),
-                           cell(k.dflt), leaf ? affectsName(k.affects) : "", k.example.empty() ? "" : "`" + cell(k.example) + "`",
+                           cell(k.dflt), leaf ? affectsName(k.affects) : "", k.example.empty() ? std::string() : fmt::format("`{}`", cell(k.example)),
                            cell(k.meaning));
     }
     return out;
