@@ -109,6 +109,14 @@ int runCheck(const Common& c) {
     fmt::print("memory          ~{:.1f} MiB estimated\n", s.estimatedBytes / (1024.0 * 1024.0));
     fmt::print("surface         voxel {:.4g} m, metaball radius {:.4g} m, lone-particle sphere radius {:.4g} m\n",
                shot.surface.voxelSize, shot.surface.kernelRadius, s.loneParticleRadius);
+    {
+        const Camera cam = previewCamera(shot);
+        fmt::print("preview         {}x{}, camera at ({:.4g}, {:.4g}, {:.4g}) looking at ({:.4g}, {:.4g}, {:.4g}), fov {} deg, "
+                   "red at {:.3g} m/s -> {}\n",
+                   shot.preview.width, shot.preview.height, cam.eye[0], cam.eye[1], cam.eye[2], cam.target[0],
+                   cam.target[1], cam.target[2], cam.fovDegrees, shot.preview.speedMax,
+                   shot.previewPath(shot.firstFrame()).string());
+    }
     fmt::print("particle cache  {}\n", shot.particlePath(shot.firstFrame()).string());
     fmt::print("mesh / volume   {} / {}\n", shot.meshPath(shot.firstFrame()).string(),
                shot.volumePath(shot.firstFrame()).string());

@@ -259,6 +259,9 @@ TEST(Cli, PreviewDrawsEveryFrameSkipsThemAndRedrawsFromTheSurface) {
     EXPECT_NE(r.out.find("surface: 0 frame(s) written, 3 up to date"), std::string::npos) << r.out;
     r = run("preview " + shot + " --no-movie --set preview.camera.fov=60");
     EXPECT_NE(r.out.find("preview: 3 frame(s) written"), std::string::npos) << r.out;
+    // check shows where the camera is
+    r = run("check " + shot);
+    EXPECT_NE(r.out.find("preview         320x180, camera at ("), std::string::npos) << r.out;
     // bad preview keys are shot errors
     r = run("check " + shot + " --set preview.resolution=[321,180]");
     EXPECT_EQ(r.code, 2);
