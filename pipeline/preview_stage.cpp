@@ -60,7 +60,34 @@ Source chooseSource(const Shot& shot, int f) {
     return Source::Particles;
 }
 
-fs::path inputOf(const Shot& shot, int f, Source s) { return s == Source::Surface ? shot.meshPath(f) : shot.particlePath(f); }
+/// What frame f is drawn from and that file's content hash: found once per
+/// frame (the up-to-date check and the drawing share it; hashing a large
+/// cache or mesh is not free).
+struct FrameInput {
+    Source source;
+    fs::path path;
+    uint64_t hash;
+};
+FrameInput inputFor(const Shot& shot, int f) {
+    const Source s = chooseSource(shot, f);
+    const fs::path path = s == Source::Surface ? shot.meshPath(f) : shot.particlePath(f);
+    return {s, path, hashFile(path)};
+}
+
+bool upToDate(const Shot& shot, int f, uint64_t paramsHash, const FrameInput& in) {
+    const fs::path m = manifestPath(shot, f);
+    if (!fs::exists(m) || !fs::exists(shot.previewPath(f))) return false;
+    try {
+        std::ifstream file(m);
+        const json j = json::parse(file);
+        return j.at("params_hash").get<std::string>() == hex64(paramsHash) &&
+               j.at("source").get<std::string>() == sourceName(in.source) &&
+               j.at("input_hash").get<std::string>() == hex64(in.hash) &&
+               j.at("image_hash").get<std::string>() == hex64(hashFile(shot.previewPath(f)));
+    } catch (const std::exception&) {
+        return false;
+    }
+}
 
 std::string shellQuote(const std::string& s) {
     std::string q = "'";
@@ -251,17 +278,10 @@ uint64_t previewParamsHash(const Shot& shot) {
 }
 
 bool previewFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
-    const fs::path m = manifestPath(shot, f);
-    if (!fs::exists(m) || !fs::exists(shot.previewPath(f))) return false;
+    if (!fs::exists(manifestPath(shot, f)) || !fs::exists(shot.previewPath(f))) return false;
     try {
-        const Source src = chooseSource(shot, f);
-        std::ifstream in(m);
-        const json j = json::parse(in);
-        return j.at("params_hash").get<std::string>() == hex64(paramsHash) &&
-               j.at("source").get<std::string>() == sourceName(src) &&
-               j.at("input_hash").get<std::string>() == hex64(hashFile(inputOf(shot, f, src))) &&
-               j.at("image_hash").get<std::string>() == hex64(hashFile(shot.previewPath(f)));
-    } catch (const std::exception&) {
+        return upToDate(shot, f, paramsHash, inputFor(shot, f));
+    } catch (const std::exception&) {  // nothing to draw it from
         return false;
     }
 }
@@ -289,7 +309,8 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
     PreviewStageResult res;
     for (int f : frames) {
         throwIfInterrupted(f);
-        if (!opt.force && previewFrameUpToDate(shot, f, paramsHash)) {
+        const FrameInput in = inputFor(shot, f);  // IoError saying what to run first
+        if (!opt.force && upToDate(shot, f, paramsHash, in)) {
             ++res.framesUpToDate;
             continue;
         }
@@ -298,9 +319,9 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
             fmt::print(stderr, "[preview] frame {} is being drawn by another process; skipped\n", f);
             continue;
         }
-        const Source src = chooseSource(shot, f);
-        const fs::path input = inputOf(shot, f, src);
-        const uint64_t inputHash = hashFile(input);
+        const Source src = in.source;
+        const fs::path& input = in.path;
+        const uint64_t inputHash = in.hash;
         Drawn d = drawFrame(shot, f, src, colliders, cam);
         const auto tw = Clock::now();
         writePng(shot.previewPath(f), d.image);
