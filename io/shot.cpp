@@ -657,13 +657,10 @@ private:
         const Box3& d = sim().domain;
         const float g = std::sqrt(sim().gravity[0] * sim().gravity[0] + sim().gravity[1] * sim().gravity[1] +
                                   sim().gravity[2] * sim().gravity[2]);
-        float height = 0;
-        for (int a = 0; a < 3; ++a) height = std::max(height, d.max[a] - d.min[a]);
-        if (g > 0) {  // the extent along gravity
-            height = 0;
-            for (int a = 0; a < 3; ++a) height += std::fabs(sim().gravity[a] / g) * (d.max[a] - d.min[a]);
-        }
-        const double freeFall = g > 0 ? std::sqrt(2.0 * g * height) : 1.0;
+        float height = 0;  // the domain's extent along gravity
+        for (int a = 0; a < 3; ++a)
+            if (g > 0) height += std::fabs(sim().gravity[a] / g) * (d.max[a] - d.min[a]);
+        const double freeFall = g > 0 ? std::sqrt(2.0 * g * height) : 1.0;  // no gravity: 1 m/s
         pv.speedMax = float(r_.number(n, "preview", "speed_max", freeFall, 0.0, HUGE_VAL, true));
         const YAML::Node cam = r_.block(n, "preview", "camera");
         pv.hasPosition = r_.has(cam, "preview.camera", "position");

@@ -6,6 +6,7 @@ add_library(sphfx_pipeline STATIC
   frame_jobs.cpp
   interrupt.cpp
   preview_stage.cpp
+  shell.cpp
   progress.cpp
   sim_stage.cpp
   study.cpp

@@ -5,6 +5,7 @@
 #include "frame_range.h"
 #include "sim_stage.h"
 #include "preview_stage.h"
+#include "shell.h"
 #include "surface_stage.h"
 
 #include <cstdio>
@@ -16,26 +17,10 @@ namespace sphfx {
 namespace fs = std::filesystem;
 
 namespace {
-std::string quote(const std::string& s) {  // single-quoted for bash
-    std::string q = "'";
-    for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-    return q + "'";
-}
 std::string setArgs(const FarmOptions& opt) {
     std::string a;
-    for (const auto& s : opt.sets) a += " --set " + quote(s);
+    for (const auto& s : opt.sets) a += " --set " + shellQuote(s);
     return a;
-}
-std::string run(const std::string& cmd) {
-    FILE* p = ::popen((cmd + " 2>&1").c_str(), "r");
-    if (!p) throw IoError("cannot run: " + cmd);
-    std::string out;
-    char buf[512];
-    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
-    const int rc = ::pclose(p);
-    if (rc != 0) throw IoError(fmt::format("`{}` failed: {}", cmd, out));
-    while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
-    return out;
 }
 } // namespace
 
@@ -62,11 +47,11 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
         "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}/slurm-sim-%j.out\n"
         "# simulate (resumes from its checkpoints; skips frames already done)\n"
         "exec {} sim {} --frames {} -q{}\n",
-        logs, quote(binary), quote(shotPath), quote(all), setArgs(opt));
+        logs, shellQuote(binary), shellQuote(shotPath), shellQuote(all), setArgs(opt));
     std::string list;
     for (const auto& c : plan.chunks) {
         if (!list.empty()) list.push_back(' ');
-        list.append(quote(c));
+        list.append(shellQuote(c));
     }
     plan.surfaceScript = fmt::format(
         "#!/bin/bash\n#SBATCH --job-name=sphfx-surface\n#SBATCH --output={}/slurm-surface-%A_%a.out\n"
@@ -75,8 +60,8 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
         "# surface it, then draw its previews (the last task to finish makes the contact sheet)\n"
         "CHUNKS=({})\nF=\"${{CHUNKS[$SLURM_ARRAY_TASK_ID]}}\"\n"
         "{} surface {} --frames \"$F\" -q{} && exec {} preview {} --frames \"$F\" -q{}\n",
-        logs, plan.chunks.empty() ? 0 : plan.chunks.size() - 1, list, quote(binary), quote(shotPath), setArgs(opt),
-        quote(binary), quote(shotPath), setArgs(opt));
+        logs, plan.chunks.empty() ? 0 : plan.chunks.size() - 1, list, shellQuote(binary), shellQuote(shotPath), setArgs(opt),
+        shellQuote(binary), shellQuote(shotPath), setArgs(opt));
     return plan;
 }
 
@@ -98,14 +83,14 @@ std::string submitFarm(const Shot& shot, const FarmOptions& opt, const std::stri
     std::string simId;
     if (plan.needSim) {
         writeTextAtomically(simFile, plan.simScript);
-        simId = run("sbatch --parsable " + quote(simFile.string()));
+        simId = runCommand("sbatch --parsable " + shellQuote(simFile.string()));
         out += fmt::format("submitted simulation job {}\n", simId);
     }
     if (!plan.chunks.empty()) {
         writeTextAtomically(surfFile, plan.surfaceScript);
         const std::string dep =
             simId.empty() ? "" : fmt::format(" --dependency=afterok:{} --kill-on-invalid-dep=yes", simId);
-        const std::string arr = run("sbatch --parsable" + dep + " " + quote(surfFile.string()));
+        const std::string arr = runCommand("sbatch --parsable" + dep + " " + shellQuote(surfFile.string()));
         out += fmt::format("submitted surfacing array {} ({} task(s): {})\n", arr, plan.chunks.size(),
                            fmt::join(plan.chunks, " "));
     }

@@ -15,6 +15,7 @@
 #include "mesh_import.h"
 #include "particle_cache.h"
 #include "progress.h"
+#include "shell.h"
 #include "surface_io.h"
 #include "version.h"
 
@@ -26,7 +27,6 @@
 #include <cstdlib>
 #include <fstream>
 
-#include <sys/wait.h>
 #include <unistd.h>
 
 namespace sphfx {
@@ -89,12 +89,6 @@ bool upToDate(const Shot& shot, int f, uint64_t paramsHash, const FrameInput& in
     }
 }
 
-std::string shellQuote(const std::string& s) {
-    std::string q = "'";
-    for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-    return q + "'";
-}
-
 std::string findOnPath(const std::string& name) {
     const char* path = std::getenv("PATH");
     if (!path) return {};
@@ -153,9 +147,8 @@ Drawn drawFrame(const Shot& shot, int f, Source src, const std::vector<ColliderM
     const auto tr = Clock::now();
     TriangleMesh surface;
     ParticleFrame particles;
-    CacheMetadata cm;
     if (src == Source::Surface) surface = readMesh(shot.meshPath(f));
-    else particles = readParticleCache(shot.particlePath(f), &cm);
+    else particles = readParticleCache(shot.particlePath(f));
     d.readSeconds = since(tr);
     const auto t0 = Clock::now();
     const ShotPreview& pv = shot.preview;
@@ -232,18 +225,16 @@ std::string writeMovie(const Shot& shot, const std::string& ffmpeg, const fs::pa
     fs::create_directories(links);
     for (std::size_t k = 0; k < shot.frames.size(); ++k)
         fs::create_symlink(fs::absolute(shot.previewPath(shot.frames[k])), links / fmt::format("{:06d}.png", k));
-    std::string err;
-    writeFileAtomically(file, [&](const fs::path& tmp) {
-        const std::string cmd = fmt::format(
-            "{} -y -loglevel error -framerate {} -i {} -c:v libx264 -pix_fmt yuv420p -f mp4 {} 2>&1", shellQuote(ffmpeg),
-            shot.sim.fps, shellQuote((links / "%06d.png").string()), shellQuote(tmp.string()));
-        std::FILE* p = ::popen(cmd.c_str(), "r");
-        if (!p) throw IoError("cannot run ffmpeg");
-        char buf[512];
-        while (std::size_t k = std::fread(buf, 1, sizeof buf, p)) err.append(buf, k);
-        const int rc = ::pclose(p);
-        if (rc != 0) throw IoError(fmt::format("ffmpeg failed (exit {}): {}", WEXITSTATUS(rc), err));
-    });
+    try {
+        writeFileAtomically(file, [&](const fs::path& tmp) {
+            runCommand(fmt::format("{} -y -loglevel error -framerate {} -i {} -c:v libx264 -pix_fmt yuv420p -f mp4 {}",
+                                   shellQuote(ffmpeg), shot.sim.fps, shellQuote((links / "%06d.png").string()),
+                                   shellQuote(tmp.string())));
+        });
+    } catch (...) {
+        fs::remove_all(links);
+        throw;
+    }
     fs::remove_all(links);
     return file.string();
 }
