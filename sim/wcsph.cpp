@@ -25,33 +25,28 @@ View viewOf(const ParticleFrame& f) {
             f.density.data(), f.pressure.data(), f.fluid.empty() ? nullptr : f.fluid.data()};
 }
 
-/// Append candidates [b, e) of a view that can reach the cell box.
-template <bool kForces>
-void gather(CellCandidates& c, const View& v, uint32_t b, uint32_t e, const CellBox& box, float h2,
-            const float* mass, const float* mu) {
-    c.reserve(c.n + (e - b), kForces);
-    std::size_t k = c.n;
-    for (uint32_t j = b; j < e; ++j) {
-        // Branch-free compaction: always write slot k, advance only if kept.
-        const float px = v.x[j], py = v.y[j], pz = v.z[j];
-        const int f = v.fl ? v.fl[j] : 0;
-        c.x[k] = px;
-        c.y[k] = py;
-        c.z[k] = pz;
-        c.m[k] = mass[f];
-        if constexpr (kForces) {
-            c.vx[k] = v.vx[j];
-            c.vy[k] = v.vy[j];
-            c.vz[k] = v.vz[j];
-            const float vol = mass[f] / v.rho[j];
-            c.vol[k] = vol;
-            c.mp[k] = vol * v.p[j];
-            c.rho[k] = v.rho[j];
-            c.mu[k] = mu[f];
-        }
-        k += box.dist2(px, py, pz) < h2 ? 1 : 0;
+/// Append the candidates [b, e) of a view: a plain copy of the range.
+template <bool kForces, bool kMulti>
+void gather(CellCandidates& c, const View& v, uint32_t b, uint32_t e, const float* mass, const float* mu) {
+    const std::size_t n = e - b, k = c.n;
+    c.reserve(k + n, kForces, kMulti);
+    std::copy_n(v.x + b, n, c.x.data() + k);
+    std::copy_n(v.y + b, n, c.y.data() + k);
+    std::copy_n(v.z + b, n, c.z.data() + k);
+    if constexpr (kForces) {
+        std::copy_n(v.vx + b, n, c.vx.data() + k);
+        std::copy_n(v.vy + b, n, c.vy.data() + k);
+        std::copy_n(v.vz + b, n, c.vz.data() + k);
+        std::copy_n(v.rho + b, n, c.rho.data() + k);
+        std::copy_n(v.p + b, n, c.p.data() + k);
     }
-    c.n = k;
+    if constexpr (kMulti)
+        for (std::size_t j = 0; j < n; ++j) {
+            const int f = v.fl[b + j];
+            c.m[k + j] = mass[f];
+            if constexpr (kForces) c.mu[k + j] = mu[f];
+        }
+    c.n = k + n;
 }
 
 /// Append the boundary samples [b, e) that can reach the cell box.
@@ -84,7 +79,9 @@ inline float boundaryDensitySum(const CellCandidates& c, float xi, float yi, flo
     return s;
 }
 
-/// Unnormalised poly6 sum: sum_j m_j (h^2 - r^2)^3.
+/// Unnormalised poly6 sum: sum_j m_j (h^2 - r^2)^3 (several fluids), or
+/// sum_j (h^2 - r^2)^3 for one fluid (the caller multiplies by its mass).
+template <bool kMulti>
 inline float densitySum(const CellCandidates& c, float xi, float yi, float zi, float h2) {
     const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data(), *M = c.m.data();
     const std::size_t n = c.n;
@@ -93,7 +90,8 @@ inline float densitySum(const CellCandidates& c, float xi, float yi, float zi, f
     for (std::size_t j = 0; j < n; ++j) {
         const float dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
         const float t = std::max(h2 - (dx * dx + dy * dy + dz * dz), 0.f);
-        s += t * t * t * M[j];
+        if constexpr (kMulti) s += t * t * t * M[j];
+        else s += t * t * t;
     }
     return s;
 }
@@ -108,6 +106,7 @@ struct PairConst {
     float cV;      ///< 45/(pi h^6) (viscosity Laplacian)
     float cAV;     ///< alpha * c * h * 45/(pi h^6) * 2 (artificial viscosity, see below)
     float eps2;    ///< 0.01 h^2
+    float m;       ///< the particle mass (one fluid)
 };
 
 /// Pressure + viscosity force density on particle i from the candidates.
@@ -123,7 +122,7 @@ template <bool kMulti, bool kVisc, bool kAV>
 inline void forceSum(const CellCandidates& c, const ParticleI& pi, const PairConst& k, float out[3]) {
     const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data();
     const float *VX = c.vx.data(), *VY = c.vy.data(), *VZ = c.vz.data();
-    const float *VOL = c.vol.data(), *MP = c.mp.data(), *M = c.m.data(), *RHO = c.rho.data(), *MU = c.mu.data();
+    const float *RHO = c.rho.data(), *P = c.p.data(), *M = c.m.data(), *MU = c.mu.data();
     const std::size_t n = c.n;
     float sx = 0.f, sy = 0.f, sz = 0.f;
 #pragma omp simd reduction(+ : sx, sy, sz)
@@ -132,23 +131,25 @@ inline void forceSum(const CellCandidates& c, const ParticleI& pi, const PairCon
         const float r2 = dx * dx + dy * dy + dz * dz;
         const bool in = r2 < k.h2 && r2 > 0.f;  // r2 == 0: itself (or coincident: no direction)
         const float rr = std::sqrt(in ? r2 : k.h2);
-        const float t = in ? k.h - rr : 0.f;
+        const float t = in ? k.h - rr : 0.f;     // 0 beyond h: the candidate adds exact zeros
         const float tt = t * t / rr;  // |grad W_spiky| / r up to its constant
+        const float mj = kMulti ? M[j] : k.m;
+        const float vol = mj / RHO[j];  // m_j / rho_j
         // -m_j (p_i+p_j)/(2 rho_j) grad W_spiky, grad W = -45/(pi h^6) (h-r)^2 r_ij/r
-        float fp = (pi.p * VOL[j] + MP[j]) * k.cP * tt;
+        float fp = vol * (pi.p + P[j]) * k.cP * tt;
         const float dvx = VX[j] - pi.vx, dvy = VY[j] - pi.vy, dvz = VZ[j] - pi.vz;
         if constexpr (kAV) {
             const float vr = -(dvx * dx + dvy * dy + dvz * dz);  // v_ij . r_ij
             const float approach = vr < 0.f ? -vr : 0.f;
             // multiplied by rho_i: the sum is divided by rho_i at the end
-            fp += pi.rho * M[j] * k.cAV * approach / ((pi.rho + RHO[j]) * (r2 + k.eps2)) * tt;
+            fp += pi.rho * mj * k.cAV * approach / ((pi.rho + RHO[j]) * (r2 + k.eps2)) * tt;
         }
         sx += fp * dx;
         sy += fp * dy;
         sz += fp * dz;
         if constexpr (kVisc) {
             const float muij = kMulti ? 0.5f * (pi.mu + MU[j]) : pi.mu;
-            const float fv = muij * VOL[j] * k.cV * t;  // mu m_j (v_j - v_i)/rho_j lap W_visc
+            const float fv = muij * vol * k.cV * t;  // mu m_j (v_j - v_i)/rho_j lap W_visc
             sx += fv * dvx;
             sy += fv * dvy;
             sz += fv * dvz;
@@ -245,7 +246,7 @@ WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial, uint32_
     pressureScale_ = latticePressureGradientScale(params_.particleSpacing, kern_.h);
 }
 
-template <bool kForces, class Body>
+template <bool kForces, bool kMulti, class Body>
 void WcsphSolver::forEach(Body&& body) {
     const View real = viewOf(p_), img = viewOf(g_);
     const float* mass = mass_.data();
@@ -255,8 +256,8 @@ void WcsphSolver::forEach(Body&& body) {
     forEachCell(
         candidates_, true, true,
         [&](CellCandidates& c, Source src, uint32_t b, uint32_t e, const CellBox& box) {
-            if (src == Source::Real) gather<kForces>(c, real, b, e, box, h2, mass, mu);
-            else if (src == Source::Image) gather<kForces>(c, img, b, e, box, h2, mass, mu);
+            if (src == Source::Real) gather<kForces, kMulti>(c, real, b, e, mass, mu);
+            else if (src == Source::Image) gather<kForces, kMulti>(c, img, b, e, mass, mu);
             else gatherBoundary(c, b_, b, e, box, h2, vol);
         },
         body);
@@ -265,16 +266,21 @@ void WcsphSolver::forEach(Body&& body) {
 void WcsphSolver::densityPass() {
     const float h2 = kern_.h2;
     const bool clamp = params_.solver.negativePressure == NegativePressure::Clamp;
-    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
-    forEach<false>([&](uint32_t i, const CellCandidates& c) {
-        const int f = fl ? fl[i] : 0;
-        float sum = densitySum(c, p_.px[i], p_.py[i], p_.pz[i], h2);
-        if (c.nb) sum += restDensity_[f] * boundaryDensitySum(c, p_.px[i], p_.py[i], p_.pz[i], h2);
-        const float rho = kern_.poly6Coef * sum;
-        p_.density[i] = rho;
-        const float pr = stiffness_[f] * (rho - restDensity_[f]);
-        p_.pressure[i] = clamp ? std::max(pr, 0.f) : pr;
-    });
+    auto run = [&]<bool kMulti>() {
+        const uint8_t* fl = kMulti ? p_.fluid.data() : nullptr;
+        const float scale = kern_.poly6Coef * (kMulti ? 1.f : mass_[0]);
+        forEach<false, kMulti>([&](uint32_t i, const CellCandidates& c) {
+            const int f = kMulti ? fl[i] : 0;
+            float sum = scale * densitySum<kMulti>(c, p_.px[i], p_.py[i], p_.pz[i], h2);
+            if (c.nb) sum += kern_.poly6Coef * restDensity_[f] * boundaryDensitySum(c, p_.px[i], p_.py[i], p_.pz[i], h2);
+            const float rho = sum;
+            p_.density[i] = rho;
+            const float pr = stiffness_[f] * (rho - restDensity_[f]);
+            p_.pressure[i] = clamp ? std::max(pr, 0.f) : pr;
+        });
+    };
+    if (p_.fluid.empty()) run.template operator()<false>();
+    else run.template operator()<true>();
     if (hasImages())  // an image carries its source's density and pressure
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, g_.size(), kGrain), [&](const auto& r) {
             for (std::size_t k = r.begin(); k != r.end(); ++k) {
@@ -303,10 +309,11 @@ void WcsphSolver::forcePass() {
     k.cV = kern_.viscLapCoef;
     k.cAV = float(2.0 * params_.solver.artificialViscosity * soundSpeedMax_ * kern_.h) * kern_.spikyGradCoef;
     k.eps2 = 0.01f * kern_.h2;
+    k.m = mass_[0];
     const auto gt = scene_.uniformAcceleration(p_.timeSeconds);  // gravity + keyframed accelerations
     const float g[3] = {gt[0], gt[1], gt[2]};
     auto run = [&]<bool kVisc, bool kAV>() {
-        forEach<true>([&](uint32_t i, const CellCandidates& c) {
+        forEach<true, kMulti>([&](uint32_t i, const CellCandidates& c) {
             const int fi = fl ? fl[i] : 0;
             const ParticleI pi{p_.px[i], p_.py[i], p_.pz[i], p_.vx[i],      p_.vy[i],
                                p_.vz[i], p_.pressure[i], mu[fi], p_.density[i]};

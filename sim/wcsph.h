@@ -34,30 +34,31 @@ namespace sphfx {
 
 namespace wcsph_internal {
 
-/// Candidates of one cell: the particles of the 27 cells around it that lie
-/// within h of the cell's box, copied into contiguous arrays so the inner
-/// loops of all particles in the cell run over one long, in-cache, SIMD-
-/// friendly sequence. Gathered in a fixed order (z, y, x rows; real then
-/// images), so sums do not depend on the thread that built them. Collider
-/// boundary samples go into their own arrays (b*), summed separately.
+/// Candidates of one cell: every particle of the 27 cells around it, copied
+/// range by range (each row of three cells is one contiguous range of the
+/// sorted arrays) into contiguous arrays, so the inner loops of all
+/// particles in the cell run over one long, in-cache, SIMD-friendly
+/// sequence. Not filtered by distance: a candidate beyond h adds an exact
+/// zero, and a plain copy costs far less than a per-candidate test and
+/// compaction (which cannot vectorise). Gathered in a fixed order (z, y, x
+/// rows; real then images), so sums do not depend on the thread that built
+/// them. Collider boundary samples go into their own arrays (b*), filtered
+/// to the cell's reach, summed separately.
 struct CellCandidates {
     std::vector<float> x, y, z, vx, vy, vz;
-    std::vector<float> m;      ///< mass m_j
-    std::vector<float> vol;    ///< m_j / rho_j
-    std::vector<float> mp;     ///< m_j p_j / rho_j
-    std::vector<float> rho;    ///< rho_j (artificial viscosity)
-    std::vector<float> mu;     ///< mu_j (several fluids only)
+    std::vector<float> rho, p;  ///< density and pressure (forces)
+    std::vector<float> m, mu;   ///< mass and viscosity (several fluids only)
     std::size_t n = 0;
     std::vector<float> bx, by, bz, bvx, bvy, bvz, bvol;  ///< boundary samples: position, velocity, volume
     std::size_t nb = 0;
     void clear() { n = nb = 0; }
-    void reserve(std::size_t c, bool forces) {
-        if (x.size() < c) {
-            x.resize(2 * c); y.resize(2 * c); z.resize(2 * c); m.resize(2 * c);
-        }
-        if (forces && vx.size() < c) {
-            for (auto* a : {&vx, &vy, &vz, &vol, &mp, &rho, &mu}) a->resize(2 * c);
-        }
+    void reserve(std::size_t c, bool forces, bool multi) {
+        if (x.size() < c)
+            for (auto* a : {&x, &y, &z}) a->resize(2 * c);
+        if (forces && vx.size() < c)
+            for (auto* a : {&vx, &vy, &vz, &rho, &p}) a->resize(2 * c);
+        if (multi && m.size() < c)
+            for (auto* a : {&m, &mu}) a->resize(2 * c);
     }
     void reserveBoundary(std::size_t c) {
         if (bx.size() < c)
@@ -80,7 +81,7 @@ private:
     void computeForces();
     void densityPass();
     template <bool kMulti> void forcePass();
-    template <bool kForces, class Body> void forEach(Body&& body);
+    template <bool kForces, bool kMulti, class Body> void forEach(Body&& body);
 
     SphKernels kern_;
     tbb::enumerable_thread_specific<wcsph_internal::CellCandidates> candidates_;
