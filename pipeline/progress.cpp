@@ -1,6 +1,10 @@
 #include "progress.h"
 
 #include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
 #include <unistd.h>
 
 namespace sphfx {
@@ -14,22 +18,44 @@ std::string formatDuration(double s) {
 
 Progress::Progress(std::string stage, int total, Mode mode)
     : stage_(std::move(stage)), total_(total), tty_(::isatty(STDERR_FILENO) != 0), quiet_(mode == Mode::Quiet),
-      start_(std::chrono::steady_clock::now()) {}
+      start_(std::chrono::steady_clock::now()), lastWithin_(start_) {
+    withinInterval_ = tty_ ? 0.5 : 30.0;
+    // Farm logs: SPHFX_PROGRESS_SECONDS sets the interval of the lines within an item.
+    if (const char* e = std::getenv("SPHFX_PROGRESS_SECONDS")) {
+        char* end = nullptr;
+        const double v = std::strtod(e, &end);
+        if (end != e && v >= 0 && std::isfinite(v)) withinInterval_ = v;
+    }
+}
 
 void Progress::update(int done, const std::string& detail) {
     if (quiet_) return;
+    draw(double(done), fmt::format("{}/{} {}", done, total_, detail));
+    lastWithin_ = std::chrono::steady_clock::now();
+}
+
+void Progress::within(int done, double fraction, const std::string& detail) {
+    if (quiet_) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (std::chrono::duration<double>(now - lastWithin_).count() < withinInterval_) return;
+    lastWithin_ = now;
+    fraction = std::clamp(fraction, 0.0, 1.0);
+    draw(done + fraction, fmt::format("{}/{} ({:.0f} % of the next) {}", done, total_, 100 * fraction, detail));
+}
+
+void Progress::draw(double done, const std::string& detail) {
     const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
     const double eta = done > 0 ? el / done * (total_ - done) : -1;
     if (tty_) {
         const int width = 24;
-        const int fill = total_ > 0 ? width * done / total_ : width;
-        std::string bar(std::size_t(fill), '#');
+        const int fill = total_ > 0 ? int(width * done / total_) : width;
+        std::string bar(std::size_t(std::clamp(fill, 0, width)), '#');
         bar.resize(width, '.');
-        std::fprintf(stderr, "\r\033[K[%s] %s %d/%d %s | elapsed %s ETA %s", stage_.c_str(), bar.c_str(), done,
-                     total_, detail.c_str(), formatDuration(el).c_str(), formatDuration(eta).c_str());
-    } else {
-        std::fprintf(stderr, "[%s] %d/%d %s elapsed %s ETA %s\n", stage_.c_str(), done, total_, detail.c_str(),
+        std::fprintf(stderr, "\r\033[K[%s] %s %s | elapsed %s ETA %s", stage_.c_str(), bar.c_str(), detail.c_str(),
                      formatDuration(el).c_str(), formatDuration(eta).c_str());
+    } else {
+        std::fprintf(stderr, "[%s] %s elapsed %s ETA %s\n", stage_.c_str(), detail.c_str(), formatDuration(el).c_str(),
+                     formatDuration(eta).c_str());
     }
     std::fflush(stderr);
 }

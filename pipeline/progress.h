@@ -15,13 +15,21 @@ public:
     Progress(std::string stage, int total, Mode mode = Mode::Auto);
     /// Report item `done` (1-based) of total with a detail string.
     void update(int done, const std::string& detail);
+    /// Progress inside an item: `done` items finished and `fraction` (0-1)
+    /// of the next one, for items that take minutes (a frame of millions of
+    /// particles). Throttled: a terminal redraws at most twice a second, a
+    /// log (farm jobs) gets a line every 30 s (SPHFX_PROGRESS_SECONDS sets
+    /// it), so a long frame still shows it is alive. The ETA counts the fraction.
+    void within(int done, double fraction, const std::string& detail);
     void finish();
 
 private:
+    void draw(double done, const std::string& detail);
     std::string stage_;
     int total_;
     bool tty_, quiet_;
-    std::chrono::steady_clock::time_point start_;
+    std::chrono::steady_clock::time_point start_, lastWithin_;
+    double withinInterval_ = 30;  ///< [s] between lines within an item
 };
 
 /// "1:23" / "1:02:03".

@@ -279,6 +279,13 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         if (res.resumedFromFrame >= 0 && f <= res.resumedFromFrame) continue;
         throwIfInterrupted(f);
         const auto tf = std::chrono::steady_clock::now();
+        const double frameStart = solver->particles().timeSeconds, frameEnd = shot.frameTime(f);
+        const std::size_t particlesNow = solver->particles().size();
+        // Within a long frame (millions of particles: minutes each), show it moving.
+        solver->setSubstepObserver([&, frameStart, frameEnd, particlesNow, f](double t, int sub) {
+            progress.within(res.framesWritten, frameEnd > frameStart ? (t - frameStart) / (frameEnd - frameStart) : 1.0,
+                            fmt::format("frame {} | substep {} | t {:.5f} s | {} particles", f, sub, t, particlesNow));
+        });
         FrameStats st;
         try {
             st = solver->advanceTo(shot.frameTime(f), f);

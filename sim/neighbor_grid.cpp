@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -148,6 +149,18 @@ void applyPermutation(std::vector<T>& a, const std::vector<uint32_t>& perm, std:
         for (std::size_t i = r.begin(); i != r.end(); ++i) scratch[i] = a[perm[i]];
     });
     a.swap(scratch);
+}
+
+void applyPermutation(std::vector<uint32_t>& a, const std::vector<uint32_t>& perm, std::vector<float>& scratch) {
+    const std::size_t n = perm.size();
+    scratch.resize(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) scratch[i] = std::bit_cast<float>(a[perm[i]]);
+    });
+    a.resize(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) a[i] = std::bit_cast<uint32_t>(scratch[i]);
+    });
 }
 
 template void applyPermutation<float>(std::vector<float>&, const std::vector<uint32_t>&, std::vector<float>&);

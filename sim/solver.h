@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -86,6 +87,14 @@ public:
     virtual double bytesPerParticle() const = 0;
     /// The id the next emitted particle gets (part of the resumable state).
     virtual uint32_t nextId() const = 0;
+    /// Called after every substep with the time reached [s] and the number
+    /// of substeps of the frame so far (progress within long frames). Runs
+    /// on the calling thread between substeps; must not touch the solver.
+    using SubstepObserver = std::function<void(double timeSeconds, int substeps)>;
+    void setSubstepObserver(SubstepObserver f) { substepObserver_ = std::move(f); }
+
+protected:
+    SubstepObserver substepObserver_;
 };
 
 /// `nextId` for makeSolver: one past the largest id of the initial particles.

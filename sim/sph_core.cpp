@@ -170,7 +170,7 @@ double SphCore::bytesPerParticle() const {
     double bb = (b_.rx.capacity() * 11.0 + b_.collider.capacity() * 0.5) * 4.0;
     for (const auto& a : boundaryScratch_) bb += a.capacity() * 4.0;
     const double bytes = frameBytes(p_) + frameBytes(g_) + imageFaces_.capacity() * 2.0 +
-                         (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 + idScratch_.capacity() * 4.0 +
+                         (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 +
                          fluidScratch_.capacity() + grid_.bytesHeld() + ghostGrid_.bytesHeld() +
                          (boundaryGrid_ ? boundaryGrid_->bytesHeld() : 0) + bb + solverBytes();
     return bytes / n;
@@ -222,7 +222,7 @@ void SphCore::sortByCell() {
     applyPermutation(p_.vx, perm, ax_);
     applyPermutation(p_.vy, perm, ax_);
     applyPermutation(p_.vz, perm, ax_);
-    applyPermutation(p_.id, perm, idScratch_);
+    applyPermutation(p_.id, perm, ax_);
     if (!p_.fluid.empty()) applyPermutation(p_.fluid, perm, fluidScratch_);
     if (!p_.death.empty()) applyPermutation(p_.death, perm, ax_);
     for (auto& a : p_.state) applyPermutation(a, perm, ax_);
@@ -377,7 +377,7 @@ void SphCore::buildImages() {
     applyPermutation(g_.vx, perm, g_.density);
     applyPermutation(g_.vy, perm, g_.density);
     applyPermutation(g_.vz, perm, g_.density);
-    applyPermutation(g_.id, perm, idScratch_);
+    applyPermutation(g_.id, perm, g_.density);
     if (keepImageFaces_) {
         std::vector<uint16_t> scratch;
         applyPermutation(imageFaces_, perm, scratch);
@@ -534,6 +534,7 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
         s.minDtSeconds = std::min(s.minDtSeconds, dt);
         s.maxDtSeconds = std::max(s.maxDtSeconds, dt);
         ++sub;
+        if (substepObserver_) substepObserver_(p_.timeSeconds, sub);
     }
     // Make density and pressure match the frame's positions (reused by the
     // next substep, so this costs nothing extra over a run).

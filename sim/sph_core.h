@@ -165,7 +165,6 @@ protected:
     BoundarySamples b_;
     std::vector<float> ax_, ay_, az_;  ///< accelerations; permutation scratch between substeps
     std::vector<float> boundaryScratch_[6];  ///< moving samples' world position and velocity, sampling order
-    std::vector<uint32_t> idScratch_;
     std::vector<uint8_t> fluidScratch_;
     std::vector<float> mass_, restDensity_;
     float latticeVolume_ = 0;

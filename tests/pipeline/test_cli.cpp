@@ -115,6 +115,36 @@ TEST(Cli, SimWritesOneCachePerFrameAndALogLine) {
     fs::remove_all(d);
 }
 
+TEST(Cli, ALongFrameShowsProgressWithinIt) {
+    // Frames of millions of particles take minutes: the log gets lines within
+    // a frame (every SPHFX_PROGRESS_SECONDS; 0 here: after every substep).
+    const fs::path d = makeShot("within", "", "1-2");
+    const Timed t = timedRun("SPHFX_PROGRESS_SECONDS=0", "sim " + (d / "shot.yaml").string() + " --threads 1");
+    ASSERT_EQ(t.r.code, 0) << t.r.out;
+    std::istringstream out(t.r.out);
+    int within = 0;
+    double lastPercent = -1;
+    bool rising = true;
+    for (std::string line; std::getline(out, line);) {
+        const auto at = line.find("% of the next) frame 2 | substep ");
+        if (at == std::string::npos) continue;
+        ++within;
+        const double percent = std::stod(line.substr(line.rfind('(', at) + 1));
+        rising = rising && percent >= lastPercent;
+        lastPercent = percent;
+        EXPECT_NE(line.find("ETA"), std::string::npos) << line;
+    }
+    // one line per substep of frame 2 (1/60 s: tens of substeps), up to 100 %
+    EXPECT_GT(within, 10) << t.r.out;
+    EXPECT_TRUE(rising) << t.r.out;
+    EXPECT_EQ(lastPercent, 100.0) << t.r.out;
+    // without the variable a frame this short prints none
+    const CmdResult quiet = run("sim " + (d / "shot.yaml").string() + " --threads 1 --force");
+    ASSERT_EQ(quiet.code, 0) << quiet.out;
+    EXPECT_EQ(quiet.out.find("of the next"), std::string::npos) << quiet.out;
+    fs::remove_all(d);
+}
+
 TEST(Cli, FramesSubsetAndSetOverride) {
     const fs::path d = makeShot("subset");
     const CmdResult r = run("sim " + (d / "shot.yaml").string() + " --frames 2-3 --set particle_spacing=0.01 -q");
