@@ -40,11 +40,14 @@ using json = nlohmann::json;
 namespace {
 
 /// Bytes per particle while simulating: the solver's state as bench_solver
-/// measures it (76-80 bytes: arrays, sort buffers, wall images, cells), plus
-/// what writing a points cache holds at once (a copy of P, v, density,
-/// pressure, id and the point index, ~40 bytes).
-constexpr double kSolverBytesPerParticle = 56.0;
-constexpr double kCacheWriteBytesPerParticle = 40.0;
+/// measures it (67-81 bytes: arrays, sort buffers, wall images, cells), plus
+/// what writing a points cache holds at once (the OpenVDB point grid's
+/// attribute copies, its point index and the compression buffers). Both
+/// from measurements: configs/flood_10m.yaml peaked at 1751 MiB resident for
+/// 10,029,663 particles (183 bytes each) by its third frame, the same shot
+/// at 1.02M particles at 217 MiB (~50 MiB of it the program itself).
+constexpr double kSolverBytesPerParticle = 70.0;
+constexpr double kCacheWriteBytesPerParticle = 110.0;
 
 /// Every key the shot read, resolved (defaults included): the log's record
 /// of the parameters a run used.
