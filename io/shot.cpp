@@ -625,6 +625,8 @@ private:
         if (r_.has(n, "surface", "iso") && sf.iso >= 1.f)
             r_.fail(n["iso"], "surface.iso", fmt::format("out of range (got {}, expected in (0, 1))", sf.iso));
         sf.smoothing = r_.integer(n, "surface", "smoothing", 0, 0, 100);
+        sf.preserveVolume = r_.boolean(n, "surface", "preserve_volume", true);
+        sf.offset = float(r_.number(n, "surface", "offset", 0.0, -4.0 * sf.kernelRadius, 4.0 * sf.kernelRadius, false));
         sf.velocity = r_.boolean(n, "surface", "velocity", false);
         if (sf.kernelRadius > 8 * 8 * sf.voxelSize)
             r_.fail(n, "surface.kernel_radius", fmt::format("more than 64 voxels (got {} m with voxel_size {} m)",

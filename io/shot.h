@@ -45,6 +45,8 @@ struct ShotSurface {
     float kernelRadius = 0;   ///< default 2 s
     float iso = 0;            ///< 0 = the face-calibrated default (surfacer.h)
     int smoothing = 0;        ///< Gaussian passes on the level set
+    bool preserveVolume = true;  ///< smoothing keeps the volume
+    float offset = 0;         ///< [m] grow (> 0) or shrink (< 0) the surface
     bool velocity = false;    ///< write a `vel` grid
 };
 

@@ -163,6 +163,10 @@ std::vector<KeySpec> buildShotKeys() {
     add("surface.kernel_radius", V, "number", "[voxel_size, 64 voxels]", "2 s", Surf, "0.05", "metaball radius R [m]");
     add("surface.iso", V, "number", "(0, 1)", "face-calibrated", Surf, "0.5", "iso value of the field");
     add("surface.smoothing", V, "integer", "[0, 100]", "0", Surf, "2", "Gaussian passes on the level set");
+    add("surface.preserve_volume", V, "boolean", "", "true", Surf, "false",
+        "after smoothing, move the surface out until it holds its unsmoothed volume again");
+    add("surface.offset", V, "number", "[-4, 4] kernel_radius", "0", Surf, "0.002",
+        "then grow (> 0) or shrink (< 0) the surface by this distance [m]");
     add("surface.velocity", V, "boolean", "", "false", Surf, "true",
         "write a `vel` grid and, with a .ply mesh, every vertex's velocity (vx vy vz)");
 

@@ -42,6 +42,8 @@ SurfaceParams paramsOf(const Shot& shot) {
     sp.iso = shot.surface.iso;
     sp.particleSpacing = shot.sim.particleSpacing;
     sp.smoothingIterations = shot.surface.smoothing;
+    sp.preserveVolume = shot.surface.preserveVolume;
+    sp.offset = shot.surface.offset;
     sp.velocity = shot.surface.velocity;
     return sp;
 }
@@ -92,6 +94,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                 {"iso", resolvedIso(sp)},
                 {"lone_particle_radius", loneParticleRadius(sp)},
                 {"smoothing", sp.smoothingIterations},
+                {"preserve_volume", sp.preserveVolume},
+                {"offset", sp.offset},
                 {"velocity", sp.velocity}}
                .dump()
         << '\n';
@@ -139,7 +143,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         fs::remove(failedPath(shot, f), ec);
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
-        const std::string record = json{{"type", "frame"},
+        json rec = json{{"type", "frame"},
                     {"frame", f},
                     {"particles", p.size()},
                     {"triangles", r.mesh.triangles.size()},
@@ -152,8 +156,13 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                       {"write", writeSeconds}}},
                     {"peak_rss_mib", peakRssBytes() / kMiB},
                     {"mesh", shot.meshPath(f).string()},
-                    {"volume", shot.volumePath(f).string()}}
-                   .dump();
+                    {"volume", shot.volumePath(f).string()}};
+        if (sp.smoothingIterations > 0 || sp.offset != 0.f)  // what the filters did to the volume
+            rec["filtering"] = {{"volume_before_m3", r.filtering.volumeBefore},
+                                {"volume_smoothed_m3", r.filtering.volumeSmoothed},
+                                {"volume_after_m3", r.filtering.volumeAfter},
+                                {"volume_correction_m", r.filtering.volumeCorrection}};
+        const std::string record = rec.dump();
         appendFrameRecord(log, shot.surfaceLogPath(), f, record, opt.verbose);
         progress.update(res.framesWritten, fmt::format("frame {} | {} particles | {} triangles", f, p.size(),
                                                        r.mesh.triangles.size()));

@@ -10,7 +10,11 @@ struct SurfaceParams {
     float kernelRadius = 0.02f;  ///< metaball radius R [m]
     float iso = 0.f;             ///< iso value of phi; <= 0: faceIsoValue(particleSpacing, R)
     float particleSpacing = 0.01f;  ///< lattice spacing of the particles [m] (for the default iso)
-    int smoothingIterations = 0; ///< mean-curvature-free Gaussian passes on the level set (0 = none)
+    int smoothingIterations = 0; ///< Gaussian passes on the level set (0 = none)
+    /// After smoothing, move the surface along its normal until it encloses
+    /// the volume it had before (the passes alone shrink it).
+    bool preserveVolume = true;
+    float offset = 0.f;          ///< [m] then grow (> 0) or shrink (< 0) the surface by this distance
     bool velocity = false;       ///< also splat a `vel` vector grid
 };
 

@@ -13,6 +13,8 @@
 #include <cmath>
 #include <mutex>
 #include <stdexcept>
+#include <tuple>
+#include <utility>
 
 namespace sphfx {
 
@@ -153,6 +155,25 @@ openvdb::FloatGrid::Ptr distanceFromField(const openvdb::FloatGrid& phi, float i
     });
     openvdb::tools::pruneLevelSet(d->tree());
     return d;
+}
+
+/// |enclosed volume| [m^3] and area [m^2] of volumeToMesh's output
+/// (divergence theorem over triangles and split quads, in double).
+std::pair<double, double> meshVolumeAndArea(const std::vector<openvdb::Vec3s>& pts,
+                                            const std::vector<openvdb::Vec3I>& tris,
+                                            const std::vector<openvdb::Vec4I>& quads) {
+    double vol = 0, area = 0;
+    auto tri = [&](unsigned a, unsigned b, unsigned c) {
+        const openvdb::Vec3d p(pts[a]), q(pts[b]), r(pts[c]);
+        vol += p.dot(q.cross(r)) / 6.0;
+        area += 0.5 * (q - p).cross(r - p).length();
+    };
+    for (const auto& t : tris) tri(t[0], t[1], t[2]);
+    for (const auto& q : quads) {
+        tri(q[0], q[1], q[2]);
+        tri(q[0], q[2], q[3]);
+    }
+    return {std::fabs(vol), area};
 }
 
 void flipIfInward(TriangleMesh& m) {
@@ -298,13 +319,40 @@ SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) 
     std::vector<openvdb::Vec4I> quads;
     openvdb::tools::volumeToMesh(*out.density, points, tris, quads, double(iso), 0.0);
     out.levelSet = distanceFromField(*out.density, iso, 3.f);
-    if (sp.smoothingIterations > 0) {
+    const bool filtered = (sp.smoothingIterations > 0 || sp.offset != 0.f) && !points.empty();
+    if (filtered) {
+        // Volumes and areas from the meshes themselves (what is written),
+        // not from the level set: before the filter's first pass renormalises
+        // it, the level set's first-order distances make OpenVDB's
+        // levelSetVolume disagree with the mesh by several per cent.
+        auto remesh = [&] {
+            points.clear();
+            tris.clear();
+            quads.clear();
+            openvdb::tools::volumeToMesh(*out.levelSet, points, tris, quads, 0.0, 0.0);
+        };
         openvdb::tools::LevelSetFilter<openvdb::FloatGrid> filter(*out.levelSet);
+        SurfaceFiltering& fl = out.filtering;
+        fl.volumeBefore = meshVolumeAndArea(points, tris, quads).first;
         for (int i = 0; i < sp.smoothingIterations; ++i) filter.gaussian(1);
-        points.clear();
-        tris.clear();
-        quads.clear();
-        openvdb::tools::volumeToMesh(*out.levelSet, points, tris, quads, 0.0, 0.0);
+        remesh();
+        auto [volume, area] = meshVolumeAndArea(points, tris, quads);
+        fl.volumeSmoothed = fl.volumeAfter = volume;
+        // Give back what the passes took: move out by (V0 - V) / A, again
+        // while more than 0.1 % off (the area changes as the surface moves).
+        for (int round = 0; sp.preserveVolume && sp.smoothingIterations > 0 && round < 4; ++round) {
+            if (!(std::fabs(fl.volumeAfter - fl.volumeBefore) > 1e-3 * fl.volumeBefore) || !(area > 0)) break;
+            const double grow = (fl.volumeBefore - fl.volumeAfter) / area;
+            filter.offset(float(-grow));  // a level set's offset moves it inwards
+            fl.volumeCorrection += grow;
+            remesh();
+            std::tie(volume, area) = meshVolumeAndArea(points, tris, quads);
+            fl.volumeAfter = volume;
+        }
+        if (sp.offset != 0.f) {
+            filter.offset(-sp.offset);
+            remesh();
+        }
     }
     out.levelSet->setName("surface");
     out.levelSet->setGridClass(openvdb::GRID_LEVEL_SET);
@@ -323,8 +371,8 @@ SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) 
     flipIfInward(m);
     // Normals: -grad phi (the field falls outwards), central differences.
     m.normals.resize(m.vertices.size());
-    const openvdb::FloatGrid& field = sp.smoothingIterations > 0 ? *out.levelSet : *out.density;
-    const float sign = sp.smoothingIterations > 0 ? 1.f : -1.f;  // SDF grows outwards
+    const openvdb::FloatGrid& field = filtered ? *out.levelSet : *out.density;
+    const float sign = filtered ? 1.f : -1.f;  // SDF grows outwards
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m.vertices.size(), 1024), [&](const auto& r) {
         // GridSampler keeps a reference to the accessor: it must outlive the
         // sampler (a temporary here was a use-after-scope, found by ASan).

@@ -15,6 +15,13 @@
 /// faces (half a spacing beyond the outer centres). A lone particle is then
 /// a sphere of radius R sqrt(1 - iso^(1/3)).
 ///
+/// Filters (surface.smoothing, preserve_volume, offset) act on the level
+/// set, in that order: Gaussian passes (OpenVDB's LevelSetFilter), then a
+/// move along the normal that gives back the volume the passes took
+/// (measured on the meshes, volume and area by the divergence theorem,
+/// repeated until within 0.1 %), then the user's offset in metres; the mesh
+/// is then taken from the filtered level set.
+///
 /// Sparse and deterministic: only leaves within R of a particle exist; each
 /// leaf is filled by one task from the particles near it, in input order, so
 /// the grid and mesh are bitwise the same whatever the thread count.
@@ -32,12 +39,21 @@ struct SurfaceTimings {
     double field = 0, levelSet = 0, mesh = 0;
 };
 
+/// What the level-set filters did (all zero without smoothing or offset).
+struct SurfaceFiltering {
+    double volumeBefore = 0;      ///< [m^3] enclosed by the unfiltered mesh
+    double volumeSmoothed = 0;    ///< [m^3] after the Gaussian passes alone
+    double volumeCorrection = 0;  ///< [m] outward move that restored the volume
+    double volumeAfter = 0;       ///< [m^3] after smoothing (and its correction), before the offset
+};
+
 struct SurfaceResult {
     openvdb::FloatGrid::Ptr density;   ///< fog volume `density` (phi), background 0
     openvdb::FloatGrid::Ptr levelSet;  ///< `surface`: signed distance [m], negative inside
     openvdb::Vec3SGrid::Ptr velocity;  ///< `vel` (only if requested), weighted mean velocity
     TriangleMesh mesh;
     SurfaceTimings timings;
+    SurfaceFiltering filtering;
 };
 
 /// Surface one frame. Throws std::invalid_argument for bad parameters.

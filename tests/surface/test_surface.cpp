@@ -115,6 +115,84 @@ TEST(Surface, PackedSphereIsClosedAndHoldsTheParticlesVolume) {
     EXPECT_NEAR(vol / expected, 1.0, 0.03);
 }
 
+TEST(Surface, SmoothingKeepsTheVolumeWithinOnePercent) {
+    // Gaussian passes on the level set round edges and corners off and so
+    // shrink the fluid; with preserve_volume (the default) the surface is
+    // moved back out until it holds its unsmoothed volume.
+    const float s = 0.01f;
+    ParticleFrame ball = lattice(s, 10 * s, 0.003f, -0.002f, 0.001f);
+    ParticleFrame block;
+    for (int i = 0; i < 24; ++i)
+        for (int j = 0; j < 12; ++j)
+            for (int k = 0; k < 12; ++k) {
+                block.px.push_back((i + 0.5f) * s);
+                block.py.push_back((j + 0.5f) * s);
+                block.pz.push_back((k + 0.5f) * s);
+                block.vx.push_back(0);
+                block.vy.push_back(0);
+                block.vz.push_back(0);
+                block.density.push_back(1000);
+                block.id.push_back(uint32_t(block.id.size()));
+            }
+    for (const auto& [name, p] : {std::pair{"ball", &ball}, std::pair{"block", &block}}) {
+        SurfaceParams sp;
+        sp.kernelRadius = 2 * s;
+        sp.particleSpacing = s;
+        sp.voxelSize = 0.5f * s;
+        auto volume = [&](const SurfaceParams& q, SurfaceResult* keep = nullptr) {
+            SurfaceResult r = surfaceParticles(*p, q);
+            if (keep || q.smoothingIterations == 0) expectClosedManifoldOutward(r.mesh, name);
+            Built b = toSurfaceMesh(r.mesh);
+            const double v = PMP::volume(b.sm);
+            if (keep) *keep = std::move(r);
+            return v;
+        };
+        const double v0 = volume(sp);
+        for (int passes : {2, 8}) {
+            sp.smoothingIterations = passes;
+            sp.preserveVolume = false;
+            const double shrunk = volume(sp);
+            sp.preserveVolume = true;
+            SurfaceResult r;
+            const double kept = volume(sp, &r);
+            std::printf("%s, %d passes: unsmoothed %.5g m^3, smoothed %+.2f %%, volume-preserving %+.3f %% "
+                        "(moved out %.3g voxels)\n",
+                        name, passes, v0, 100 * (shrunk / v0 - 1), 100 * (kept / v0 - 1),
+                        r.filtering.volumeCorrection / sp.voxelSize);
+            EXPECT_NEAR(kept / v0, 1.0, 0.01) << name << ", " << passes << " passes";
+            // the filter's own measure agrees with the mesh's
+            EXPECT_NEAR(r.filtering.volumeAfter / r.filtering.volumeBefore, 1.0, 2e-3) << name;
+            EXPECT_GT(r.filtering.volumeCorrection, 0.0) << name;
+        }
+    }
+}
+
+TEST(Surface, OffsetMovesTheSurfaceByTheGivenDistance) {
+    // A lone particle is a sphere of known radius: an offset of d metres
+    // makes it a sphere of radius r0 + d, out and in, beyond the level
+    // set's narrow band (3 voxels) too.
+    ParticleFrame p = lattice(1.f, 0.f, 0.013f, -0.4f, 0.21f);
+    SurfaceParams sp;
+    sp.kernelRadius = 0.2f;
+    sp.particleSpacing = 0.1f;
+    sp.voxelSize = 0.01f;
+    const double r0 = loneParticleRadius(sp);
+    for (float d : {0.05f, 0.012f, -0.03f}) {
+        sp.offset = d;
+        const SurfaceResult r = surfaceParticles(p, sp);
+        expectClosedManifoldOutward(r.mesh, "offset sphere");
+        double worst = 0;
+        for (const auto& v : r.mesh.vertices) {
+            const double dist =
+                std::sqrt(std::pow(v[0] - 0.013, 2) + std::pow(v[1] + 0.4, 2) + std::pow(v[2] - 0.21, 2));
+            worst = std::max(worst, std::fabs(dist - (r0 + d)));
+        }
+        std::printf("offset %+.3f m: radius %.4f m expected, largest vertex error %.2f voxels\n", d, r0 + d,
+                    worst / sp.voxelSize);
+        EXPECT_LT(worst, sp.voxelSize) << "offset " << d;
+    }
+}
+
 TEST(Surface, TwoSeparatedBlobsGiveTwoComponents) {
     const float s = 0.01f;
     ParticleFrame a = lattice(s, 4 * s, 0, 0, 0), b = lattice(s, 4 * s, 0.2f, 0.05f, 0);
