@@ -621,12 +621,14 @@ private:
         const YAML::Node n = r_.block(root_, "", "surface");
         sf.voxelSize = float(r_.number(n, "surface", "voxel_size", 0.5 * s, 0.0, HUGE_VAL, true));
         sf.kernelRadius = float(r_.number(n, "surface", "kernel_radius", 2.0 * s, 0.0, HUGE_VAL, true));
+        // The float's shortest decimal form, so a range in a message reads 0.04, not 0.0399999991
+        const double R = std::stod(fmt::format("{}", sf.kernelRadius));
         sf.iso = float(r_.number(n, "surface", "iso", 0.0, 0.0, 1.0, true));
         if (r_.has(n, "surface", "iso") && sf.iso >= 1.f)
             r_.fail(n["iso"], "surface.iso", fmt::format("out of range (got {}, expected in (0, 1))", sf.iso));
         sf.smoothing = r_.integer(n, "surface", "smoothing", 0, 0, 100);
         sf.preserveVolume = r_.boolean(n, "surface", "preserve_volume", true);
-        sf.offset = float(r_.number(n, "surface", "offset", 0.0, -4.0 * sf.kernelRadius, 4.0 * sf.kernelRadius, false));
+        sf.offset = float(r_.number(n, "surface", "offset", 0.0, -4.0 * R, 4.0 * R, false));
         sf.velocity = r_.boolean(n, "surface", "velocity", false);
         if (sf.kernelRadius > 8 * 8 * sf.voxelSize)
             r_.fail(n, "surface.kernel_radius", fmt::format("more than 64 voxels (got {} m with voxel_size {} m)",

@@ -93,6 +93,13 @@ TEST(Shot, OutOfRangeValuesAreRejectedNotClamped) {
               std::string::npos);
     EXPECT_NE(errorOf(replaced("max_substeps: 500", "max_substeps: 0")).find("solver.max_substeps: out of range"),
               std::string::npos);
+    // surface.offset is bounded by the kernel radius (2 s = 0.04 m here), printed as the user wrote it
+    const std::string off = errorOf(kGood, {"surface.offset=-0.5"});
+    EXPECT_NE(off.find("surface.offset: out of range (got -0.5, expected in [-0.16, 0.16])"), std::string::npos) << off;
+    const Shot ok = loadShotFromString(kGood, "shot.yaml", "/base", {"surface.offset=-0.01", "surface.preserve_volume=false"});
+    EXPECT_FLOAT_EQ(ok.surface.offset, -0.01f);
+    EXPECT_FALSE(ok.surface.preserveVolume);
+    EXPECT_TRUE(loadShotFromString(kGood, "shot.yaml", "/base").surface.preserveVolume);
 }
 
 TEST(Shot, EmptyOrBadFrameRange) {
