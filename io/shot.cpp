@@ -628,6 +628,7 @@ private:
             r_.fail(n["iso"], "surface.iso", fmt::format("out of range (got {}, expected in (0, 1))", sf.iso));
         sf.smoothing = r_.integer(n, "surface", "smoothing", 0, 0, 100);
         sf.preserveVolume = r_.boolean(n, "surface", "preserve_volume", true);
+        sf.minComponentVolume = r_.number(n, "surface", "min_component_volume", 0.0, 0.0, HUGE_VAL, false);
         sf.offset = float(r_.number(n, "surface", "offset", 0.0, -4.0 * R, 4.0 * R, false));
         sf.velocity = r_.boolean(n, "surface", "velocity", false);
         if (sf.kernelRadius > 8 * 8 * sf.voxelSize)

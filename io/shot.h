@@ -47,6 +47,7 @@ struct ShotSurface {
     int smoothing = 0;        ///< Gaussian passes on the level set
     bool preserveVolume = true;  ///< smoothing keeps the volume
     float offset = 0;         ///< [m] grow (> 0) or shrink (< 0) the surface
+    double minComponentVolume = 0;  ///< [m^3] drop closed pieces enclosing less
     bool velocity = false;    ///< write a `vel` grid
 };
 

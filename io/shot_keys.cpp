@@ -167,6 +167,8 @@ std::vector<KeySpec> buildShotKeys() {
         "after smoothing, move the surface out until it holds its unsmoothed volume again");
     add("surface.offset", V, "number", "[-4, 4] kernel_radius", "0", Surf, "0.002",
         "then grow (> 0) or shrink (< 0) the surface by this distance [m]");
+    add("surface.min_component_volume", V, "number", ">= 0", "0", Surf, "1e-7",
+        "then drop every closed piece of surface enclosing less (stray drops) [m^3]; 0 keeps all");
     add("surface.velocity", V, "boolean", "", "false", Surf, "true",
         "write a `vel` grid and, with a .ply mesh, every vertex's velocity (vx vy vz)");
 

@@ -44,6 +44,7 @@ SurfaceParams paramsOf(const Shot& shot) {
     sp.smoothingIterations = shot.surface.smoothing;
     sp.preserveVolume = shot.surface.preserveVolume;
     sp.offset = shot.surface.offset;
+    sp.minComponentVolume = shot.surface.minComponentVolume;
     sp.velocity = shot.surface.velocity;
     return sp;
 }
@@ -96,6 +97,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                 {"smoothing", sp.smoothingIterations},
                 {"preserve_volume", sp.preserveVolume},
                 {"offset", sp.offset},
+                {"min_component_volume", sp.minComponentVolume},
                 {"velocity", sp.velocity}}
                .dump()
         << '\n';
@@ -162,6 +164,10 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                                 {"volume_smoothed_m3", r.filtering.volumeSmoothed},
                                 {"volume_after_m3", r.filtering.volumeAfter},
                                 {"volume_correction_m", r.filtering.volumeCorrection}};
+        if (sp.minComponentVolume > 0)
+            rec["components"] = {{"found", r.filtering.components},
+                                 {"removed", r.filtering.componentsRemoved},
+                                 {"volume_removed_m3", r.filtering.volumeRemoved}};
         const std::string record = rec.dump();
         appendFrameRecord(log, shot.surfaceLogPath(), f, record, opt.verbose);
         progress.update(res.framesWritten, fmt::format("frame {} | {} particles | {} triangles", f, p.size(),

@@ -15,6 +15,9 @@ struct SurfaceParams {
     /// the volume it had before (the passes alone shrink it).
     bool preserveVolume = true;
     float offset = 0.f;          ///< [m] then grow (> 0) or shrink (< 0) the surface by this distance
+    /// [m^3] then drop every closed piece of surface enclosing less (stray
+    /// drops); 0 keeps everything.
+    double minComponentVolume = 0;
     bool velocity = false;       ///< also splat a `vel` vector grid
 };
 

@@ -3,7 +3,11 @@
 #include "neighbor_grid.h"
 
 #include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/Composite.h>
 #include <openvdb/tools/LevelSetFilter.h>
+#include <openvdb/tools/LevelSetMeasure.h>
+#include <openvdb/tools/LevelSetUtil.h>
+#include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <tbb/parallel_for.h>
@@ -176,6 +180,70 @@ std::pair<double, double> meshVolumeAndArea(const std::vector<openvdb::Vec3s>& p
     return {std::fabs(vol), area};
 }
 
+/// surface.min_component_volume: split the level set into its closed
+/// pieces (OpenVDB's segmentSDF), measure each (levelSetVolume, on the
+/// level set renormalised first if no filter has done it), and rebuild the
+/// level set from the pieces kept (csgUnion). The fog and `vel` lose their
+/// voxels within a kernel radius of a dropped piece, except where a kept
+/// piece is as near. Returns whether anything was dropped. Deterministic:
+/// the decision per piece depends only on the piece.
+bool dropSmallComponents(SurfaceResult& out, const SurfaceParams& sp, bool renormalised) {
+    if (!renormalised) {
+        openvdb::tools::LevelSetFilter<openvdb::FloatGrid> f(*out.levelSet);
+        f.normalize();
+    }
+    std::vector<openvdb::FloatGrid::Ptr> pieces;
+    openvdb::tools::segmentSDF(*out.levelSet, pieces);
+    SurfaceFiltering& fl = out.filtering;
+    fl.components = pieces.size();
+    std::vector<openvdb::FloatGrid::Ptr> kept, dropped;
+    for (auto& g : pieces) {
+        const double v = openvdb::tools::levelSetVolume(*g);
+        if (v < sp.minComponentVolume) {
+            fl.volumeRemoved += std::max(v, 0.0);
+            dropped.push_back(g);
+        } else {
+            kept.push_back(g);
+        }
+    }
+    fl.componentsRemoved = dropped.size();
+    if (dropped.empty()) return false;
+    // Where the dropped pieces' fields reach (a kernel radius beyond their
+    // band), minus where the kept ones' do.
+    const int reach = int(std::ceil(sp.kernelRadius / sp.voxelSize)) + 1;
+    auto reachOf = [&](const std::vector<openvdb::FloatGrid::Ptr>& gs) {
+        openvdb::BoolTree::Ptr m(new openvdb::BoolTree(false));
+        for (const auto& g : gs) m->topologyUnion(g->tree());
+        openvdb::tools::dilateActiveValues(*m, reach, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                           openvdb::tools::EXPAND_TILES);
+        return m;
+    };
+    openvdb::BoolTree::Ptr clear = reachOf(dropped);
+    if (!kept.empty()) clear->topologyDifference(*reachOf(kept));
+    // The level set: the kept pieces' union (all outside if none is kept).
+    const float background = out.levelSet->background();
+    openvdb::FloatGrid::Ptr ls = openvdb::FloatGrid::create(background);
+    ls->setTransform(out.levelSet->transform().copy());
+    ls->setGridClass(openvdb::GRID_LEVEL_SET);
+    ls->setName(out.levelSet->getName());
+    for (auto& g : kept) openvdb::tools::csgUnion(*ls, *g);
+    out.levelSet = ls;
+    // The fog and velocity lose the dropped pieces' voxels.
+    auto clearIn = [&](auto& grid) {
+        using GridT = std::remove_reference_t<decltype(grid)>;
+        typename GridT::Accessor acc = grid.getAccessor();
+        for (auto it = clear->cbeginValueOn(); it; ++it) {
+            openvdb::CoordBBox box;
+            it.getBoundingBox(box);
+            for (auto c = box.begin(); c; ++c) acc.setValueOff(*c, grid.background());
+        }
+        openvdb::tools::pruneInactive(grid.tree());
+    };
+    clearIn(*out.density);
+    if (out.velocity) clearIn(*out.velocity);
+    return true;
+}
+
 void flipIfInward(TriangleMesh& m) {
     double vol = 0;  // divergence theorem: sum of signed tetra volumes
     for (const auto& t : m.triangles) {
@@ -319,7 +387,7 @@ SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) 
     std::vector<openvdb::Vec4I> quads;
     openvdb::tools::volumeToMesh(*out.density, points, tris, quads, double(iso), 0.0);
     out.levelSet = distanceFromField(*out.density, iso, 3.f);
-    const bool filtered = (sp.smoothingIterations > 0 || sp.offset != 0.f) && !points.empty();
+    bool filtered = (sp.smoothingIterations > 0 || sp.offset != 0.f) && !points.empty();
     if (filtered) {
         // Volumes and areas from the meshes themselves (what is written),
         // not from the level set: before the filter's first pass renormalises
@@ -352,6 +420,15 @@ SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) 
         if (sp.offset != 0.f) {
             filter.offset(-sp.offset);
             remesh();
+        }
+    }
+    if (sp.minComponentVolume > 0 && !points.empty()) {
+        if (dropSmallComponents(out, sp, filtered)) {
+            points.clear();
+            tris.clear();
+            quads.clear();
+            openvdb::tools::volumeToMesh(*out.levelSet, points, tris, quads, 0.0, 0.0);
+            filtered = true;  // the mesh and its normals now come from the level set
         }
     }
     out.levelSet->setName("surface");

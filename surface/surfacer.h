@@ -16,7 +16,9 @@
 /// a sphere of radius R sqrt(1 - iso^(1/3)).
 ///
 /// Filters (surface.smoothing, preserve_volume, offset) act on the level
-/// set, in that order: Gaussian passes (OpenVDB's LevelSetFilter), then a
+/// set, in that order (then, with min_component_volume, the closed pieces
+/// enclosing less are dropped from the level set, the fog and `vel` near
+/// them, and the mesh): Gaussian passes (OpenVDB's LevelSetFilter), then a
 /// move along the normal that gives back the volume the passes took
 /// (measured on the meshes, volume and area by the divergence theorem,
 /// repeated until within 0.1 %), then the user's offset in metres; the mesh
@@ -45,6 +47,9 @@ struct SurfaceFiltering {
     double volumeSmoothed = 0;    ///< [m^3] after the Gaussian passes alone
     double volumeCorrection = 0;  ///< [m] outward move that restored the volume
     double volumeAfter = 0;       ///< [m^3] after smoothing (and its correction), before the offset
+    std::size_t components = 0;        ///< closed pieces of surface found (with min_component_volume)
+    std::size_t componentsRemoved = 0; ///< of them, enclosing less than min_component_volume
+    double volumeRemoved = 0;          ///< [m^3] they enclosed
 };
 
 struct SurfaceResult {

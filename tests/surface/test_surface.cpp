@@ -193,6 +193,67 @@ TEST(Surface, OffsetMovesTheSurfaceByTheGivenDistance) {
     }
 }
 
+TEST(Surface, PiecesSmallerThanTheMinimumVolumeAreDroppedEverywhere) {
+    // A ball of ~2,100 particles and three stray drops (one particle each,
+    // the nearest 3 kernel radii from the ball's surface): with a minimum
+    // volume between a drop's and the ball's, the mesh, the level set and
+    // the fog keep only the ball, and the ball is as it was.
+    const float s = 0.01f;
+    ParticleFrame p = lattice(s, 8 * s, 0, 0, 0);
+    const std::array<std::array<float, 3>, 3> drops{{{0.2f, 0.05f, 0.f}, {0.f, 0.14f, 0.01f}, {-0.15f, -0.1f, 0.f}}};
+    for (const auto& d : drops) {
+        p.px.push_back(d[0]);
+        p.py.push_back(d[1]);
+        p.pz.push_back(d[2]);
+        p.vx.push_back(0);
+        p.vy.push_back(0);
+        p.vz.push_back(0);
+        p.density.push_back(1000);
+        p.id.push_back(uint32_t(p.id.size()));
+    }
+    SurfaceParams sp;
+    sp.kernelRadius = 2 * s;
+    sp.particleSpacing = s;
+    sp.voxelSize = 0.5f * s;
+    const SurfaceResult all = surfaceParticles(p, sp);
+    Built a = toSurfaceMesh(all.mesh);
+    auto fa = a.sm.add_property_map<SM::Face_index, std::size_t>("f:cc").first;
+    ASSERT_EQ(PMP::connected_components(a.sm, fa), 4u);
+    const double drop = 4.0 / 3.0 * M_PI * std::pow(loneParticleRadius(sp), 3);
+    const double ball = PMP::volume(a.sm) - 3 * drop;
+    {
+        sp.minComponentVolume = 10 * drop;  // far below the ball (~240 drops)
+        const SurfaceResult r = surfaceParticles(p, sp);
+        expectClosedManifoldOutward(r.mesh, "ball without drops");
+        Built b = toSurfaceMesh(r.mesh);
+        auto fb = b.sm.add_property_map<SM::Face_index, std::size_t>("f:cc").first;
+        EXPECT_EQ(PMP::connected_components(b.sm, fb), 1u);
+        EXPECT_EQ(r.filtering.components, 4u);
+        EXPECT_EQ(r.filtering.componentsRemoved, 3u);
+        EXPECT_GT(r.filtering.volumeRemoved, 0.0);
+        EXPECT_NEAR(PMP::volume(b.sm) / ball, 1.0, 0.01);
+        for (const auto& v : r.mesh.vertices) EXPECT_LT(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 0.1);
+        // the drops are gone from the level set (outside) and the fog (no density)
+        auto ls = r.levelSet->getConstAccessor();
+        auto fog = r.density->getConstAccessor();
+        for (const auto& d : drops) {
+            const openvdb::Coord c = r.levelSet->transform().worldToIndexCellCentered(openvdb::Vec3d(d[0], d[1], d[2]));
+            EXPECT_GT(ls.getValue(c), 0.f) << d[0];
+            EXPECT_EQ(fog.getValue(c), 0.f) << d[0];
+            EXPECT_FALSE(fog.isValueOn(c)) << d[0];
+        }
+        // the ball's fog is untouched at its centre
+        EXPECT_GT(fog.getValue(openvdb::Coord(0, 0, 0)), 0.5f);
+        std::printf("%zu pieces, %zu dropped (%.3g m^3 measured, 3 drops %.3g m^3 as spheres), ball %.5g -> %.5g m^3\n",
+                    r.filtering.components, r.filtering.componentsRemoved,
+                    r.filtering.volumeRemoved, 3 * drop, ball, PMP::volume(b.sm));
+    }
+    // a minimum above everything leaves an empty surface, not an error
+    sp.minComponentVolume = 1.0;
+    const SurfaceResult none = surfaceParticles(p, sp);
+    EXPECT_TRUE(none.mesh.triangles.empty());
+}
+
 TEST(Surface, TwoSeparatedBlobsGiveTwoComponents) {
     const float s = 0.01f;
     ParticleFrame a = lattice(s, 4 * s, 0, 0, 0), b = lattice(s, 4 * s, 0.2f, 0.05f, 0);
