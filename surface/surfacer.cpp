@@ -213,7 +213,10 @@ bool dropSmallComponents(SurfaceResult& out, const SurfaceParams& sp, bool renor
     const int reach = int(std::ceil(sp.kernelRadius / sp.voxelSize)) + 1;
     auto reachOf = [&](const std::vector<openvdb::FloatGrid::Ptr>& gs) {
         openvdb::BoolTree::Ptr m(new openvdb::BoolTree(false));
-        for (const auto& g : gs) m->topologyUnion(g->tree());
+        for (const auto& g : gs) {
+            m->topologyUnion(g->tree());  // the band
+            m->topologyUnion(openvdb::tools::sdfInteriorMask(*g)->tree());  // and what is inside it
+        }
         openvdb::tools::dilateActiveValues(*m, reach, openvdb::tools::NN_FACE_EDGE_VERTEX,
                                            openvdb::tools::EXPAND_TILES);
         return m;

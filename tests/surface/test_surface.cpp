@@ -248,6 +248,30 @@ TEST(Surface, PiecesSmallerThanTheMinimumVolumeAreDroppedEverywhere) {
                     r.filtering.components, r.filtering.componentsRemoved,
                     r.filtering.volumeRemoved, 3 * drop, ball, PMP::volume(b.sm));
     }
+    // a piece thick enough to have an inside beyond the level set's band
+    // and the clearing's reach (a ball of radius 6 spacings, 12 voxels:
+    // under half the big ball's volume) loses its fog inside too
+    {
+        ParticleFrame q = p;
+        const ParticleFrame small = lattice(s, 6 * s, -0.3f, 0.2f, 0.f);
+        for (std::size_t i = 0; i < small.size(); ++i) {
+            q.px.push_back(small.px[i]);
+            q.py.push_back(small.py[i]);
+            q.pz.push_back(small.pz[i]);
+            q.vx.push_back(0);
+            q.vy.push_back(0);
+            q.vz.push_back(0);
+            q.density.push_back(1000);
+            q.id.push_back(uint32_t(q.id.size()));
+        }
+        sp.minComponentVolume = 0.5 * ball;
+        const SurfaceResult r = surfaceParticles(q, sp);
+        EXPECT_EQ(r.filtering.componentsRemoved, 4u);
+        const openvdb::Coord c = r.density->transform().worldToIndexCellCentered(openvdb::Vec3d(-0.3, 0.2, 0));
+        EXPECT_FALSE(r.density->getConstAccessor().isValueOn(c));
+        EXPECT_GT(r.levelSet->getConstAccessor().getValue(c), 0.f);
+        EXPECT_GT(r.density->getConstAccessor().getValue(openvdb::Coord(0, 0, 0)), 0.5f);
+    }
     // a minimum above everything leaves an empty surface, not an error
     sp.minComponentVolume = 1.0;
     const SurfaceResult none = surfaceParticles(p, sp);
