@@ -73,6 +73,19 @@ ParticleFrame lattice(float s, float radius, float cx, float cy, float cz) {
             }
     return p;
 }
+/// Append `from`'s particles to `to`, at rest, with ids after `to`'s.
+void appendAtRest(ParticleFrame& to, const ParticleFrame& from) {
+    for (std::size_t i = 0; i < from.size(); ++i) {
+        to.px.push_back(from.px[i]);
+        to.py.push_back(from.py[i]);
+        to.pz.push_back(from.pz[i]);
+        to.vx.push_back(0);
+        to.vy.push_back(0);
+        to.vz.push_back(0);
+        to.density.push_back(1000);
+        to.id.push_back(uint32_t(to.id.size()));
+    }
+}
 } // namespace
 
 TEST(Surface, LoneParticleIsASphereOfTheStatedRadius) {
@@ -201,16 +214,7 @@ TEST(Surface, PiecesSmallerThanTheMinimumVolumeAreDroppedEverywhere) {
     const float s = 0.01f;
     ParticleFrame p = lattice(s, 8 * s, 0, 0, 0);
     const std::array<std::array<float, 3>, 3> drops{{{0.2f, 0.05f, 0.f}, {0.f, 0.14f, 0.01f}, {-0.15f, -0.1f, 0.f}}};
-    for (const auto& d : drops) {
-        p.px.push_back(d[0]);
-        p.py.push_back(d[1]);
-        p.pz.push_back(d[2]);
-        p.vx.push_back(0);
-        p.vy.push_back(0);
-        p.vz.push_back(0);
-        p.density.push_back(1000);
-        p.id.push_back(uint32_t(p.id.size()));
-    }
+    for (const auto& d : drops) appendAtRest(p, lattice(1.f, 0.f, d[0], d[1], d[2]));
     SurfaceParams sp;
     sp.kernelRadius = 2 * s;
     sp.particleSpacing = s;
@@ -253,17 +257,7 @@ TEST(Surface, PiecesSmallerThanTheMinimumVolumeAreDroppedEverywhere) {
     // under half the big ball's volume) loses its fog inside too
     {
         ParticleFrame q = p;
-        const ParticleFrame small = lattice(s, 6 * s, -0.3f, 0.2f, 0.f);
-        for (std::size_t i = 0; i < small.size(); ++i) {
-            q.px.push_back(small.px[i]);
-            q.py.push_back(small.py[i]);
-            q.pz.push_back(small.pz[i]);
-            q.vx.push_back(0);
-            q.vy.push_back(0);
-            q.vz.push_back(0);
-            q.density.push_back(1000);
-            q.id.push_back(uint32_t(q.id.size()));
-        }
+        appendAtRest(q, lattice(s, 6 * s, -0.3f, 0.2f, 0.f));
         sp.minComponentVolume = 0.5 * ball;
         const SurfaceResult r = surfaceParticles(q, sp);
         EXPECT_EQ(r.filtering.componentsRemoved, 4u);
@@ -280,17 +274,8 @@ TEST(Surface, PiecesSmallerThanTheMinimumVolumeAreDroppedEverywhere) {
 
 TEST(Surface, TwoSeparatedBlobsGiveTwoComponents) {
     const float s = 0.01f;
-    ParticleFrame a = lattice(s, 4 * s, 0, 0, 0), b = lattice(s, 4 * s, 0.2f, 0.05f, 0);
-    for (std::size_t i = 0; i < b.size(); ++i) {
-        a.px.push_back(b.px[i]);
-        a.py.push_back(b.py[i]);
-        a.pz.push_back(b.pz[i]);
-        a.vx.push_back(0);
-        a.vy.push_back(0);
-        a.vz.push_back(0);
-        a.density.push_back(1000);
-        a.id.push_back(uint32_t(10000 + i));
-    }
+    ParticleFrame a = lattice(s, 4 * s, 0, 0, 0);
+    appendAtRest(a, lattice(s, 4 * s, 0.2f, 0.05f, 0));
     SurfaceParams sp;
     sp.kernelRadius = 2 * s;
     sp.particleSpacing = s;
