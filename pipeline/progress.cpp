@@ -34,13 +34,13 @@ void Progress::update(int done, const std::string& detail) {
     lastWithin_ = std::chrono::steady_clock::now();
 }
 
-void Progress::within(int done, double fraction, const std::string& detail) {
+void Progress::within(int done, double fraction, const std::function<std::string()>& detail) {
     if (quiet_) return;
     const auto now = std::chrono::steady_clock::now();
     if (std::chrono::duration<double>(now - lastWithin_).count() < withinInterval_) return;
     lastWithin_ = now;
     fraction = std::clamp(fraction, 0.0, 1.0);
-    draw(done + fraction, fmt::format("{}/{} ({:.0f} % of the next) {}", done, total_, 100 * fraction, detail));
+    draw(done + fraction, fmt::format("{}/{} ({:.0f} % of the next) {}", done, total_, 100 * fraction, detail()));
 }
 
 void Progress::draw(double done, const std::string& detail) {

@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <functional>
 #include <string>
 
 namespace sphfx {
@@ -20,7 +21,8 @@ public:
     /// particles). Throttled: a terminal redraws at most twice a second, a
     /// log (farm jobs) gets a line every 30 s (SPHFX_PROGRESS_SECONDS sets
     /// it), so a long frame still shows it is alive. The ETA counts the fraction.
-    void within(int done, double fraction, const std::string& detail);
+    /// `detail` is called only when a line is due (this runs every substep).
+    void within(int done, double fraction, const std::function<std::string()>& detail);
     void finish();
 
 private:

@@ -286,12 +286,13 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         const std::size_t particlesNow = solver->particles().size();
         // Within a long frame (millions of particles: minutes each), show it moving.
         solver->setSubstepObserver([&, frameStart, frameEnd, particlesNow, f](double t, int sub) {
-            progress.within(res.framesWritten, frameEnd > frameStart ? (t - frameStart) / (frameEnd - frameStart) : 1.0,
-                            fmt::format("frame {} | substep {} | t {:.5f} s | {} particles", f, sub, t, particlesNow));
+            progress.within(res.framesWritten, frameEnd > frameStart ? (t - frameStart) / (frameEnd - frameStart) : 1.0, [&] {
+                return fmt::format("frame {} | substep {} | t {:.5f} s | {} particles", f, sub, t, particlesNow);
+            });
         });
         FrameStats st;
         try {
-            st = solver->advanceTo(shot.frameTime(f), f);
+            st = solver->advanceTo(frameEnd, f);
         } catch (const SimulationError& e) {
             writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
             throw;

@@ -271,9 +271,8 @@ void WcsphSolver::densityPass() {
         const float scale = kern_.poly6Coef * (kMulti ? 1.f : mass_[0]);
         forEach<false, kMulti>([&](uint32_t i, const CellCandidates& c) {
             const int f = kMulti ? fl[i] : 0;
-            float sum = scale * densitySum<kMulti>(c, p_.px[i], p_.py[i], p_.pz[i], h2);
-            if (c.nb) sum += kern_.poly6Coef * restDensity_[f] * boundaryDensitySum(c, p_.px[i], p_.py[i], p_.pz[i], h2);
-            const float rho = sum;
+            float rho = scale * densitySum<kMulti>(c, p_.px[i], p_.py[i], p_.pz[i], h2);
+            if (c.nb) rho += kern_.poly6Coef * restDensity_[f] * boundaryDensitySum(c, p_.px[i], p_.py[i], p_.pz[i], h2);
             p_.density[i] = rho;
             const float pr = stiffness_[f] * (rho - restDensity_[f]);
             p_.pressure[i] = clamp ? std::max(pr, 0.f) : pr;
