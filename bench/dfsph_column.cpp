@@ -1,11 +1,16 @@
-// The DFSPH column that does not settle yet (issue 11; not a test: prints
-// figures). A 0.06 x 0.12 x 0.024 m column (spacing 4 mm, 2,700 particles)
+// The DFSPH resting column (issue 11; not a test: prints figures). A
+// 0.06 x 0.12 x 0.024 m column (spacing 4 mm, 2,700 particles, mu = 0.01)
 // on the floor of a closed box, from the rest lattice, in frames of
-// `frame` seconds (one substep each while dt_max >= frame):
+// `frame` seconds:
 //   dfsph_column [frame seconds = 0.005] [frames = 40]
 // Per frame: the density solve's iterations (100 = the limit: it stalled)
 // and its final predicted average compression, the measured average and
-// largest compression at the frame's end, the largest speed.
+// largest compression at the frame's end, the largest speed. Measured
+// (0.02 50, the step limit from the pressure's wave speed and XSPH of
+// dfsph.h): 15 substeps per 0.02 s, ~53 iterations per step, average
+// compression 0.050 %, largest 0.11 %, largest speed 60 mm/s at 0.2 s
+// (the lattice rearranging) falling to 7 mm/s at 1 s. Before both, the
+// same column reached 0.1-0.4 m/s and 1-2.5 % compression.
 #include "dfsph.h"
 #include "sources.h"
 

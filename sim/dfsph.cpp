@@ -12,7 +12,7 @@ using dfsph_internal::Cand;
 
 namespace {
 constexpr std::size_t kBlock = 4096;  // fixed blocks: error sums in a fixed order
-constexpr float kWarmStart = 0.5f;  // share of the previous step's kappa a solve starts from
+constexpr float kWarmStart = 0.5f;  // share of the previous step's kappa a solve starts from (1 overshoots)
 constexpr float kOmega = 0.5f;  // Jacobi relaxation (1 diverges: the diagonal is not dominant)
 
 /// Mass that makes a particle of the full cubic lattice sum (with the cubic
@@ -289,6 +289,38 @@ void DfsphSolver::nonPressurePass() {
     }));
 }
 
+void DfsphSolver::xsphPass(float eps) {
+    // Fluid neighbours only (real and images: images mirror their source's
+    // velocity as the wall type says, so a free-slip wall keeps its tangential
+    // flow); the pair weight 2 m_j / (rho_i + rho_j) is symmetric, so the sum
+    // of m v holds. Increments into anx_ (consumed) first: a Jacobi update.
+    const CubicKernel k = kern_;
+    forEach<Payload::Viscous>([&](uint32_t i, const Cand& c) {
+        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+        const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
+        const float rhoi = p_.density[i];
+        float sx = 0, sy = 0, sz = 0;
+        fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float, float, float, float r) {
+            const float rhoj = c.m[j] / c.q3[j];
+            const float w = 2.f * c.m[j] / (rhoi + rhoj) * k.W(r);
+            sx += w * (c.q0[j] - vxi);
+            sy += w * (c.q1[j] - vyi);
+            sz += w * (c.q2[j] - vzi);
+        });
+        anx_[i] = eps * sx;
+        any_[i] = eps * sy;
+        anz_[i] = eps * sz;
+    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            p_.vx[i] += anx_[i];
+            p_.vy[i] += any_[i];
+            p_.vz[i] += anz_[i];
+        }
+    });
+    refreshImageVelocities();
+}
+
 void DfsphSolver::accelPass(const std::vector<float>& kappa) {
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const CubicKernel k = kern_;
@@ -391,6 +423,8 @@ void DfsphSolver::prepare() {
     // Full neighbourhood count (3D, h = 2 s: 33); fewer than 60 % of it and
     // the particle is at a free surface: its divergence is not corrected.
     const int minNeighbours = int(0.6 * fullNeighbours_);
+    // Warm start stored as kappa_v dt: the divergence solve's source does not
+    // scale with dt, so kappa_v scales as 1/dt and kappa_v dt carries over.
     std::vector<float>& warmV = p_.state[kWarmDivergence];
     const float fdt = float(divergenceDt_);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
@@ -403,6 +437,7 @@ void DfsphSolver::prepare() {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) warmV[i] = kappaV_[i] * fdt;
     });
+    pressureSpeed_ = pressureSpeed();
     phases_.forces += since(t0);
     const auto t1 = Clock::now();
     nonPressurePass();
@@ -410,10 +445,34 @@ void DfsphSolver::prepare() {
     phases_.forces += since(t1);
 }
 
+float DfsphSolver::pressureSpeed() const {
+    const std::size_t n = p_.size();
+    if (!n) return 0.f;
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
+    const std::vector<float>& kappa = p_.state[kWarmDensity];
+    // p / rho = kappa rho, with rho0 for rho: the last density solve's
+    // pressures (the checkpointed warm start: a resume takes the same step).
+    const float pr = parallelMax([&](std::size_t i) { return kappa[i] * restDensity_[fl ? fl[i] : 0]; });
+    if (pr > 0.f) return std::sqrt(pr);
+    // No pressure yet (the first step, or free fall): the hydrostatic
+    // pressure of the fluid's height along gravity, sqrt(|g| H).
+    const float* g = params_.gravity;
+    const float gm = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    if (gm == 0.f) return 0.f;
+    const float ux = g[0] / gm, uy = g[1] / gm, uz = g[2] / gm;
+    // Heights relative to particle 0 (parallelMax starts from 0).
+    auto d = [&](std::size_t i) {
+        return ux * (p_.px[i] - p_.px[0]) + uy * (p_.py[i] - p_.py[0]) + uz * (p_.pz[i] - p_.pz[0]);
+    };
+    const float H = parallelMax(d) + parallelMax([&](std::size_t i) { return -d(i); }) + params_.particleSpacing;
+    return std::sqrt(gm * H);
+}
+
 double DfsphSolver::stableDt() const {
     const double h = kern_.h;
     double dt = params_.solver.maxDt;
     if (maxSpeed_ > 0) dt = std::min(dt, params_.solver.cfl * h / maxSpeed_);
+    if (pressureSpeed_ > 0) dt = std::min(dt, params_.solver.cfl * h / pressureSpeed_);
     if (maxAccel_ > 0) dt = std::min(dt, params_.solver.forceFactor * std::sqrt(h / maxAccel_));
     if (kinematicViscosityMax_ > 0)
         dt = std::min(dt, params_.solver.viscousFactor * h * h / (15.0 * kinematicViscosityMax_));
@@ -432,22 +491,22 @@ void DfsphSolver::finish(double dt) {
         }
     });
     refreshImageVelocities();
+    if (params_.solver.xsph > 0) xsphPass(float(params_.solver.xsph));
     ratePass();  // Drho*/Dt at v*
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     std::vector<float>& warm = p_.state[kWarmDensity];
-    const float dt2 = fdt * fdt;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
             const float rho0 = restDensity_[fl ? fl[i] : 0];
             const float rhoStar = p_.density[i] + fdt * rate_[i];
             source_[i] = rho0 - rhoStar;
-            kappa_[i] = rhoStar > rho0 ? kWarmStart * warm[i] / dt2 : 0.f;
+            kappa_[i] = rhoStar > rho0 ? kWarmStart * warm[i] : 0.f;  // kappa itself: a pressure, whatever dt
         }
     });
     if (n) solve(kappa_, dt, 2, density_);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            warm[i] = kappa_[i] * dt2;
+            warm[i] = kappa_[i];
             p_.pressure[i] = kappa_[i] * p_.density[i] * p_.density[i];
         }
     });

@@ -7,7 +7,9 @@
 ///   2. divergence solve: pressures kappa_v (= p / rho^2) that remove the
 ///      compression rate, v += dt a(kappa_v);
 ///   3. non-pressure accelerations (gravity, viscosity, force fields), the
-///      step from the flow speed (dt <= cfl h / |v|max, max_dt), v* = v + dt a;
+///      step from the flow speed and from the pressure's wave speed
+///      (dt <= cfl h / |v|max, dt <= cfl h / sqrt(max p/rho), max_dt),
+///      v* = v + dt a, then XSPH smoothing of v* (SolverParams::xsph);
 ///   4. constant-density solve: kappa with rho_i + dt Drho*_i/Dt + dt^2 (A kappa)_i
 ///      = rho0, v += dt a(kappa);
 ///   5. x += dt v (the core: walls, colliders, emitters).
@@ -20,9 +22,28 @@
 /// mean_i max((A)_i - s_i, 0) / rho0_i is at most max_density_error (density)
 /// or max_divergence_error / dt (divergence), after the minimum and before
 /// the maximum iterations. Warm start: each solve starts from half of the
-/// previous step's kappa dt^k (stored dt-scaled in the particle state, so it
-/// survives an adaptive step and a resume); the density warm start only
-/// where rho* > rho0.
+/// previous step's value, stored in the particle state (so a resume
+/// continues bitwise): the density solve's kappa itself (a pressure /
+/// rho^2, whatever the step; stored as kappa dt^2 a step-size drop from 5
+/// to 0.74 ms multiplied the warm pressure by 23), the divergence solve's as
+/// kappa_v dt (its source does not scale with dt); the density warm start
+/// only where rho* > rho0. A full warm start (1 instead of 1/2) launches
+/// the column's top layers at 1 m/s.
+///
+/// Why the second step limit and XSPH (measured on a 12 cm column at 4 mm,
+/// bench/dfsph_column): on the lattice with h = 2 s, layers moving in
+/// alternating directions have zero SPH divergence to first order, so
+/// neither solve sees that mode, while the real density responds at second
+/// order (12.4 kg/m^3 in one 5 ms step, against < 0.001 between the solve's
+/// linear prediction and its linearisation). Its restoring force is the
+/// pressure's geometric stiffness, integrated explicitly: stable only for
+/// dt below ~h / sqrt(p/rho), a wave speed sqrt(g depth). Largest
+/// compression at mu = 0.01: 5 ms steps 40 %, 2.5 ms 4.6 %. With the limit
+/// at cfl 0.2 (1.5 ms there) the mode still grew at mu <= 0.01 (speeds
+/// 0.1-0.4 m/s); XSPH at 0.05 damps it (it averages velocities with W,
+/// which sees alternating layers) and leaves smooth flow nearly alone.
+/// Before the first density solve the wave speed is estimated from the
+/// fluid's height, sqrt(|g| H).
 ///
 /// Boundaries: domain walls by the core's mirror images (an image carries
 /// its source's kappa and its mirrored acceleration); collider solids by
@@ -33,10 +54,13 @@
 /// the seed's viscosity-kernel Laplacian, explicit, as in WCSPH.
 ///
 /// Status: NOT registered as a shot method yet. Deterministic across thread
-/// counts and momentum-conserving (tests/sim/test_dfsph.cpp), but a column
-/// at rest does not settle: bench/dfsph_column shows the first density
-/// solve stalling at its 100 iterations and the measured compression
-/// leaving the predicted one (frame 3: 0.30 % predicted, 1.44 % measured).
+/// counts, resumable bitwise, momentum-conserving, and a water column holds
+/// 0.05 % average compression with its lower-half pressure within 1.6 % of
+/// rho0 g d (tests/sim/test_dfsph.cpp). Missing for a shot method (issue
+/// 11): rest in the issue's sense (15 mm/s largest speed after 1 s, the
+/// solve's tolerance sets that floor), and speed: ~50 Jacobi iterations per
+/// step at rest and ~10 in a dam break make it slower than WCSPH at equal
+/// compression on the scenes measured (README).
 #pragma once
 
 #include "kernels.h"
@@ -89,6 +113,11 @@ private:
     /// Drho/Dt at the current velocities into rate_.
     void ratePass();
     void nonPressurePass();
+    /// XSPH smoothing of the velocities (SolverParams::xsph).
+    void xsphPass(float eps);
+    /// sqrt(max p / rho) of the stored pressures, or of the fluid's height
+    /// under gravity before any (the step limit's wave speed).
+    float pressureSpeed() const;
     /// Pressure accelerations from kappa into ax_ (images read it mirrored).
     void accelPass(const std::vector<float>& kappa);
     /// One solve (density if k = 2, divergence if k = 1) from source_.
@@ -109,6 +138,7 @@ private:
     int fullNeighbours_ = 0;            // neighbours of an interior lattice particle
     float boundaryMaxSpeed_ = 0;        // fastest collider sample [m/s] (CFL)
     float kinematicViscosityMax_ = 0, maxAccel_ = 0, maxSpeed_ = 0;
+    float pressureSpeed_ = 0;           // pressureSpeed() at this step [m/s]
     bool anyViscosity_ = false;
     double divergenceDt_ = 0;
     SolveStats density_, divergence_;

@@ -47,6 +47,10 @@ struct SolverParams {
     int minDensityIterations = 2, maxDensityIterations = 100;
     int minDivergenceIterations = 1, maxDivergenceIterations = 100;
     double maxDt = 0.005;                ///< [s] longest substep
+    /// XSPH velocity smoothing per substep (dfsph.h): v_i += xsph sum_j
+    /// 2 m_j / (rho_i + rho_j) (v_j - v_i) W_ij. It damps the lattice's
+    /// odd-even mode, which neither pressure solve sees.
+    double xsph = 0.05;
 };
 
 struct SimParams {

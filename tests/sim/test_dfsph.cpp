@@ -12,6 +12,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <random>
 
 using namespace sphfx;
@@ -76,6 +77,82 @@ TEST(Dfsph, BitwiseIdenticalAcrossThreadCounts) {
                 st.substeps, st.densitySolve.meanIterations(), st.densitySolve.maxIterations,
                 st.divergenceSolve.meanIterations(), st.divergenceSolve.maxIterations, 100 * st.averageCompression,
                 100 * st.maxDensityError);
+}
+
+TEST(Dfsph, ResumedFromItsParticlesAndWarmStartsContinuesBitwise) {
+    // What a checkpoint holds (particles, warm starts, next id) is all the
+    // solver needs: the step limits come from it, not from hidden members.
+    SimParams p = dfsphWater(box(0, 0, 0, 0.16f, 0.1f, 0.02f), 0.004f, 0.001f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.04f, 0.08f, 0.02f));
+    auto straight = make(p, initial(p));
+    auto first = make(p, initial(p));
+    for (int f = 1; f <= 6; ++f) straight->advanceTo(0.01 * f, f);
+    for (int f = 1; f <= 3; ++f) first->advanceTo(0.01 * f, f);
+    auto resumed = std::make_unique<DfsphSolver>(p, first->particles(), first->nextId());
+    for (int f = 4; f <= 6; ++f) resumed->advanceTo(0.01 * f, f);
+    expectBitwiseEqual(straight->particles(), resumed->particles());
+}
+
+TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
+    // The column: 0.06 x 0.12 x 0.036 m of water (mu = 0.001 Pa s)
+    // at 6 mm on the floor of a closed box, settled 0.5 s, then 50
+    // snapshots every 0.01 s. Before the step limit from the pressure's wave
+    // speed and the XSPH term (dfsph.h) this column blew up within 0.3 s
+    // (bad_array_new_length from non-finite positions); measured now: average
+    // compression 0.052 %, lower-half layer pressure within 1.6 % of
+    // rho0 g d (2.4 % at mu = 0.01, 1.5 % at 0.5), largest rho/rho0 - 1
+    // 0.74 %. Not at rest in the sense: the lattice rearranges at
+    // ~0.2 s and the largest speed is still 15 mm/s after 1 s (median a few
+    // mm/s), against the 1 mm/s; printed, not asserted.
+    const float s = 0.006f, H0 = 0.12f;
+    SimParams p = dfsphWater(box(0, 0, 0, 0.06f, 0.2f, 0.036f), s, 0.001f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.06f, H0, 0.036f));
+    auto solver = make(p, initial(p));
+    double t = 0;
+    int frame = 0;
+    double worstMax = 0, compression = 0, lastSpeed = 0, topSum = 0;
+    for (; frame < 25; ++frame) {
+        t += 0.02;
+        worstMax = std::max(worstMax, solver->advanceTo(t, frame + 1).maxDensityError);
+    }
+    std::map<int, double> pSum, dSum;
+    std::map<int, int> count;
+    const int snaps = 50;
+    for (int k = 0; k < snaps; ++k) {
+        t += 0.01;
+        const FrameStats st = solver->advanceTo(t, ++frame);
+        EXPECT_EQ(st.densitySolve.unconverged, 0) << "at t = " << t;
+        worstMax = std::max(worstMax, st.maxDensityError);
+        compression += st.averageCompression / snaps;
+        lastSpeed = st.maxSpeed;
+        const ParticleFrame& q = solver->particles();
+        double top = 0;
+        for (std::size_t i = 0; i < q.size(); ++i) top = std::max(top, double(q.py[i]));
+        const double H = top + 0.5 * s;
+        topSum += H / snaps;
+        for (std::size_t i = 0; i < q.size(); ++i) {
+            const int L = int(q.py[i] / s);
+            pSum[L] += q.pressure[i];
+            dSum[L] += H - q.py[i];
+            ++count[L];
+        }
+    }
+    EXPECT_LE(compression, 0.001);  // the 0.1 %
+    EXPECT_LE(worstMax, 0.01);
+    double worst = 0;
+    int layers = 0;
+    for (auto& [L, n] : count) {
+        const double pMean = pSum[L] / n, dMean = dSum[L] / n;
+        if (dMean < 0.5 * topSum) continue;
+        ++layers;
+        const double rel = std::fabs(pMean / (1000.0 * 9.81 * dMean) - 1.0);
+        worst = std::max(worst, rel);
+        EXPECT_LE(rel, 0.02) << "layer at y = " << L * s << " depth " << dMean << " p " << pMean;
+    }
+    EXPECT_GE(layers, 8);
+    std::printf("dfsph hydrostatic: average compression %.4f%%, largest %.3f%%, worst lower-half layer pressure "
+                "%.2f%%, largest speed at the end %.1f mm/s\n",
+                100 * compression, 100 * worstMax, 100 * worst, 1000 * lastSpeed);
 }
 
 TEST(Dfsph, MomentumConservedWithoutGravityAndWalls) {
