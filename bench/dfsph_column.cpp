@@ -1,31 +1,88 @@
 // The DFSPH resting column (issue 11; not a test: prints figures). A
 // 0.06 x 0.12 x 0.024 m column (spacing 4 mm, 2,700 particles, mu = 0.01)
-// on the floor of a closed box, from the rest lattice, in frames of
-// `frame` seconds:
-//   dfsph_column [frame seconds = 0.005] [frames = 40]
+// from the rest lattice, in frames of `frame` seconds, on the floor of a
+// closed domain box, or with `tank` inside a collider tank (12 mm walls,
+// the domain 32 mm larger all round, never touched):
+//   dfsph_column [frame seconds = 0.005] [frames = 40] [box|tank]
 // Per frame: the density solve's iterations (100 = the limit: it stalled)
 // and its final predicted average compression, the measured average and
-// largest compression at the frame's end, the largest speed. Measured
-// (0.02 50, the step limit from the pressure's wave speed and XSPH of
-// dfsph.h): 15 substeps per 0.02 s, ~53 iterations per step, average
-// compression 0.050 %, largest 0.11 %, largest speed 60 mm/s at 0.2 s
-// (the lattice rearranging) falling to 7 mm/s at 1 s. Before both, the
-// same column reached 0.1-0.4 m/s and 1-2.5 % compression.
+// largest compression at the frame's end, the largest speed, the collider
+// contacts (particle-substeps projected out). Measured (0.02 50, the step
+// limit from the pressure's wave speed and XSPH of dfsph.h):
+//   box:  15 substeps per 0.02 s, ~53 iterations per step, average
+//         compression 0.050 %, largest 0.11 %, largest speed 60 mm/s at
+//         0.2 s (the lattice rearranging) falling to 7 mm/s at 1 s. Before
+//         both, the same column reached 0.1-0.4 m/s and 1-2.5 % compression.
+//   tank: does not hold (the collider boundary's open problem, issue 11).
 #include "dfsph.h"
 #include "sources.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
+#include <memory>
 
 using namespace sphfx;
+
+namespace {
+/// Exact signed distance to an axis-aligned box (negative inside).
+float boxDistance(const Box3& b, const float p[3]) {
+    float out = 0, in = -1e30f;
+    for (int a = 0; a < 3; ++a) {
+        const float c = 0.5f * (b.min[a] + b.max[a]), h = 0.5f * (b.max[a] - b.min[a]);
+        const float q = std::fabs(p[a] - c) - h;
+        out += std::max(q, 0.f) * std::max(q, 0.f);
+        in = std::max(in, q);
+    }
+    return std::sqrt(out) + std::min(in, 0.f);
+}
+
+/// A solid box with an open-topped cavity: max(d_outer, -d_cavity), the
+/// cavity reaching above the rim.
+class TankField final : public ShapeField {
+public:
+    TankField(const Box3& cavity, float wall) : outer_(cavity), hole_(cavity) {
+        for (int a = 0; a < 3; ++a) outer_.min[a] -= wall, outer_.max[a] += wall;
+        hole_.max[1] += 2 * wall;
+    }
+    struct Q final : ShapeQuery {
+        Box3 o, h;
+        float distance(const float p[3]) override { return std::max(boxDistance(o, p), -boxDistance(h, p)); }
+        void normal(const float p[3], float n[3]) override {
+            const float e = 1e-5f;
+            for (int a = 0; a < 3; ++a) {
+                float lo[3] = {p[0], p[1], p[2]}, hi[3] = {p[0], p[1], p[2]};
+                lo[a] -= e, hi[a] += e;
+                n[a] = distance(hi) - distance(lo);
+            }
+            const float l = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+            for (int a = 0; a < 3; ++a) n[a] = l > 0 ? n[a] / l : 0.f;
+        }
+    };
+    std::unique_ptr<ShapeQuery> query() const override {
+        auto q = std::make_unique<Q>();
+        q->o = outer_, q->h = hole_;
+        return q;
+    }
+    Box3 bounds() const override { return outer_; }
+    float band() const override { return 1e30f; }
+
+private:
+    Box3 outer_, hole_;
+};
+} // namespace
 
 int main(int argc, char** argv) {
     double frame = 0.005;
     int frames = 40;
     if (argc > 1) frame = std::atof(argv[1]);
     if (argc > 2) frames = std::atoi(argv[2]);
+    const bool tank = argc > 3 && std::strcmp(argv[3], "tank") == 0;
     SimParams p;
     p.domain.max[0] = 0.06f, p.domain.max[1] = 0.2f, p.domain.max[2] = 0.024f;
+    const Box3 cavity = p.domain;
     p.particleSpacing = 0.004f;
     p.solver.method = "dfsph";
     p.solver.cfl = 0.2;
@@ -36,15 +93,23 @@ int main(int argc, char** argv) {
     b.max[1] = 0.12f;
     f.boxSources.push_back(b);
     p.fluids.push_back(f);
+    if (tank) {
+        for (int a = 0; a < 3; ++a) p.domain.min[a] -= 0.032f, p.domain.max[a] += 0.032f;  // 8 spacings: the same lattice
+        ColliderParams c;
+        c.name = "tank";
+        c.shape = std::make_shared<TankField>(cavity, 0.012f);
+        p.scene.colliders.push_back(c);
+    }
     uint32_t id = 0;
     DfsphSolver s(p, buildInitialParticles(p, id));
     std::printf("frame  t[s]    substeps  density-it mean/max  predicted%%  measured-avg%%  measured-max%%  "
-                "max-speed[m/s]\n");
+                "max-speed[m/s]  contacts\n");
     for (int k = 1; k <= frames; ++k) {
         const FrameStats st = s.advanceTo(frame * k, k);
-        std::printf("%5d  %.3f  %8d  %10.1f/%-4d  %10.4f  %13.4f  %13.3f  %14.3g\n", k, frame * k, st.substeps,
+        std::printf("%5d  %.3f  %8d  %10.1f/%-4d  %10.4f  %13.4f  %13.3f  %14.3g  %8llu\n", k, frame * k, st.substeps,
                     st.densitySolve.meanIterations(), st.densitySolve.maxIterations, 100 * st.densitySolve.lastError,
-                    100 * st.averageCompression, 100 * st.maxDensityError, st.maxSpeed);
+                    100 * st.averageCompression, 100 * st.maxDensityError, st.maxSpeed,
+                    static_cast<unsigned long long>(st.scene.collisions));
     }
     return 0;
 }

@@ -93,27 +93,28 @@ TEST(Dfsph, ResumedFromItsParticlesAndWarmStartsContinuesBitwise) {
     expectBitwiseEqual(straight->particles(), resumed->particles());
 }
 
-TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
-    // The column: 0.06 x 0.12 x 0.036 m of water (mu = 0.001 Pa s)
-    // at 6 mm on the floor of a closed box, settled 0.5 s, then 50
-    // snapshots every 0.01 s. Before the step limit from the pressure's wave
-    // speed and the XSPH term (dfsph.h) this column blew up within 0.3 s
-    // (bad_array_new_length from non-finite positions); measured now: average
-    // compression 0.052 %, lower-half layer pressure within 1.6 % of
-    // rho0 g d (2.4 % at mu = 0.01, 1.5 % at 0.5), largest rho/rho0 - 1
-    // 0.74 %. Not at rest in the sense: the lattice rearranges at
-    // ~0.2 s and the largest speed is still 15 mm/s after 1 s (median a few
-    // mm/s), against the 1 mm/s; printed, not asserted.
+namespace {
+struct ColumnFigures {
+    double compression = 0, largest = 0, worstLayer = 0, lastSpeed = 0;
+    int layers = 0;
+};
+
+/// The column: 0.06 x 0.12 x 0.036 m of water (mu = 0.001 Pa s) at
+/// 6 mm on the floor of a closed box, settled 0.5 s, then 50 snapshots
+/// every 0.01 s: average compression, largest rho/rho0 - 1, the worst
+/// lower-half layer's mean pressure against rho0 g d. (The same column in a
+/// collider tank does not hold yet: bench/dfsph_column tank.)
+ColumnFigures hydrostaticColumn() {
     const float s = 0.006f, H0 = 0.12f;
     SimParams p = dfsphWater(box(0, 0, 0, 0.06f, 0.2f, 0.036f), s, 0.001f);
     p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.06f, H0, 0.036f));
     auto solver = make(p, initial(p));
-    double t = 0;
+    ColumnFigures r;
+    double t = 0, topSum = 0;
     int frame = 0;
-    double worstMax = 0, compression = 0, lastSpeed = 0, topSum = 0;
     for (; frame < 25; ++frame) {
         t += 0.02;
-        worstMax = std::max(worstMax, solver->advanceTo(t, frame + 1).maxDensityError);
+        r.largest = std::max(r.largest, solver->advanceTo(t, frame + 1).maxDensityError);
     }
     std::map<int, double> pSum, dSum;
     std::map<int, int> count;
@@ -122,37 +123,50 @@ TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
         t += 0.01;
         const FrameStats st = solver->advanceTo(t, ++frame);
         EXPECT_EQ(st.densitySolve.unconverged, 0) << "at t = " << t;
-        worstMax = std::max(worstMax, st.maxDensityError);
-        compression += st.averageCompression / snaps;
-        lastSpeed = st.maxSpeed;
+        r.largest = std::max(r.largest, st.maxDensityError);
+        r.compression += st.averageCompression / snaps;
+        r.lastSpeed = st.maxSpeed;
         const ParticleFrame& q = solver->particles();
         double top = 0;
         for (std::size_t i = 0; i < q.size(); ++i) top = std::max(top, double(q.py[i]));
         const double H = top + 0.5 * s;
         topSum += H / snaps;
         for (std::size_t i = 0; i < q.size(); ++i) {
-            const int L = int(q.py[i] / s);
+            EXPECT_GT(q.py[i], 0.f) << "a particle left through the floor";
+            const int L = int(std::floor(q.py[i] / s));
             pSum[L] += q.pressure[i];
             dSum[L] += H - q.py[i];
             ++count[L];
         }
     }
-    EXPECT_LE(compression, 0.001);  // the 0.1 %
-    EXPECT_LE(worstMax, 0.01);
-    double worst = 0;
-    int layers = 0;
     for (auto& [L, n] : count) {
         const double pMean = pSum[L] / n, dMean = dSum[L] / n;
         if (dMean < 0.5 * topSum) continue;
-        ++layers;
+        ++r.layers;
         const double rel = std::fabs(pMean / (1000.0 * 9.81 * dMean) - 1.0);
-        worst = std::max(worst, rel);
-        EXPECT_LE(rel, 0.02) << "layer at y = " << L * s << " depth " << dMean << " p " << pMean;
+        r.worstLayer = std::max(r.worstLayer, rel);
     }
-    EXPECT_GE(layers, 8);
     std::printf("dfsph hydrostatic: average compression %.4f%%, largest %.3f%%, worst lower-half layer pressure "
                 "%.2f%%, largest speed at the end %.1f mm/s\n",
-                100 * compression, 100 * worstMax, 100 * worst, 1000 * lastSpeed);
+                100 * r.compression, 100 * r.largest, 100 * r.worstLayer, 1000 * r.lastSpeed);
+    return r;
+}
+} // namespace
+
+TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
+    // Before the step limit from the pressure's wave speed and the XSPH
+    // term (dfsph.h) this column blew up within 0.3 s (bad_array_new_length
+    // from non-finite positions). Measured now: average compression
+    // 0.052 %, lower-half layer pressure within 1.6 % of rho0 g d (2.4 % at
+    // mu = 0.01, 1.5 % at 0.5), largest rho/rho0 - 1 0.74 %. Not at rest in
+    // the sense: the lattice rearranges at ~0.2 s and the largest
+    // speed is still 15 mm/s after 1 s, against the 1 mm/s (the
+    // solve's tolerance sets that floor); printed, not asserted.
+    const ColumnFigures r = hydrostaticColumn();
+    EXPECT_LE(r.compression, 0.001);  // the 0.1 %
+    EXPECT_LE(r.largest, 0.01);
+    EXPECT_LE(r.worstLayer, 0.02);  // the 2 %
+    EXPECT_GE(r.layers, 8);
 }
 
 TEST(Dfsph, MomentumConservedWithoutGravityAndWalls) {
