@@ -30,8 +30,9 @@
 /// only where rho* > rho0. A full warm start (1 instead of 1/2) launches
 /// the column's top layers at 1 m/s.
 ///
-/// Why the second step limit and XSPH (measured on a 12 cm column at 4 mm,
-/// bench/dfsph_column): on the lattice with h = 2 s, layers moving in
+/// Why the second step limit and XSPH (measured in probes of
+/// bench/dfsph_column's 12 cm column at 4 mm, each switched off by hand):
+/// on the lattice with h = 2 s, layers moving in
 /// alternating directions have zero SPH divergence to first order, so
 /// neither solve sees that mode, while the real density responds at second
 /// order (12.4 kg/m^3 in one 5 ms step, against < 0.001 between the solve's

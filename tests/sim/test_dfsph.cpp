@@ -155,9 +155,10 @@ ColumnFigures hydrostaticColumn() {
 
 TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
     // Before the step limit from the pressure's wave speed and the XSPH
-    // term (dfsph.h) this column blew up within 0.3 s (bad_array_new_length
-    // from non-finite positions). Measured now: average compression
-    // 0.052 %, lower-half layer pressure within 1.6 % of rho0 g d (2.4 % at
+    // term (dfsph.h) the same measure gave: average compression 0.38 %,
+    // largest rho/rho0 - 1 29 %, worst lower-half layer pressure 98 % off,
+    // largest speed 0.72 m/s. Measured now: average compression 0.052 %,
+    // lower-half layer pressure within 1.6 % of rho0 g d (2.4 % at
     // mu = 0.01, 1.5 % at 0.5), largest rho/rho0 - 1 0.74 %. Not at rest in
     // the sense: the lattice rearranges at ~0.2 s and the largest
     // speed is still 15 mm/s after 1 s, against the 1 mm/s (the
