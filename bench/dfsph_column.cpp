@@ -11,8 +11,9 @@
 // limit from the pressure's wave speed and XSPH of dfsph.h):
 //   box:  15 substeps per 0.02 s, ~53 iterations per step, average
 //         compression 0.050 %, largest 0.11 %, largest speed 60 mm/s at
-//         0.2 s (the lattice rearranging) falling to 7 mm/s at 1 s. Before
-//         both, the same column reached 0.1-0.4 m/s and 1-2.5 % compression.
+//         0.2 s (the lattice rearranging) falling to 7 mm/s at 1 s. With
+//         the limit but no XSPH (a probe) it reached 0.1-0.4 m/s and
+//         1-2.5 % compression; with neither, 0.5-0.7 m/s and 7-40 %.
 //   tank: does not hold (the collider boundary's open problem, issue 11).
 #include "dfsph.h"
 #include "sources.h"
