@@ -3,7 +3,9 @@
 // from the rest lattice, in frames of `frame` seconds, on the floor of a
 // closed domain box, or with `tank` inside a collider tank (12 mm walls,
 // the domain 32 mm larger all round, never touched):
-//   dfsph_column [frame seconds = 0.005] [frames = 40] [box|tank]
+//   dfsph_column [frame seconds = 0.005] [frames = 40] [box|tank] [dfsph|wcsph]
+// (wcsph: the same scene with WCSPH at the shot defaults, k = 1000, cfl
+// 0.4, for comparison; its iteration columns are 0)
 // Per frame: the density solve's iterations (100 = the limit: it stalled)
 // and its final predicted average compression, the measured average and
 // largest compression at the frame's end, the largest speed, the collider
@@ -16,6 +18,7 @@
 //         1-2.5 % compression; with neither, 0.5-0.7 m/s and 7-40 %.
 //   tank: does not hold (the collider boundary's open problem, issue 11).
 #include "dfsph.h"
+#include "solver.h"
 #include "sources.h"
 
 #include <algorithm>
@@ -81,12 +84,13 @@ int main(int argc, char** argv) {
     if (argc > 1) frame = std::atof(argv[1]);
     if (argc > 2) frames = std::atoi(argv[2]);
     const bool tank = argc > 3 && std::strcmp(argv[3], "tank") == 0;
+    const bool wcsph = argc > 4 && std::strcmp(argv[4], "wcsph") == 0;
     SimParams p;
     p.domain.max[0] = 0.06f, p.domain.max[1] = 0.2f, p.domain.max[2] = 0.024f;
     const Box3 cavity = p.domain;
     p.particleSpacing = 0.004f;
-    p.solver.method = "dfsph";
-    p.solver.cfl = 0.2;
+    p.solver.method = wcsph ? "wcsph" : "dfsph";
+    p.solver.cfl = wcsph ? 0.4 : 0.2;
     FluidParams f;
     f.restDensity = 1000;
     f.viscosity = 0.01f;
@@ -102,11 +106,14 @@ int main(int argc, char** argv) {
         p.scene.colliders.push_back(c);
     }
     uint32_t id = 0;
-    DfsphSolver s(p, buildInitialParticles(p, id));
+    ParticleFrame init = buildInitialParticles(p, id);
+    // DFSPH is not a registered method yet (dfsph.h): created directly.
+    std::unique_ptr<FluidSolver> s = wcsph ? makeSolver(p, std::move(init))
+                                           : std::make_unique<DfsphSolver>(p, std::move(init));
     std::printf("frame  t[s]    substeps  density-it mean/max  predicted%%  measured-avg%%  measured-max%%  "
                 "max-speed[m/s]  contacts\n");
     for (int k = 1; k <= frames; ++k) {
-        const FrameStats st = s.advanceTo(frame * k, k);
+        const FrameStats st = s->advanceTo(frame * k, k);
         std::printf("%5d  %.3f  %8d  %10.1f/%-4d  %10.4f  %13.4f  %13.3f  %14.3g  %8llu\n", k, frame * k, st.substeps,
                     st.densitySolve.meanIterations(), st.densitySolve.maxIterations, 100 * st.densitySolve.lastError,
                     100 * st.averageCompression, 100 * st.maxDensityError, st.maxSpeed,
