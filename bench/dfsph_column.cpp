@@ -17,6 +17,7 @@
 //         the limit but no XSPH (a probe) it reached 0.1-0.4 m/s and
 //         1-2.5 % compression; with neither, 0.5-0.7 m/s and 7-40 %.
 //   tank: does not hold (the collider boundary's open problem, issue 11).
+#include "box_field.h"  // tests/sim: the exact box distance the tests use
 #include "dfsph.h"
 #include "solver.h"
 #include "sources.h"
@@ -31,50 +32,37 @@
 using namespace sphfx;
 
 namespace {
-/// Exact signed distance to an axis-aligned box (negative inside).
-float boxDistance(const Box3& b, const float p[3]) {
-    float out = 0, in = -1e30f;
-    for (int a = 0; a < 3; ++a) {
-        const float c = 0.5f * (b.min[a] + b.max[a]), h = 0.5f * (b.max[a] - b.min[a]);
-        const float q = std::fabs(p[a] - c) - h;
-        out += std::max(q, 0.f) * std::max(q, 0.f);
-        in = std::max(in, q);
-    }
-    return std::sqrt(out) + std::min(in, 0.f);
-}
-
 /// A solid box with an open-topped cavity: max(d_outer, -d_cavity), the
-/// cavity reaching above the rim.
+/// cavity reaching above the rim (the tests' BoxField for both boxes).
 class TankField final : public ShapeField {
 public:
-    TankField(const Box3& cavity, float wall) : outer_(cavity), hole_(cavity) {
-        for (int a = 0; a < 3; ++a) outer_.min[a] -= wall, outer_.max[a] += wall;
-        hole_.max[1] += 2 * wall;
+    TankField(const Box3& cavity, float wall) {
+        Box3 outer = cavity, hole = cavity;
+        for (int a = 0; a < 3; ++a) outer.min[a] -= wall, outer.max[a] += wall;
+        hole.max[1] += 2 * wall;
+        outer_ = test::BoxField::fromBounds(outer);
+        hole_ = test::BoxField::fromBounds(hole);
     }
     struct Q final : ShapeQuery {
-        Box3 o, h;
-        float distance(const float p[3]) override { return std::max(boxDistance(o, p), -boxDistance(h, p)); }
+        std::unique_ptr<ShapeQuery> o, h;
+        float distance(const float p[3]) override { return std::max(o->distance(p), -h->distance(p)); }
         void normal(const float p[3], float n[3]) override {
-            const float e = 1e-5f;
-            for (int a = 0; a < 3; ++a) {
-                float lo[3] = {p[0], p[1], p[2]}, hi[3] = {p[0], p[1], p[2]};
-                lo[a] -= e, hi[a] += e;
-                n[a] = distance(hi) - distance(lo);
-            }
-            const float l = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-            for (int a = 0; a < 3; ++a) n[a] = l > 0 ? n[a] / l : 0.f;
+            if (o->distance(p) >= -h->distance(p)) return o->normal(p, n);
+            h->normal(p, n);
+            for (int a = 0; a < 3; ++a) n[a] = -n[a];
         }
     };
     std::unique_ptr<ShapeQuery> query() const override {
         auto q = std::make_unique<Q>();
-        q->o = outer_, q->h = hole_;
+        q->o = outer_->query();
+        q->h = hole_->query();
         return q;
     }
-    Box3 bounds() const override { return outer_; }
+    Box3 bounds() const override { return outer_->bounds(); }
     float band() const override { return 1e30f; }
 
 private:
-    Box3 outer_, hole_;
+    std::shared_ptr<test::BoxField> outer_, hole_;
 };
 } // namespace
 

@@ -437,7 +437,6 @@ void DfsphSolver::prepare() {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) warmV[i] = kappaV_[i] * fdt;
     });
-    pressureSpeed_ = pressureSpeed();
     phases_.forces += since(t0);
     const auto t1 = Clock::now();
     nonPressurePass();
@@ -472,7 +471,7 @@ double DfsphSolver::stableDt() const {
     const double h = kern_.h;
     double dt = params_.solver.maxDt;
     if (maxSpeed_ > 0) dt = std::min(dt, params_.solver.cfl * h / maxSpeed_);
-    if (pressureSpeed_ > 0) dt = std::min(dt, params_.solver.cfl * h / pressureSpeed_);
+    if (const float ps = pressureSpeed(); ps > 0) dt = std::min(dt, params_.solver.cfl * h / ps);
     if (maxAccel_ > 0) dt = std::min(dt, params_.solver.forceFactor * std::sqrt(h / maxAccel_));
     if (kinematicViscosityMax_ > 0)
         dt = std::min(dt, params_.solver.viscousFactor * h * h / (15.0 * kinematicViscosityMax_));

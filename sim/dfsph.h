@@ -56,7 +56,7 @@
 ///
 /// Status: NOT registered as a shot method yet. Deterministic across thread
 /// counts, resumable bitwise, momentum-conserving, and a water column holds
-/// 0.05 % average compression with its lower-half pressure within 1.6 % of
+/// 0.05 % average compression with its lower-half pressure within 1.9 % of
 /// rho0 g d (tests/sim/test_dfsph.cpp). Missing for a shot method (issue
 /// 11): rest in the issue's sense (15 mm/s largest speed after 1 s, the
 /// solve's tolerance sets that floor), and speed: ~50 Jacobi iterations per
@@ -139,7 +139,6 @@ private:
     int fullNeighbours_ = 0;            // neighbours of an interior lattice particle
     float boundaryMaxSpeed_ = 0;        // fastest collider sample [m/s] (CFL)
     float kinematicViscosityMax_ = 0, maxAccel_ = 0, maxSpeed_ = 0;
-    float pressureSpeed_ = 0;           // pressureSpeed() at this step [m/s]
     bool anyViscosity_ = false;
     double divergenceDt_ = 0;
     SolveStats density_, divergence_;

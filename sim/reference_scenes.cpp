@@ -125,7 +125,7 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
     col.max[1] = float(d.depth);
     p.fluids[0].boxSources = {col};
     uint32_t id = 0;
-    auto solver = makeSolver(p, buildInitialParticles(p, id));
+    auto solver = d.create ? d.create(p, buildInitialParticles(p, id)) : makeSolver(p, buildInitialParticles(p, id));
     const double rho0 = p.fluids[0].restDensity, g = g3(p.gravity);
     HydrostaticResult r;
     r.particles = solver->particles().size();
@@ -137,7 +137,12 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
     const int snaps = std::max(1, int(std::lround(d.averageSeconds / d.sampleSeconds)));
     for (int k = 0; k < snaps; ++k) {
         t += d.sampleSeconds;
-        r.substeps += solver->advanceTo(t, 0).substeps;
+        const FrameStats st = solver->advanceTo(t, 0);
+        r.substeps += st.substeps;
+        r.averageCompression += st.averageCompression / snaps;
+        r.largestCompression = std::max(r.largestCompression, st.maxDensityError);
+        r.finalMaxSpeed = st.maxSpeed;
+        r.unconvergedSolves += st.densitySolve.unconverged + st.divergenceSolve.unconverged;
         const ParticleFrame& q = solver->particles();
         double top = 0, err = 0;
         for (std::size_t i = 0; i < q.size(); ++i) {
@@ -171,6 +176,7 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
         r.pressureMaxError = std::max(r.pressureMaxError, std::fabs(rel));
         ++layers;
     }
+    r.pressureLayers = layers;
     r.pressureRmsError = layers ? std::sqrt(sum2 / layers) : 0.0;
     return r;
 }

@@ -8,10 +8,14 @@
 #include "sim_params.h"
 
 #include <filesystem>
+#include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
 namespace sphfx {
+
+class FluidSolver;
 
 /// A pool: water (the default fluid) filling a box from its floor (y = 0)
 /// to `depth` [m], the domain [0, size] with room above, at `spacing`.
@@ -69,10 +73,18 @@ struct HydrostaticSetup {
     double settleSeconds = 0.5, averageSeconds = 1.2, sampleSeconds = 0.01;
     double minViscosity = 0.5;
     SimParams base;
+    /// How the solver is made; empty: makeSolver (the registry). Lets a
+    /// method that is not registered yet (DFSPH) run the same measure.
+    std::function<std::unique_ptr<FluidSolver>(const SimParams&, ParticleFrame)> create;
 };
 struct HydrostaticResult {
     double meanDensityError = 0;   ///< mean over particles and snapshots of |rho/rho0 - 1|
     double maxDensityError = 0;    ///< max over particles deeper than h and snapshots
+    double averageCompression = 0;  ///< mean over snapshots of FrameStats::averageCompression
+    double largestCompression = 0;  ///< max over snapshots of FrameStats::maxDensityError
+    double finalMaxSpeed = 0;       ///< largest speed at the last snapshot [m/s]
+    int unconvergedSolves = 0;      ///< pressure solves that hit their iteration limit (DFSPH)
+    int pressureLayers = 0;         ///< layers in the lower half that the pressure errors cover
     double pressureRmsError = 0;   ///< layers in the lower half: RMS of (p - rho0 g d) / (rho0 g d)
     double pressureMaxError = 0;   ///< the same, worst layer
     std::size_t particles = 0;

@@ -2,6 +2,7 @@
 // thread counts, the stopping rule in a short dam break, momentum, a lone
 // particle. The hydrostatic and Martin & Moyce tests come with the fix.
 #include "dfsph.h"
+#include "reference_scenes.h"
 #include "solver.h"
 #include "sources.h"
 
@@ -12,7 +13,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <map>
 #include <random>
 
 using namespace sphfx;
@@ -93,81 +93,35 @@ TEST(Dfsph, ResumedFromItsParticlesAndWarmStartsContinuesBitwise) {
     expectBitwiseEqual(straight->particles(), resumed->particles());
 }
 
-namespace {
-struct ColumnFigures {
-    double compression = 0, largest = 0, worstLayer = 0, lastSpeed = 0;
-    int layers = 0;
-};
-
-/// The column: 0.06 x 0.12 x 0.036 m of water (mu = 0.001 Pa s) at
-/// 6 mm on the floor of a closed box, settled 0.5 s, then 50 snapshots
-/// every 0.01 s: average compression, largest rho/rho0 - 1, the worst
-/// lower-half layer's mean pressure against rho0 g d. (The same column in a
-/// collider tank does not hold yet: bench/dfsph_column tank.)
-ColumnFigures hydrostaticColumn() {
-    const float s = 0.006f, H0 = 0.12f;
-    SimParams p = dfsphWater(box(0, 0, 0, 0.06f, 0.2f, 0.036f), s, 0.001f);
-    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.06f, H0, 0.036f));
-    auto solver = make(p, initial(p));
-    ColumnFigures r;
-    double t = 0, topSum = 0;
-    int frame = 0;
-    for (; frame < 25; ++frame) {
-        t += 0.02;
-        r.largest = std::max(r.largest, solver->advanceTo(t, frame + 1).maxDensityError);
-    }
-    std::map<int, double> pSum, dSum;
-    std::map<int, int> count;
-    const int snaps = 50;
-    for (int k = 0; k < snaps; ++k) {
-        t += 0.01;
-        const FrameStats st = solver->advanceTo(t, ++frame);
-        EXPECT_EQ(st.densitySolve.unconverged, 0) << "at t = " << t;
-        r.largest = std::max(r.largest, st.maxDensityError);
-        r.compression += st.averageCompression / snaps;
-        r.lastSpeed = st.maxSpeed;
-        const ParticleFrame& q = solver->particles();
-        double top = 0;
-        for (std::size_t i = 0; i < q.size(); ++i) top = std::max(top, double(q.py[i]));
-        const double H = top + 0.5 * s;
-        topSum += H / snaps;
-        for (std::size_t i = 0; i < q.size(); ++i) {
-            EXPECT_GT(q.py[i], 0.f) << "a particle left through the floor";
-            const int L = int(std::floor(q.py[i] / s));
-            pSum[L] += q.pressure[i];
-            dSum[L] += H - q.py[i];
-            ++count[L];
-        }
-    }
-    for (auto& [L, n] : count) {
-        const double pMean = pSum[L] / n, dMean = dSum[L] / n;
-        if (dMean < 0.5 * topSum) continue;
-        ++r.layers;
-        const double rel = std::fabs(pMean / (1000.0 * 9.81 * dMean) - 1.0);
-        r.worstLayer = std::max(r.worstLayer, rel);
-    }
-    std::printf("dfsph hydrostatic: average compression %.4f%%, largest %.3f%%, worst lower-half layer pressure "
-                "%.2f%%, largest speed at the end %.1f mm/s\n",
-                100 * r.compression, 100 * r.largest, 100 * r.worstLayer, 1000 * r.lastSpeed);
-    return r;
-}
-} // namespace
-
 TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
-    // Before the step limit from the pressure's wave speed and the XSPH
-    // term (dfsph.h) the same measure gave: average compression 0.38 %,
-    // largest rho/rho0 - 1 29 %, worst lower-half layer pressure 98 % off,
-    // largest speed 0.72 m/s. Measured now: average compression 0.052 %,
-    // lower-half layer pressure within 1.6 % of rho0 g d (2.4 % at
-    // mu = 0.01, 1.5 % at 0.5), largest rho/rho0 - 1 0.74 %. Not at rest in
-    // the sense: the lattice rearranges at ~0.2 s and the largest
-    // speed is still 15 mm/s after 1 s, against the 1 mm/s (the
-    // solve's tolerance sets that floor); printed, not asserted.
-    const ColumnFigures r = hydrostaticColumn();
-    EXPECT_LE(r.compression, 0.001);  // the 0.1 %
-    EXPECT_LE(r.largest, 0.01);
-    EXPECT_LE(r.worstLayer, 0.02);  // the 2 %
-    EXPECT_GE(r.layers, 8);
+    // The column through the study's measure (runHydrostatic,
+    // reference_scenes.h): 0.06 x 0.12 m of water (mu = 0.001 Pa s), 6
+    // layers of 6 mm deep, on the floor of a closed box, settled 0.5 s, then
+    // 50 snapshots every 0.01 s. Before the step limit from the pressure's
+    // wave speed and the XSPH term (dfsph.h) the same column gave (the
+    // largest compression then also taken during the settling): average
+    // compression 0.38 %, largest rho/rho0 - 1 29 %, worst lower-half layer
+    // pressure 98 % off, largest speed 0.72 m/s. The 0.1 % and 2 % bounds are
+    // the issue's; the 1 % bound on the largest compression is this test's
+    // own (measured values are printed). Not at rest in the sense:
+    // the lattice rearranges at ~0.2 s and the largest speed is still
+    // ~15 mm/s after 1 s, against the 1 mm/s (the solve's tolerance
+    // sets that floor); printed, not asserted.
+    HydrostaticSetup h;
+    h.base = dfsphWater(box(0, 0, 0, 1, 1, 1), 0.006f, 0.001f);
+    h.minViscosity = 0;
+    h.averageSeconds = 0.5;
+    h.create = make;
+    const HydrostaticResult r = runHydrostatic(h);
+    EXPECT_EQ(r.unconvergedSolves, 0);
+    EXPECT_LE(r.averageCompression, 0.001);
+    EXPECT_LE(r.largestCompression, 0.01);
+    EXPECT_LE(r.pressureMaxError, 0.02);
+    EXPECT_GE(r.pressureLayers, 8);
+    std::printf("dfsph hydrostatic: average compression %.4f%%, largest %.3f%%, worst lower-half layer pressure "
+                "%.2f%% (%d layers), largest speed at the end %.1f mm/s\n",
+                100 * r.averageCompression, 100 * r.largestCompression, 100 * r.pressureMaxError,
+                r.pressureLayers, 1000 * r.finalMaxSpeed);
 }
 
 TEST(Dfsph, MomentumConservedWithoutGravityAndWalls) {
