@@ -5,6 +5,7 @@ add_library(sphfx_pipeline STATIC
   file_lock.cpp
   frame_jobs.cpp
   interrupt.cpp
+  mpi_comm.cpp
   preview_stage.cpp
   shell.cpp
   progress.cpp
@@ -21,3 +22,9 @@ target_link_libraries(sphfx PRIVATE sphfx_pipeline CLI11::CLI11 fmt::fmt TBB::tb
 set_target_properties(sphfx PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 target_compile_definitions(sphfx_pipeline PRIVATE SPHFX_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
 target_link_libraries(sphfx_pipeline PRIVATE yaml-cpp)
+# OpenMPI (libopenmpi-dev): `sphfx sim` over several ranks (mpi_comm.h). Its
+# C API only (MPI_CXX_SKIP_MPICXX: not the deprecated C++ bindings), in one
+# translation unit.
+set(MPI_CXX_SKIP_MPICXX ON)
+find_package(MPI REQUIRED COMPONENTS CXX)
+target_link_libraries(sphfx_pipeline PRIVATE MPI::MPI_CXX)

@@ -18,11 +18,16 @@ void installInterruptHandlers() {
 
 bool interruptRequested() { return gSignal.load() != 0; }
 
+int interruptSignal() { return gSignal.load(); }
+
+void throwInterrupted(int signal, int nextFrame) {
+    throw Interrupted(fmt::format("interrupted by signal {} before frame {}; every earlier frame is complete, "
+                                  "run the same command again to resume",
+                                  signal, nextFrame));
+}
+
 void throwIfInterrupted(int nextFrame) {
-    if (const int s = gSignal.load())
-        throw Interrupted(fmt::format("interrupted by signal {} before frame {}; every earlier frame is complete, "
-                                      "run the same command again to resume",
-                                      s, nextFrame));
+    if (const int s = gSignal.load()) throwInterrupted(s, nextFrame);
 }
 
 } // namespace sphfx

@@ -15,7 +15,10 @@ public:
 
 void installInterruptHandlers();
 bool interruptRequested();
+/// The signal that arrived (0: none).
+int interruptSignal();
 /// Throw Interrupted if a signal arrived (call between frames).
 void throwIfInterrupted(int nextFrame);
+[[noreturn]] void throwInterrupted(int signal, int nextFrame);
 
 } // namespace sphfx

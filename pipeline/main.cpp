@@ -1,12 +1,17 @@
 // sphfx command line. Only this file catches errors and chooses exit codes:
 //   0 done, 2 bad input (shot file, options), 3 failed frame(s), 4 locked by
 //   another run or interrupted (SIGINT/SIGTERM, at a frame boundary), 1 anything else.
+// Under an MPI launcher (mpirun, srun --mpi=pmix) every rank runs this; errors
+// every rank meets alike (the shot, a failed substep, an interrupt) are
+// printed by rank 0 and end all ranks normally with their code; an error of
+// one rank alone (I/O, the lock) ends all of them through MPI_Abort with it.
 #include "content_hash.h"
 #include "errors.h"
 #include "farm.h"
 #include "interrupt.h"
 #include "frame_range.h"
 #include "mesh_field.h"
+#include "mpi_comm.h"
 #include "shot.h"
 #include "shot_keys.h"
 #include "peak_rss.h"
@@ -41,6 +46,11 @@ struct Common {
     bool allKeys = false;
     int checkpointEvery = 1, checkpointsKept = 2;
 };
+
+Comm* gComm = nullptr;          // several ranks (mpi_comm.h), or null
+bool gCollectiveError = false;  // the error that ended main is every rank's
+bool rankZero() { return !gComm || gComm->rank() == 0; }
+std::string rankPrefix() { return gComm && gComm->size() > 1 ? fmt::format("rank {}: ", gComm->rank()) : ""; }
 
 void addShotOptions(CLI::App* sub, Common& c, bool withFrames) {
     sub->add_option("shot", c.shot, "Shot file (YAML)")->required();
@@ -170,6 +180,7 @@ SimStageOptions simOptions(const Common& c) {
     opt.checkpointEvery = c.checkpointEvery;
     opt.checkpointsKept = c.checkpointsKept;
     opt.frames = framesOption(c);
+    opt.comm = gComm;
     return opt;
 }
 
@@ -274,7 +285,7 @@ int runSim(const Common& c) {
     const Shot shot = loadShot(c.shot, c.sets);
     const auto threads = threadLimit(c);
     const SimStageResult r = runSimStage(shot, simOptions(c));
-    if (!c.quiet)
+    if (!c.quiet && rankZero())
         fmt::print(stderr, "sim: {} frame(s) written, {} up to date{}, {} particles, {:.2f} s, peak RSS {:.0f} MiB -> {}\n",
                    r.framesWritten, r.framesUpToDate,
                    r.resumedFromFrame >= 0 ? fmt::format(", resumed from the checkpoint of frame {}", r.resumedFromFrame) : "",
@@ -285,7 +296,7 @@ int runSim(const Common& c) {
 
 } // namespace
 
-int main(int argc, char** argv) {
+int runMain(int argc, char** argv) {
     CLI::App app{"sphfx: SPH fluid simulation for visual effects (shot YAML -> particle caches)"};
     app.set_version_flag("--version", std::string("sphfx ") + kSphfxVersion);
     app.require_subcommand(1);
@@ -336,6 +347,14 @@ int main(int argc, char** argv) {
         return rc == 0 ? 0 : 2;
     }
     installInterruptHandlers();
+    if (gComm && gComm->size() > 1 && !*sim) {
+        gCollectiveError = true;
+        if (rankZero())
+            fmt::print(stderr, "error: only `sphfx sim` runs over several ranks ({} started by an MPI launcher); run "
+                               "the other commands as one process\n",
+                       gComm->size());
+        return 2;
+    }
     try {
         if (*check) return runCheck(c);
         if (*keys) return runKeys(markdown);
@@ -365,30 +384,46 @@ int main(int argc, char** argv) {
         }
         if (*status) return runStatus(c, asJson);
     } catch (const ShotError& e) {
-        fmt::print(stderr, "error: {}\n", e.what());
+        gCollectiveError = true;
+        if (rankZero()) fmt::print(stderr, "error: {}\n", e.what());
         return 2;
     } catch (const GeometryError& e) {  // level sets are built before the first frame: input
-        fmt::print(stderr, "error: {}\n", e.what());
+        gCollectiveError = true;
+        if (rankZero()) fmt::print(stderr, "error: {}\n", e.what());
         return 2;
     } catch (const std::bad_alloc&) {
-        fmt::print(stderr, "\nerror: out of memory ({}); lower the shot's resolution or set SPHFX_MEMORY_LIMIT to the "
-                           "memory this machine really has free\n", c.shot);
+        fmt::print(stderr, "\n{}error: out of memory ({}); lower the shot's resolution or set SPHFX_MEMORY_LIMIT to the "
+                           "memory this machine really has free\n", rankPrefix(), c.shot);
         return *check ? 2 : 3;
     } catch (const Interrupted& e) {
-        fmt::print(stderr, "\n{}\n", e.what());
+        gCollectiveError = true;
+        if (rankZero()) fmt::print(stderr, "\n{}\n", e.what());
         return 4;
     } catch (const LockedError& e) {
         fmt::print(stderr, "error: {}\n", e.what());
         return 4;
     } catch (const SimulationError& e) {
-        fmt::print(stderr, "\nerror: simulation failed: {}\n", e.what());
+        gCollectiveError = true;
+        if (rankZero()) fmt::print(stderr, "\nerror: simulation failed: {}\n", e.what());
         return 3;
     } catch (const IoError& e) {
-        fmt::print(stderr, "\nerror: {}\n", e.what());
+        fmt::print(stderr, "\n{}error: {}\n", rankPrefix(), e.what());
         return 3;
     } catch (const std::exception& e) {
-        fmt::print(stderr, "\nerror: {}\n", e.what());
+        fmt::print(stderr, "\n{}error: {}\n", rankPrefix(), e.what());
         return 1;
     }
     return 0;
+}
+
+int main(int argc, char** argv) {
+    std::unique_ptr<Comm> comm;
+    if (launchedByMpi()) comm = startMpi(argc, argv);
+    gComm = comm.get();
+    const int rc = runMain(argc, argv);
+    if (comm) {
+        if (rc != 0 && !gCollectiveError && comm->size() > 1) abortMpi(rc);
+        finishMpi();
+    }
+    return rc;
 }

@@ -190,8 +190,18 @@ void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
                                     s.levelSetBytes > 0.5 * s.estimatedBytes ? " or colliders' voxel_size" : ""));
 }
 
+namespace {
+/// Rank 0's value on every rank (an exact maximum: the others offer less).
+int fromRoot(Comm* comm, int v) {
+    if (!comm) return v;
+    return int(comm->maxAll(comm->rank() == 0 ? double(v) : -1e300));
+}
+} // namespace
+
 SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     const auto t0 = std::chrono::steady_clock::now();
+    Comm* const comm = opt.comm && opt.comm->size() > 1 ? opt.comm : nullptr;
+    const bool root = !comm || comm->rank() == 0;
     resetPeakRss();
     // Collider level sets are needed by every substep: build them now, so
     // their memory is in the estimate and their cost in the log. Fill shapes
@@ -204,23 +214,29 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     const std::set<int> wanted(want.begin(), want.end());
     const int last = want.empty() ? shot.firstFrame() : *wanted.rbegin();
 
-    const FileLock lock(stateDir(shot) / "sim.lock");
-    if (!lock.held())
-        throw LockedError(fmt::format("{} is locked: another sphfx run is simulating this shot",
-                                      (stateDir(shot) / "sim.lock").string()));
-    for (const fs::path& dir : {shot.particlePath(shot.firstFrame()).parent_path(), stateDir(shot) / "sim",
-                                stateDir(shot) / "checkpoints"})
-        removeStaleTemporaries(dir);
+    std::optional<FileLock> lock;
+    if (root) {
+        lock.emplace(stateDir(shot) / "sim.lock");
+        if (!lock->held())
+            throw LockedError(fmt::format("{} is locked: another sphfx run is simulating this shot",
+                                          (stateDir(shot) / "sim.lock").string()));
+        for (const fs::path& dir : {shot.particlePath(shot.firstFrame()).parent_path(), stateDir(shot) / "sim",
+                                    stateDir(shot) / "checkpoints"})
+            removeStaleTemporaries(dir);
+    }
     const uint64_t paramsHash = simParamsHash(shot);
     SimStageResult res;
     res.particles = summary.particles;
     // The first requested frame that must be (re)computed.
     std::optional<int> firstStale;
-    for (int f : wanted)
-        if (opt.force || !simFrameUpToDate(shot, f, paramsHash)) {
-            firstStale = f;
-            break;
-        }
+    if (root)
+        for (int f : wanted)
+            if (opt.force || !simFrameUpToDate(shot, f, paramsHash)) {
+                firstStale = f;
+                break;
+            }
+    constexpr int kNone = std::numeric_limits<int>::min() + 1;
+    if (const int fs = fromRoot(comm, firstStale.value_or(kNone)); fs != kNone) firstStale = fs;
     if (!firstStale) {
         res.framesUpToDate = int(wanted.size());
         res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -233,8 +249,10 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     uint32_t nextId = 0;
     ParticleFrame init;
     for (const auto& w : shot.warnings)
-        if (!opt.quiet) fmt::print(stderr, "warning: {}\n", w);
-    for (auto it = shot.frames.rbegin(); it != shot.frames.rend(); ++it) {
+        if (!opt.quiet && root) fmt::print(stderr, "warning: {}\n", w);
+    // Rank 0 chooses the checkpoint; the other ranks read the one it chose.
+    int resumeFrom = kNone;
+    for (auto it = shot.frames.rbegin(); root && it != shot.frames.rend(); ++it) {
         if (*it >= *firstStale || opt.force) continue;
         const fs::path cp = checkpointPath(shot, *it);
         if (!fs::exists(cp)) continue;
@@ -243,10 +261,19 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             if (c.paramsHash != paramsHash || c.particles.frame != *it) continue;
             init = std::move(c.particles);
             nextId = c.nextId;
-            res.resumedFromFrame = *it;
+            resumeFrom = *it;
             break;
         } catch (const IoError& e) {
             fmt::print(stderr, "warning: {}; ignoring it\n", e.what());
+        }
+    }
+    resumeFrom = fromRoot(comm, resumeFrom);
+    if (resumeFrom != kNone) {
+        res.resumedFromFrame = resumeFrom;
+        if (!root) {
+            SimCheckpoint c = readCheckpoint(checkpointPath(shot, resumeFrom));
+            init = std::move(c.particles);
+            nextId = c.nextId;
         }
     }
     if (res.resumedFromFrame < 0) {
@@ -254,12 +281,15 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         init.frame = shot.firstFrame();
         init.timeSeconds = 0;
     }
-    auto solver = makeSolver(shot.sim, std::move(init), nextId);
+    auto solver = makeSolver(shot.sim, std::move(init), nextId, comm);
 
+    std::ofstream log;
+    if (root) {
     fs::create_directories(shot.logPath().parent_path());
-    std::ofstream log(shot.logPath(), std::ios::app);
+    log.open(shot.logPath(), std::ios::app);
     if (!log) throw IoError(fmt::format("{}: cannot write the frame log", shot.logPath().string()));
     log << json{{"type", "run"},
+                {"ranks", comm ? comm->size() : 1},
                 {"shot", fs::absolute(shot.file).string()},
                 {"version", kSphfxVersion},
                 {"particles", solver->particles().size()},
@@ -273,14 +303,17 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                .dump()
         << '\n';
     log.flush();
+    }
 
-    Progress progress("sim", int(want.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
+    Progress progress("sim", int(want.size()),
+                      opt.quiet || !root ? Progress::Mode::Quiet : Progress::Mode::Auto);
     res.particles = solver->particles().size();
     int sinceCheckpoint = 0;
     for (int f : shot.frames) {
         if (f > last) break;
         if (res.resumedFromFrame >= 0 && f <= res.resumedFromFrame) continue;
-        throwIfInterrupted(f);
+        // several ranks: all stop at the same frame boundary
+        if (const int sig = comm ? int(comm->maxAll(interruptSignal())) : interruptSignal()) throwInterrupted(sig, f);
         const auto tf = std::chrono::steady_clock::now();
         const double frameStart = solver->particles().timeSeconds, frameEnd = shot.frameTime(f);
         const std::size_t particlesNow = solver->particles().size();
@@ -294,9 +327,10 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         try {
             st = solver->advanceTo(frameEnd, f);
         } catch (const SimulationError& e) {
-            writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
+            if (root) writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
             throw;
         }
+        if (!root) continue;  // rank 0 writes
         const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
         if (++sinceCheckpoint >= opt.checkpointEvery) {
             sinceCheckpoint = 0;
@@ -377,6 +411,13 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"peak_rss_mib", peakRssBytes() / kMiB},
                     {"cache", path.string()}};
         for (auto& [k, v] : solves.items()) rec[k] = v;
+        if (comm) {
+            rec["ranks"] = comm->size();
+            rec["rank_particles"] = st.rankParticles;
+            rec["rank_imbalance"] = st.rankImbalance;
+            rec["rebalanced"] = st.rebalanced;
+            rec["seconds_phases"]["gather"] = st.gatherSeconds;
+        }
         const std::string record = rec.dump();
         appendFrameRecord(log, shot.logPath(), f, record, opt.verbose);
         progress.update(res.framesWritten,

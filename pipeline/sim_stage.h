@@ -5,6 +5,8 @@
 /// shot's range is the initial state (t = 0).
 #pragma once
 
+#include "comm.h"
+
 #include "shot.h"
 
 #include <optional>
@@ -19,6 +21,10 @@ struct SimStageOptions {
     bool verbose = false;  ///< also print each frame's log record to stderr
     int checkpointEvery = 1;    ///< frames between checkpoints
     int checkpointsKept = 2;    ///< older checkpoints are deleted
+    /// Several ranks (mpirun / srun): every rank calls runSimStage with the
+    /// same shot; rank 0 alone takes the lock, reads the manifests, chooses
+    /// where to start and writes caches, checkpoints and the log.
+    Comm* comm = nullptr;
 };
 
 struct SimStageResult {

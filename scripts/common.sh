@@ -5,7 +5,8 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BUILD="$ROOT/build"
 PACKAGES=(cmake g++ make libopenvdb-dev libcgal-dev libassimp-dev libeigen3-dev
   libtbb-dev libyaml-cpp-dev libboost-iostreams-dev libgtest-dev libbenchmark-dev
-  libcli11-dev libfmt-dev nlohmann-json3-dev libxxhash-dev libopenvdb-tools libpng-dev mold python3-matplotlib)
+  libcli11-dev libfmt-dev nlohmann-json3-dev libxxhash-dev libopenvdb-tools libpng-dev mold python3-matplotlib
+  libopenmpi-dev openmpi-bin)
 
 ensure_packages() {
   local missing=()

@@ -6,6 +6,7 @@ add_library(sphfx_sim STATIC
   scene.cpp
   solver.cpp
   sources.cpp
+  slabs.cpp
   sph_core.cpp
   wcsph.cpp)
 target_include_directories(sphfx_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -43,21 +43,13 @@ NeighborGrid::NeighborGrid(const Box3& domain, float cellSize) {
 }
 
 NeighborGrid::Key NeighborGrid::keyOf(float x, float y, float z) const {
-    const float p[3] = {x, y, z};
-    Key c[3];
-    for (int a = 0; a < 3; ++a) {
-        float f = std::floor((p[a] - origin_[a]) * invCell_);
-        // NaN compares false both ways and ends up in cell 0: the solver
-        // reports non-finite state itself, the grid must just not crash.
-        if (!(f > 0.f)) f = 0.f;
-        const float hi = float(dims_[a] - 1);
-        if (f > hi) f = hi;
-        c[a] = Key(f);
-    }
+    // NaN compares false both ways and ends up in cell 0 (cellCoord): the
+    // solver reports non-finite state itself, the grid must just not crash.
+    const Key c[3] = {Key(cellCoord(0, x)), Key(cellCoord(1, y)), Key(cellCoord(2, z))};
     return (c[2] * Key(dims_[1]) + c[1]) * Key(dims_[0]) + c[0];
 }
 
-void NeighborGrid::build(const float* x, const float* y, const float* z, std::size_t n) {
+void NeighborGrid::build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids) {
     perm_.resize(n);
     const std::size_t blocks = (n + kGrain - 1) / kGrain;
     heads_.resize(blocks);
@@ -128,6 +120,21 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
             const Key k = keyOf(x[i], y[i], z[i]);  // again: cheaper than storing a rank per point
             if (k != prev) prev = k, rank = find(k);
             perm_[off[rank]++] = uint32_t(i);
+        }
+    });
+    if (!ids) return;
+    // Within each cell by id: an insertion sort (a cell holds ~8 points and
+    // keeps its order from substep to substep, so it is nearly sorted).
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 1024), [&](const auto& r) {
+        for (std::size_t c = r.begin(); c != r.end(); ++c) {
+            uint32_t* q = perm_.data() + cellStart_[c];
+            const std::size_t len = cellStart_[c + 1] - cellStart_[c];
+            for (std::size_t i = 1; i < len; ++i) {
+                const uint32_t v = q[i], key = ids[v];
+                std::size_t j = i;
+                for (; j > 0 && ids[q[j - 1]] > key; --j) q[j] = q[j - 1];
+                q[j] = v;
+            }
         }
     });
 }

@@ -22,6 +22,7 @@
 
 #include "particles.h"
 
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -44,7 +45,28 @@ public:
     /// belongs at sorted position i; occupied cell c (in key order) holds
     /// sorted positions [cellStart()[c], cellStart()[c + 1]) and has key
     /// cellKeys()[c]. The caller applies the permutation.
-    void build(const float* x, const float* y, const float* z, std::size_t n);
+    ///
+    /// With `ids` (distinct per point), the points of a cell are ordered by
+    /// id instead of by their input order: the sorted order is then a
+    /// function of the set of points alone (cell key, then id), not of the
+    /// order they came in, so any subset of them (a rank's slab and its
+    /// halo) sorts into the same relative order as the whole.
+    void build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids = nullptr);
+
+    /// Cell coordinate along one axis of a point's cell (keyOf's clamping).
+    int cellCoord(int axis, float v) const {
+        float f = std::floor((v - origin_[axis]) * invCell_);
+        if (!(f > 0.f)) f = 0.f;
+        const float hi = float(dims_[axis] - 1);
+        if (f > hi) f = hi;
+        return int(f);
+    }
+    /// Cell coordinate along one axis of an occupied cell's key.
+    int keyCoord(int axis, Key key) const {
+        if (axis == 0) return int(key % Key(dims_[0]));
+        if (axis == 1) return int((key / Key(dims_[0])) % Key(dims_[1]));
+        return int(key / (Key(dims_[0]) * Key(dims_[1])));
+    }
 
     const std::vector<uint32_t>& perm() const { return perm_; }
     /// Start of each occupied cell in the sorted order, then n.

@@ -44,28 +44,6 @@ Box3 worldBounds(const Box3& local, const Pose& a, const Pose& b, float grow) {
     return w;
 }
 
-/// Compact every array of p to the particles where keep(i) (stable).
-template <class Keep>
-void compact(ParticleFrame& p, Keep&& keep) {
-    std::size_t o = 0;
-    const std::size_t n = p.size();
-    const bool pr = !p.pressure.empty(), fl = !p.fluid.empty(), de = !p.death.empty();
-    for (std::size_t i = 0; i < n; ++i) {
-        if (!keep(i)) continue;
-        if (o != i) {
-            p.px[o] = p.px[i]; p.py[o] = p.py[i]; p.pz[o] = p.pz[i];
-            p.vx[o] = p.vx[i]; p.vy[o] = p.vy[i]; p.vz[o] = p.vz[i];
-            p.density[o] = p.density[i];
-            p.id[o] = p.id[i];
-            if (pr) p.pressure[o] = p.pressure[i];
-            if (fl) p.fluid[o] = p.fluid[i];
-            if (de) p.death[o] = p.death[i];
-            for (auto& a : p.state) a[o] = a[i];
-        }
-        ++o;
-    }
-    p.resize(o);
-}
 
 } // namespace
 
@@ -416,7 +394,7 @@ uint64_t SceneDynamics::removeInsideColliders(ParticleFrame& p, double t) const 
         });
     }
     const uint64_t removed = uint64_t(std::count(keep.begin(), keep.end(), uint8_t(0)));
-    if (removed) compact(p, [&](std::size_t i) { return keep[i] != 0; });
+    if (removed) compactParticles(p, [&](std::size_t i) { return keep[i] != 0; });
     return removed;
 }
 
@@ -533,7 +511,7 @@ void SceneDynamics::removeDead(ParticleFrame& p, double t, SceneCounts& c) const
         [](Count a, Count b) { return Count{a.out + b.out, a.expired + b.expired}; });
     c.removedOutside += k.out;
     c.removedExpired += k.expired;
-    if (k.out + k.expired) compact(p, [&](std::size_t i) { return !outside(i) && !expired(i); });
+    if (k.out + k.expired) compactParticles(p, [&](std::size_t i) { return !outside(i) && !expired(i); });
 }
 
 std::size_t fillShape(const FillSource& f, const Box3& domain, float spacing, uint8_t fluid, bool multiFluid,

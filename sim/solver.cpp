@@ -6,8 +6,8 @@ namespace sphfx {
 
 namespace {
 template <class S>
-std::unique_ptr<FluidSolver> create(const SimParams& p, ParticleFrame initial, uint32_t nextId) {
-    return std::make_unique<S>(p, std::move(initial), nextId);
+std::unique_ptr<FluidSolver> create(const SimParams& p, ParticleFrame initial, uint32_t nextId, Comm* comm) {
+    return std::make_unique<S>(p, std::move(initial), nextId, comm);
 }
 } // namespace
 
@@ -26,9 +26,9 @@ std::string solverMethodNames() {
     return s;
 }
 
-std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId) {
+std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId, Comm* comm) {
     for (const auto& m : solverMethods())
-        if (m.name == params.solver.method) return m.create(params, std::move(initial), nextId);
+        if (m.name == params.solver.method) return m.create(params, std::move(initial), nextId, comm);
     throw std::invalid_argument("unknown solver method '" + params.solver.method + "' (expected one of: " +
                                 solverMethodNames() + ")");
 }

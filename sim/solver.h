@@ -7,6 +7,7 @@
 /// name ("wcsph"; an incompressible solver comes next) so the shot chooses.
 #pragma once
 
+#include "comm.h"
 #include "particles.h"
 #include "scene.h"
 #include "sim_params.h"
@@ -58,6 +59,11 @@ struct FrameStats {
     SceneCounts scene;            ///< emitted / removed / collisions during the frame
     int stretchedSubsteps = 0;    ///< steps longer than the stability limits allow (opt-in policy)
     double maxStretch = 0;        ///< largest dt / (stable dt) among them
+    // Several ranks only (empty / zero in one process):
+    std::vector<int64_t> rankParticles;  ///< particles per rank at the frame's start (after a rebalance)
+    double rankImbalance = 0;     ///< largest rank's particles over the mean, before any rebalance
+    bool rebalanced = false;      ///< slab bounds moved at the frame's start
+    double gatherSeconds = 0;     ///< collecting the frame on rank 0
 };
 
 /// Thrown when the state becomes non-finite or a frame needs more substeps
@@ -106,16 +112,18 @@ inline constexpr uint32_t kNextIdFromParticles = ~0u;
 struct SolverMethod {
     std::string name;
     std::string summary;
-    std::unique_ptr<FluidSolver> (*create)(const SimParams&, ParticleFrame, uint32_t nextId);
+    std::unique_ptr<FluidSolver> (*create)(const SimParams&, ParticleFrame, uint32_t nextId, Comm* comm);
 };
 const std::vector<SolverMethod>& solverMethods();
 /// Names of the registered methods, comma-separated (messages).
 std::string solverMethodNames();
 
 /// Create the solver named in params.solver.method. Throws
-/// std::invalid_argument for an unknown method.
+/// std::invalid_argument for an unknown method. With a `comm` of several
+/// ranks every rank passes the same whole initial frame and the solver
+/// splits it (sph_core.h, "Several processes").
 std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial,
-                                        uint32_t nextId = kNextIdFromParticles);
+                                        uint32_t nextId = kNextIdFromParticles, Comm* comm = nullptr);
 
 /// Mass that makes a particle inside a full cubic lattice of the given
 /// spacing sum (with poly6) to exactly the rest density.

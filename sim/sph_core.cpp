@@ -105,7 +105,8 @@ BoundarySamples sampleColliderBoundaries(const SimParams& params) {
 }
 } // namespace
 
-SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId, int stateArrays, const char* name)
+SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId, int stateArrays, const char* name,
+                 Comm* comm)
     : params_(params),
       scene_(params),
       h_(params.kernelRadius()),
@@ -156,6 +157,170 @@ SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId
             boundaryReach_ = expanded(params_.domain, 2 * h_);  // anywhere
         }
     }
+    if (comm && comm->size() > 1) {
+        // Every rank holds the whole initial frame here: cut it into slabs
+        // along the longest axis that is not periodic (a periodic one would
+        // need its ends' ranks to trade images), keep my slab.
+        comm_ = comm;
+        int axis = -1;
+        for (int a = 0; a < 3; ++a)
+            if (!((params_.scene.periodicAxes >> a) & 1) && (axis < 0 || grid_.dim(a) > grid_.dim(axis))) axis = a;
+        if (axis < 0)
+            throw std::invalid_argument(fmt::format("{}: every axis of the domain is periodic; a run over several "
+                                                    "ranks needs one that is not",
+                                                    name));
+        slabs_.axis = axis;
+        slabs_ = partitionSlabs(axis, layerCounts(), comm_->size(), name);
+        slabLo_ = slabs_.bounds[std::size_t(comm_->rank())];
+        slabHi_ = slabs_.bounds[std::size_t(comm_->rank()) + 1];
+        if (comm_->rank() == 0) global_ = p_;
+        global_.frame = p_.frame;
+        global_.timeSeconds = p_.timeSeconds;
+        const int me = comm_->rank();
+        std::vector<uint8_t> mine(p_.size());
+        for (std::size_t i = 0; i < p_.size(); ++i) mine[i] = slabs_.owner(layerOf(i)) == me;
+        compactParticles(p_, [&](std::size_t i) { return mine[i] != 0; });
+        if (me != 0) counts_.removedInCollider = 0;  // rank 0 reports the frame's
+    }
+}
+
+// ---- several ranks ------------------------------------------------------------
+
+std::vector<int64_t> SphCore::layerCounts() const {
+    std::vector<int64_t> c(std::size_t(grid_.dim(slabs_.axis)), 0);
+    for (std::size_t i = 0; i < p_.size(); ++i)
+        if (!isHalo(i)) ++c[std::size_t(layerOf(i))];
+    return c;
+}
+
+void SphCore::dropHalo() {
+    if (halo_.empty()) return;
+    compactParticles(p_, [&](std::size_t i) { return halo_[i] == 0; });
+    halo_.clear();
+}
+
+void SphCore::migrate() {
+    // Particles that left my slab go to the rank that owns their layer now
+    // (any rank: a fast particle may cross several slabs in one step).
+    const int ranks = comm_->size(), me = comm_->rank();
+    std::vector<std::vector<uint32_t>> out(static_cast<std::size_t>(ranks));
+    std::vector<uint8_t> stay(p_.size(), 1);
+    for (std::size_t i = 0; i < p_.size(); ++i) {
+        const int l = layerOf(i);
+        if (l >= slabLo_ && l < slabHi_) continue;
+        const int r = slabs_.owner(l);
+        out[std::size_t(r)].push_back(uint32_t(i));
+        stay[i] = 0;
+    }
+    std::vector<Bytes> send(static_cast<std::size_t>(ranks));
+    for (int r = 0; r < ranks; ++r)
+        if (r != me && !out[std::size_t(r)].empty()) send[std::size_t(r)] = packRows(p_, out[std::size_t(r)]);
+    std::vector<Bytes> recv = comm_->allToAll(std::move(send));
+    compactParticles(p_, [&](std::size_t i) { return stay[i] != 0; });
+    for (int r = 0; r < ranks; ++r)
+        if (r != me) unpackRows(p_, recv[std::size_t(r)]);
+}
+
+void SphCore::addHalo() {
+    // Copies of my first layer to the rank below, of my last to the rank above.
+    const int ranks = comm_->size(), me = comm_->rank();
+    std::vector<uint32_t> down, up;
+    for (std::size_t i = 0; i < p_.size(); ++i) {
+        const int l = layerOf(i);
+        if (me > 0 && l == slabLo_) down.push_back(uint32_t(i));
+        if (me + 1 < ranks && l == slabHi_ - 1) up.push_back(uint32_t(i));
+    }
+    std::vector<Bytes> send(static_cast<std::size_t>(ranks));
+    if (me > 0) send[std::size_t(me - 1)] = packRows(p_, down);
+    if (me + 1 < ranks) send[std::size_t(me + 1)] = packRows(p_, up);
+    std::vector<Bytes> recv = comm_->allToAll(std::move(send));
+    const std::size_t owned = p_.size();
+    if (me > 0) unpackRows(p_, recv[std::size_t(me - 1)]);
+    if (me + 1 < ranks) unpackRows(p_, recv[std::size_t(me + 1)]);
+    halo_.assign(p_.size(), 1);
+    std::fill(halo_.begin(), halo_.begin() + std::ptrdiff_t(owned), uint8_t(0));
+}
+
+void SphCore::haloLists() {
+    sendDown_.clear(), sendUp_.clear(), recvDown_.clear(), recvUp_.clear();
+    const auto& starts = grid_.cellStart();
+    const auto& keys = grid_.cellKeys();
+    const int me = comm_->rank(), ranks = comm_->size();
+    for (std::size_t c = 0; c < keys.size(); ++c) {
+        const int l = grid_.keyCoord(slabs_.axis, keys[c]);
+        std::vector<uint32_t>* to = nullptr;
+        if (l == slabLo_ - 1) to = &recvDown_;
+        else if (l == slabHi_) to = &recvUp_;
+        else if (l == slabLo_ && me > 0) to = &sendDown_;
+        else if (l == slabHi_ - 1 && me + 1 < ranks) to = &sendUp_;
+        if (to)
+            for (uint32_t i = starts[c]; i < starts[c + 1]; ++i) to->push_back(i);
+    }
+}
+
+void SphCore::exchangeHalo(const std::vector<std::vector<float>*>& arrays) {
+    if (!comm_) return;
+    const int ranks = comm_->size(), me = comm_->rank();
+    std::vector<const std::vector<float>*> in(arrays.begin(), arrays.end());
+    std::vector<Bytes> send(static_cast<std::size_t>(ranks));
+    if (me > 0) send[std::size_t(me - 1)] = packValues(in, sendDown_);
+    if (me + 1 < ranks) send[std::size_t(me + 1)] = packValues(in, sendUp_);
+    std::vector<Bytes> recv = comm_->allToAll(std::move(send));
+    if (me > 0) unpackValues(arrays, recvDown_, recv[std::size_t(me - 1)]);
+    if (me + 1 < ranks) unpackValues(arrays, recvUp_, recv[std::size_t(me + 1)]);
+}
+
+void SphCore::rebalance(FrameStats& s) {
+    std::vector<int64_t> layers = layerCounts();
+    comm_->sumAll(layers);  // integers: exact, the same on every rank
+    auto perRank = [&](const SlabPartition& sp) {
+        std::vector<int64_t> r(std::size_t(sp.ranks()), 0);
+        for (std::size_t l = 0; l < layers.size(); ++l) r[std::size_t(sp.owner(int(l)))] += layers[l];
+        return r;
+    };
+    s.rankParticles = perRank(slabs_);
+    s.rankImbalance = slabImbalance(s.rankParticles);
+    if (s.rankImbalance <= 1.1) return;
+    SlabPartition next = partitionSlabs(slabs_.axis, layers, comm_->size(), "rebalance");
+    if (next.bounds == slabs_.bounds) return;
+    slabs_ = std::move(next);
+    slabLo_ = slabs_.bounds[std::size_t(comm_->rank())];
+    slabHi_ = slabs_.bounds[std::size_t(comm_->rank()) + 1];
+    s.rebalanced = true;
+    s.rankParticles = perRank(slabs_);
+    sorted_ = false;  // migrate at the next sort; the order (cell, id) does not change
+}
+
+void SphCore::gatherFrame() {
+    std::vector<uint32_t> owned;
+    owned.reserve(p_.size());
+    for (std::size_t i = 0; i < p_.size(); ++i)
+        if (!isHalo(i)) owned.push_back(uint32_t(i));
+    std::vector<Bytes> all = comm_->gatherToRoot(packRows(p_, owned));
+    global_.frame = p_.frame;
+    global_.timeSeconds = p_.timeSeconds;
+    if (comm_->rank() != 0) return;
+    ParticleFrame g;
+    for (const Bytes& b : all) unpackRows(g, b);
+    // One process's order: by cell, then id (the same sort).
+    if (!gatherGrid_) gatherGrid_.emplace(expanded(params_.domain, h_), h_);
+    gatherGrid_->build(g.px.data(), g.py.data(), g.pz.data(), g.size(), g.id.data());
+    const auto& perm = gatherGrid_->perm();
+    std::vector<float> fs;
+    for (auto* a : {&g.px, &g.py, &g.pz, &g.vx, &g.vy, &g.vz, &g.density}) applyPermutation(*a, perm, fs);
+    if (!g.pressure.empty()) applyPermutation(g.pressure, perm, fs);
+    if (!g.death.empty()) applyPermutation(g.death, perm, fs);
+    for (auto& a : g.state) applyPermutation(a, perm, fs);
+    applyPermutation(g.id, perm, fs);
+    if (!g.fluid.empty()) {
+        std::vector<uint8_t> u8;
+        applyPermutation(g.fluid, perm, u8);
+    }
+    g.frame = p_.frame;
+    g.timeSeconds = p_.timeSeconds;
+    // the arrays one process keeps in use even when it has no particles
+    if (g.empty()) g.pressure.clear();
+    global_ = std::move(g);
 }
 
 double SphCore::bytesPerParticle() const {
@@ -212,8 +377,13 @@ void SphCore::sortByCell() {
     // order that has not changed since they were computed.
     if (sorted_) return;
     const auto t0 = Clock::now();
+    if (comm_) {
+        dropHalo();
+        migrate();
+        addHalo();
+    }
     const std::size_t n = p_.size();
-    grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n);
+    grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, p_.id.data());
     const auto& perm = grid_.perm();
     // The acceleration arrays are dead between substeps: use them as scratch.
     applyPermutation(p_.px, perm, ax_);
@@ -226,6 +396,10 @@ void SphCore::sortByCell() {
     if (!p_.fluid.empty()) applyPermutation(p_.fluid, perm, fluidScratch_);
     if (!p_.death.empty()) applyPermutation(p_.death, perm, ax_);
     for (auto& a : p_.state) applyPermutation(a, perm, ax_);
+    if (comm_) {
+        applyPermutation(halo_, perm, haloScratch_);
+        haloLists();
+    }
     ax_.resize(n);
     ay_.resize(n);
     az_.resize(n);
@@ -463,21 +637,22 @@ bool SphCore::integrate(float dt, const float* ax, const float* ay, const float*
 }
 
 double SphCore::chooseDt(double remaining) const {
-    const double dt = stableDt();
+    double dt = stableDt();
+    if (comm_) dt = -comm_->maxAll(-dt);  // the smallest over the ranks, exactly
     // Land exactly on the frame boundary without leaving a sliver step.
     if (dt >= remaining) return remaining;
     if (2 * dt > remaining) return 0.5 * remaining;
     return dt;
 }
 
-void SphCore::measureDensityError(FrameStats& s) const {
+void SphCore::measureDensityError(const ParticleFrame& f, FrameStats& s) const {
     // The literature's measures (and DFSPH's stopping rule): the largest
     // rho/rho0 - 1, and the average compression, the mean over particles of
     // max(rho/rho0 - 1, 0) (free-surface particles, under-dense by
     // construction, count as 0, not as an error).
-    const std::size_t n = p_.size();
-    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
-    auto err = [&](std::size_t i) { return p_.density[i] / restDensity_[fl ? fl[i] : 0] - 1.f; };
+    const std::size_t n = f.size();
+    const uint8_t* fl = f.fluid.empty() ? nullptr : f.fluid.data();
+    auto err = [&](std::size_t i) { return f.density[i] / restDensity_[fl ? fl[i] : 0] - 1.f; };
     s.maxDensityError = n ? tbb::parallel_reduce(
                                 tbb::blocked_range<std::size_t>(0, n, kGrain), -1e30f,
                                 [&](const auto& r, float m) {
@@ -494,6 +669,7 @@ void SphCore::measureDensityError(FrameStats& s) const {
 FrameStats SphCore::advanceTo(double endSeconds, int frame) {
     FrameStats s;
     phases_ = {};
+    if (comm_) rebalance(s);
     int sub = 0;
     const bool stretch = params_.solver.stretchSubsteps;
     const double minDt = (endSeconds - p_.timeSeconds) / params_.solver.maxSubsteps;
@@ -514,8 +690,12 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
             s.maxStretch = std::max(s.maxStretch, dt / stable);
         }
         finish(dt);
-        const bool ok = accelerationsPending_ ? integrate(float(dt), ax_.data(), ay_.data(), az_.data())
-                                              : integrate(float(dt), nullptr, nullptr, nullptr);
+        bool ok = accelerationsPending_ ? integrate(float(dt), ax_.data(), ay_.data(), az_.data())
+                                        : integrate(float(dt), nullptr, nullptr, nullptr);
+        if (comm_) {
+            ok = comm_->maxAll(ok ? 0.0 : 1.0) == 0.0;  // every rank stops together
+            dropHalo();
+        }
         if (!ok)
             throw SimulationError(fmt::format("frame {} substep {}: particle state became non-finite (NaN/inf) at "
                                               "t = {:.6g} s, dt = {:.3g} s; consider a smaller solver.cfl or a "
@@ -527,7 +707,12 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
         if (scene_.hasColliders() || scene_.hasEmitters() || open_ || !p_.death.empty()) {
             const auto ts = Clock::now();
             counts_.collisions += scene_.collide(p_, t0, p_.timeSeconds);
-            counts_.emitted += scene_.emit(p_, t0, p_.timeSeconds, nextId_);
+            const std::size_t before = p_.size();
+            const uint64_t emitted = scene_.emit(p_, t0, p_.timeSeconds, nextId_);
+            // Several ranks: each emits the same (ids and emitter state stay
+            // global); rank 0 keeps them and the next sort migrates them.
+            if (comm_ && comm_->rank() != 0) p_.resize(before);
+            else counts_.emitted += emitted;
             scene_.removeDead(p_, p_.timeSeconds, counts_);
             phases_.integrate += since(ts);
         }
@@ -543,8 +728,25 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
     p_.frame = frame;
     s.substeps = sub;
     if (sub == 0) s.minDtSeconds = 0;
-    s.maxSpeed = maxSpeed();
-    measureDensityError(s);
+    if (comm_) {
+        const auto tg = Clock::now();
+        gatherFrame();
+        std::vector<int64_t> c = {int64_t(counts_.emitted), int64_t(counts_.removedOutside),
+                                  int64_t(counts_.removedExpired), int64_t(counts_.removedInCollider),
+                                  int64_t(counts_.collisions)};
+        comm_->sumAll(c);
+        counts_ = {uint64_t(c[0]), uint64_t(c[1]), uint64_t(c[2]), uint64_t(c[3]), uint64_t(c[4])};
+        float v2 = 0;
+        for (std::size_t i = 0; i < global_.size(); ++i)
+            v2 = std::max(v2, global_.vx[i] * global_.vx[i] + global_.vy[i] * global_.vy[i] +
+                                  global_.vz[i] * global_.vz[i]);
+        s.maxSpeed = std::sqrt(v2);
+        measureDensityError(global_, s);
+        s.gatherSeconds = since(tg);
+    } else {
+        s.maxSpeed = maxSpeed();
+        measureDensityError(p_, s);
+    }
     frameStats(s);
     s.phases = phases_;
     s.scene = counts_;

@@ -38,9 +38,32 @@
 ///
 /// Every pass is a gather (each particle writes only itself) in a fixed
 /// order, so results are bitwise the same whatever the thread count.
+///
+/// Particle order. The sort orders particles by cell and, within a cell,
+/// by id: the order is a function of the particles' positions and ids
+/// alone, never of their history.
+///
+/// Several processes (a Comm of more than one rank). The domain is cut
+/// into slabs of whole cell layers along its longest non-periodic axis,
+/// one per rank, balanced by particle count (slabs.h) and re-balanced at a
+/// frame boundary when the largest holds over 10 % more than the mean. A
+/// rank keeps the particles of its slab; at every sort it first sends the
+/// ones that left it to their new owners (migration), then copies its first
+/// and last layers to the neighbouring ranks (the halo: one layer = one
+/// kernel radius), and sorts its own particles with the halo. Because the
+/// order is by cell and id, a rank's cells hold the same particles in the
+/// same order as one process's, so every candidate list, and every sum
+/// over it, is the same to the bit; the halo's density and pressure are
+/// copied from their owners after the density pass, never computed here.
+/// Passes skip the halo's cells; the step is the minimum over the ranks
+/// (exact); emitted particles go to rank 0 and migrate at the next sort.
+/// At a frame's end rank 0 gathers the whole frame in one process's order
+/// (particles()), so caches and checkpoints do not depend on the ranks.
 #pragma once
 
+#include "comm.h"
 #include "neighbor_grid.h"
+#include "slabs.h"
 #include "solver.h"
 
 #include <tbb/enumerable_thread_specific.h>
@@ -86,7 +109,9 @@ struct BoundarySamples {
 class SphCore : public FluidSolver {
 public:
     FrameStats advanceTo(double endSeconds, int frame) override;
-    const ParticleFrame& particles() const override { return p_; }
+    /// One process: the state. Several: on rank 0 the whole frame gathered
+    /// at the last frame end (or the initial frame); elsewhere no particles.
+    const ParticleFrame& particles() const override { return comm_ ? global_ : p_; }
     uint32_t nextId() const override { return nextId_; }
     double bytesPerParticle() const override;
 
@@ -96,7 +121,10 @@ public:
 protected:
     /// `stateArrays`: how many per-particle state arrays the solver keeps
     /// in particles().state (created as zeros if the initial frame has none).
-    SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId, int stateArrays, const char* name);
+    /// `comm`: the ranks to split over (nullptr or one rank: this process
+    /// alone; every rank passes the same whole initial frame).
+    SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId, int stateArrays, const char* name,
+            Comm* comm = nullptr);
 
     virtual void prepare() = 0;
     /// The solver's stable step [s] at the current state.
@@ -127,13 +155,22 @@ protected:
     /// Returns false if a position or velocity became non-finite.
     bool integrate(float dt, const float* ax, const float* ay, const float* az);
 
-    /// max over particles of f(i), exact and order-independent.
+    /// max over particles of f(i), exact and order-independent (the halo
+    /// skipped: f is not called for it).
     template <class F>
     float parallelMax(F&& f) const;
 
     /// Images take their sources' current velocities again (reflected as
     /// when built): after a solver changes velocities within a substep.
     void refreshImageVelocities();
+
+    /// Several ranks: copy the named per-particle arrays of the halo from
+    /// their owners (after a pass that computed them for owned particles).
+    /// No-op in one process.
+    void exchangeHalo(const std::vector<std::vector<float>*>& arrays);
+    bool distributed() const { return comm_ != nullptr; }
+    /// Particle i is a copy of a neighbouring rank's (sorted order).
+    bool isHalo(std::size_t i) const { return !halo_.empty() && halo_[i] != 0; }
 
     bool hasImages() const { return params_.solver.wallGhosts && !g_.empty(); }
     bool hasBoundary() const { return !b_.empty(); }
@@ -188,7 +225,29 @@ private:
     bool boxNearBoundary(const CellBox& b) const;
     bool wallClosed(int face) const { return !((open_ >> face) & 1); }
     double chooseDt(double remaining) const;
-    void measureDensityError(FrameStats& s) const;
+    void measureDensityError(const ParticleFrame& f, FrameStats& s) const;
+
+    // Several ranks (see the file comment); comm_ is null in one process.
+    void dropHalo();
+    void migrate();
+    void addHalo();
+    void haloLists();
+    void rebalance(FrameStats& s);
+    void gatherFrame();
+    std::vector<int64_t> layerCounts() const;
+    int layerOf(std::size_t i) const {
+        const float* pos[3] = {p_.px.data(), p_.py.data(), p_.pz.data()};
+        return grid_.cellCoord(slabs_.axis, pos[slabs_.axis][i]);
+    }
+    Comm* comm_ = nullptr;
+    SlabPartition slabs_;
+    int slabLo_ = 0, slabHi_ = 0;  ///< my layers [lo, hi)
+    std::vector<uint8_t> halo_, haloScratch_;
+    /// Sorted indices: owned in my first / last layer (sent down / up), halo
+    /// of the layer below / above (received from down / up).
+    std::vector<uint32_t> sendDown_, sendUp_, recvDown_, recvUp_;
+    ParticleFrame global_;
+    std::optional<NeighborGrid> gatherGrid_;
 
     bool sorted_ = false;
     bool boundaryMoves_ = false;
@@ -206,11 +265,17 @@ void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withI
     const auto& starts = grid_.cellStart();
     const auto& keys = grid_.cellKeys();
     const std::size_t cells = keys.size();
+    const bool slab = comm_ != nullptr;
+    const int axis = slabs_.axis, lo = slabLo_, hi = slabHi_;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 16), [&](const auto& r) {
         Cand& c = tls.local();
         for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
             const uint32_t s = starts[ci], e = starts[ci + 1];
             const NeighborGrid::Key key = keys[ci];
+            if (slab) {  // the halo's cells are another rank's
+                const int layer = grid_.keyCoord(axis, key);
+                if (layer < lo || layer >= hi) continue;
+            }
             CellBox box;
             grid_.cellBounds(key, box.lo, box.hi);
             c.clear();
@@ -231,7 +296,11 @@ float SphCore::parallelMax(F&& f) const {
     return tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, p_.size(), 1024), 0.f,
         [&](const tbb::blocked_range<std::size_t>& r, float m) {
-            for (std::size_t i = r.begin(); i != r.end(); ++i) m = std::max(m, f(i));
+            if (halo_.empty())
+                for (std::size_t i = r.begin(); i != r.end(); ++i) m = std::max(m, f(i));
+            else
+                for (std::size_t i = r.begin(); i != r.end(); ++i)
+                    if (!halo_[i]) m = std::max(m, f(i));
             return m;
         },
         [](float a, float b) { return std::max(a, b); });

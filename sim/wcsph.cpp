@@ -232,8 +232,8 @@ float latticePressureGradientScale(float spacing, float kernelRadius) {
     return float(2.0 / (G / Wsum));
 }
 
-WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId)
-    : SphCore(params, std::move(initial), nextId, 0, "WcsphSolver"), kern_(params.kernelRadius()) {
+WcsphSolver::WcsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId, Comm* comm)
+    : SphCore(params, std::move(initial), nextId, 0, "WcsphSolver", comm), kern_(params.kernelRadius()) {
     for (const auto& f : params_.fluids) {
         mass_.push_back(latticeParticleMass(f.restDensity, params_.particleSpacing, kern_.h));
         stiffness_.push_back(f.stiffness);
@@ -280,6 +280,7 @@ void WcsphSolver::densityPass() {
     };
     if (p_.fluid.empty()) run.template operator()<false>();
     else run.template operator()<true>();
+    exchangeHalo({&p_.density, &p_.pressure});  // several ranks: the halo's from their owners
     if (hasImages())  // an image carries its source's density and pressure
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, g_.size(), kGrain), [&](const auto& r) {
             for (std::size_t k = r.begin(); k != r.end(); ++k) {

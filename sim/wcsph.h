@@ -70,7 +70,8 @@ struct CellCandidates {
 
 class WcsphSolver final : public SphCore {
 public:
-    WcsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId = kNextIdFromParticles);
+    WcsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId = kNextIdFromParticles,
+                Comm* comm = nullptr);
 
     float particleMass(int fluid) const override { return mass_[fluid]; }
 
