@@ -54,3 +54,15 @@ add_dependencies(test_resume sphfx)
 add_test(NAME Farm.SlurmSubmitFailAndResubmit
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/farm/slurm_farm_test.sh $<TARGET_FILE:sphfx>)
 set_tests_properties(Farm.SlurmSubmitFailAndResubmit PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+
+# sphfx sim over MPI ranks (mpirun, oversubscribed on 2 cores) against one
+# process: caches compared byte for byte (tests/mpi/mpi_ranks_test.sh).
+set(MPI_CXX_SKIP_MPICXX ON)
+find_package(MPI REQUIRED COMPONENTS CXX)
+foreach(mode dam_break scene torus jet resume kill)
+  add_test(NAME Mpi.RanksGiveOneProcessCaches.${mode}
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_ranks_test.sh $<TARGET_FILE:sphfx> ${MPIEXEC_EXECUTABLE}
+                   ${PROJECT_SOURCE_DIR}/configs ${mode})
+  set_tests_properties(Mpi.RanksGiveOneProcessCaches.${mode} PROPERTIES TIMEOUT 900 RUN_SERIAL ON)
+endforeach()
+sphfx_sim_test(test_slabs sim/test_slabs.cpp)

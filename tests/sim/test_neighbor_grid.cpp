@@ -189,3 +189,43 @@ TEST(NeighborGrid, SameOrderForAnyThreadCount) {
     const auto one = run(1), two = run(2);
     EXPECT_EQ(one, two);
 }
+
+TEST(NeighborGrid, WithIdsAnySubsetSortsIntoTheWholesOrder) {
+    // Cell, then id: a rank's particles (any subset, in any input order)
+    // come out in the order they have within the whole set.
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> u(0.f, 1.f);
+    const std::size_t n = 5000;
+    Points p;
+    std::vector<uint32_t> ids(n);
+    for (std::size_t i = 0; i < n; ++i) {
+        p.x.push_back(u(rng)), p.y.push_back(u(rng)), p.z.push_back(u(rng));
+        ids[i] = uint32_t(i * 7919 % 100003);  // distinct, not in input order
+    }
+    const Box3 dom{{0, 0, 0}, {1, 1, 1}};
+    NeighborGrid whole(dom, 0.1f);
+    whole.build(p.x.data(), p.y.data(), p.z.data(), n, ids.data());
+    std::vector<uint32_t> wholeOrder;
+    for (uint32_t i : whole.perm()) wholeOrder.push_back(ids[i]);
+    for (std::size_t i = 1; i < n; ++i) {
+        const uint32_t a = whole.perm()[i - 1], b = whole.perm()[i];
+        const auto ka = whole.keyOf(p.x[a], p.y[a], p.z[a]), kb = whole.keyOf(p.x[b], p.y[b], p.z[b]);
+        ASSERT_TRUE(ka < kb || (ka == kb && ids[a] < ids[b])) << i;
+    }
+    // every third point, shuffled
+    std::vector<std::size_t> pick;
+    for (std::size_t i = 0; i < n; i += 3) pick.push_back(i);
+    std::shuffle(pick.begin(), pick.end(), rng);
+    Points q;
+    std::vector<uint32_t> qids;
+    for (std::size_t i : pick) q.x.push_back(p.x[i]), q.y.push_back(p.y[i]), q.z.push_back(p.z[i]), qids.push_back(ids[i]);
+    NeighborGrid part(dom, 0.1f);
+    part.build(q.x.data(), q.y.data(), q.z.data(), q.x.size(), qids.data());
+    std::vector<uint32_t> partOrder;
+    for (uint32_t i : part.perm()) partOrder.push_back(qids[i]);
+    const std::set<uint32_t> chosen(qids.begin(), qids.end());
+    std::vector<uint32_t> expected;
+    for (uint32_t id : wholeOrder)
+        if (chosen.count(id)) expected.push_back(id);
+    EXPECT_EQ(partOrder, expected);
+}

@@ -1,0 +1,168 @@
+#!/usr/bin/env bash
+# sphfx sim over MPI ranks against one process: the caches must be the same
+# bytes (sph_core.h, "Several processes"). Usage:
+#   mpi_ranks_test.sh SPHFX MPIEXEC CONFIGS MODE
+# MODE: dam_break | scene | torus | jet | resume | kill
+set -euo pipefail
+SPHFX="$1" MPIEXEC="$2" CONFIGS="$3" MODE="$4"
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
+WORK="$(mktemp -d /tmp/sphfx_mpi_${MODE}.XXXXXX)"
+trap 'rm -rf "$WORK"' EXIT
+
+fail() { echo "FAIL: $*" >&2; exit 1; }
+# run OUT RANKS SHOT [args]: one process for RANKS = 0, else mpirun -n RANKS
+# (one TBB thread per rank: the ranks share 2 cores).
+run() {
+    local out="$1" ranks="$2" shot="$3"
+    shift 3
+    if [ "$ranks" = 0 ]; then
+        "$SPHFX" sim "$shot" --set output="$WORK/$out" -q "$@"
+    else
+        "$MPIEXEC" -n "$ranks" "$SPHFX" sim "$shot" --set output="$WORK/$out" -q --threads 1 "$@"
+    fi
+}
+# same A B: every cache of A exists in B with the same bytes
+same() {
+    local a="$WORK/$1/cache" b="$WORK/$2/cache" n=0
+    for f in "$a"/*.vdb; do
+        cmp -s "$f" "$b/$(basename "$f")" || fail "$2: $(basename "$f") differs from $1's"
+        n=$((n + 1))
+    done
+    [ "$n" -gt 0 ] || fail "$1 wrote no caches"
+    echo "$2: $n caches equal to $1's"
+}
+# log_field OUT KEY: the KEY of every frame record of OUT's log, one per line
+log_field() {
+    python3 -c '
+import json, sys
+for line in open(sys.argv[1]):
+    r = json.loads(line)
+    if r.get("type") == "frame" and sys.argv[2] in r: print(json.dumps(r[sys.argv[2]]))
+' "$WORK/$1/logs/sim.jsonl" "$2"
+}
+
+# The emitter scene of tests/pipeline/test_scene_shots.cpp (open face,
+# lifetimes, moving collider, vortex), written here.
+scene_shot() {
+    mkdir -p "$WORK/scene"
+    printf 'v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nf 1 4 3\nf 1 3 2\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\nf 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n' > "$WORK/scene/paddle.obj"
+    cat > "$WORK/scene/shot.yaml" <<'YAML'
+frames: 1-10
+fps: 60
+domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.04], open: [x+]}
+output: out
+particle_spacing: 0.004
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 300
+    sources:
+      - box: {min: [0, 0, 0], max: [0.04, 0.03, 0.04]}
+    emitters:
+      - {shape: disc, center: [0.02, 0.08, 0.02], normal: [0, -1, 0], radius: 0.01, rate: 4000,
+         velocity: [0.5, -0.5, 0], jitter: 0.05, lifetime: 0.1, seed: 11}
+colliders:
+  - name: paddle
+    mesh: paddle.obj
+    transform: {scale: [0.01, 0.04, 0.03], translate: [0.06, 0.0, 0.005]}
+    motion:
+      translate: [{frame: 1, value: [0, 0, 0]}, {frame: 10, value: [-0.03, 0, 0]}]
+forces:
+  - {type: vortex, center: [0.06, 0, 0.02], axis: [0, 1, 0], strength: 2, radius: 0.03}
+YAML
+    echo "$WORK/scene/shot.yaml"
+}
+
+case "$MODE" in
+dam_break)
+    shot="$CONFIGS/dam_break.yaml"
+    run one 0 "$shot" --frames 1-10
+    for n in 2 3 4; do run r$n $n "$shot" --frames 1-10; same one r$n; done
+    ;;
+scene)
+    # 5 ranks on 17 cell layers: the slabs beyond the fluid start empty
+    shot="$(scene_shot)"
+    run one 0 "$shot"
+    for n in 2 3 5; do run r$n $n "$shot"; same one r$n; done
+    first="$(log_field r5 rank_particles | sed -n 1p)"
+    python3 -c "import sys; sys.exit(0 if 0 in $first else 1)" || fail "5 ranks: no slab started empty ($first)"
+    echo "5 ranks, particles per rank in frame 2: $first"
+    log_field r5 emitted | awk '{s += $1} END {if (s == 0) exit 1}' || fail "5 ranks: nothing emitted"
+    ;;
+torus)
+    # the torus collider spans the slab bounds of 2 and 3 ranks
+    shot="$CONFIGS/torus_box.yaml"
+    args=(--frames 1-9 --set particle_spacing=0.02)
+    run one 0 "$shot" "${args[@]}"
+    for n in 2 3; do run r$n $n "$shot" "${args[@]}"; same one r$n; done
+    log_field r3 collisions | awk '{s += $1} END {if (s == 0) exit 1}' || fail "no particle met the torus"
+    ;;
+jet)
+    # a jet at 6 m/s along a 0.3 m open channel, 24 fps: 0.25 m per frame,
+    # more than two slabs' width on 4 ranks
+    mkdir -p "$WORK/jet"
+    cat > "$WORK/jet/shot.yaml" <<'YAML'
+frames: 1-6
+fps: 24
+domain: {min: [0, 0, 0], max: [0.3, 0.05, 0.05], open: [x+]}
+gravity: [0, 0, 0]
+output: out
+particle_spacing: 0.004
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 2000
+    emitters:
+      - {shape: disc, center: [0.01, 0.025, 0.025], normal: [1, 0, 0], radius: 0.008, rate: 20000,
+         velocity: [6, 0, 0], seed: 3}
+YAML
+    run one 0 "$WORK/jet/shot.yaml"
+    run r4 4 "$WORK/jet/shot.yaml"
+    same one r4
+    widest=$(log_field r4 slab_bounds | python3 -c '
+import json, sys
+w = 0
+for line in sys.stdin:
+    b = json.loads(line)
+    w = max(w, max(b[i + 1] - b[i] for i in range(1, len(b) - 2)))
+print(w)')
+    python3 -c "import sys; sys.exit(0 if 6.0 / 24 > 2 * $widest else 1)" ||
+        fail "the jet moves 0.25 m per frame, not more than two inner slabs ($widest m widest)"
+    echo "jet: 0.25 m per frame, inner slabs at most $widest m wide"
+    ;;
+resume)
+    # 2 ranks write frames 1-5 (checkpoints), 3 ranks resume and finish
+    shot="$(scene_shot)"
+    run one 0 "$shot"
+    run mix 2 "$shot" --frames 1-5
+    out="$("$MPIEXEC" -n 3 "$SPHFX" sim "$shot" --set output="$WORK/mix" --threads 1 2>&1)"
+    echo "$out" | grep -q "resumed from the checkpoint of frame 5" || fail "3 ranks did not resume: $out"
+    same one mix
+    ;;
+kill)
+    # SIGKILL one of 2 ranks mid-run: mpirun stops the other and fails; the
+    # next run resumes and the caches equal one process's
+    shot="$CONFIGS/dam_break.yaml"
+    run one 0 "$shot" --frames 1-12
+    set +e
+    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" -q --threads 1 --frames 1-12 &
+    launcher=$!
+    for _ in $(seq 600); do [ -f "$WORK/k/cache/particles.0004.vdb" ] && break; sleep 0.1; done
+    victim="$(pgrep -P "$launcher" | tail -1)"
+    [ -n "$victim" ] || fail "no rank process under the launcher"
+    kill -9 "$victim"
+    wait "$launcher"
+    rc=$?
+    set -e
+    [ "$rc" -ne 0 ] || fail "the launcher succeeded although a rank was killed"
+    pgrep -f "$WORK/k" >/dev/null && fail "a rank outlived the killed one"
+    [ ! -f "$WORK/k/cache/particles.0012.vdb" ] || fail "the run finished before the kill"
+    out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" --threads 1 --frames 1-12 2>&1)"
+    echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the kill: $out"
+    same one k
+    ;;
+*) fail "unknown mode $MODE" ;;
+esac
+echo "PASS $MODE"
