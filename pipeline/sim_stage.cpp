@@ -416,6 +416,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             rec["rank_particles"] = st.rankParticles;
             rec["rank_imbalance"] = st.rankImbalance;
             rec["rebalanced"] = st.rebalanced;
+            rec["slab_axis"] = std::string(1, "xyz"[st.slabAxis]);
+            rec["slab_bounds"] = st.slabBounds;
             rec["seconds_phases"]["gather"] = st.gatherSeconds;
         }
         const std::string record = rec.dump();

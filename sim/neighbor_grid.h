@@ -61,6 +61,8 @@ public:
         if (f > hi) f = hi;
         return int(f);
     }
+    /// Where cell layer `layer` starts along an axis [m].
+    float layerStart(int axis, int layer) const { return origin_[axis] + float(layer) * cell_; }
     /// Cell coordinate along one axis of an occupied cell's key.
     int keyCoord(int axis, Key key) const {
         if (axis == 0) return int(key % Key(dims_[0]));

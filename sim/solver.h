@@ -63,6 +63,8 @@ struct FrameStats {
     std::vector<int64_t> rankParticles;  ///< particles per rank at the frame's start (after a rebalance)
     double rankImbalance = 0;     ///< largest rank's particles over the mean, before any rebalance
     bool rebalanced = false;      ///< slab bounds moved at the frame's start
+    int slabAxis = 0;
+    std::vector<double> slabBounds;  ///< [m] along slabAxis, ranks + 1 (the ends: the grid's, h beyond the domain)
     double gatherSeconds = 0;     ///< collecting the frame on rank 0
 };
 

@@ -280,6 +280,7 @@ void SphCore::rebalance(FrameStats& s) {
     };
     s.rankParticles = perRank(slabs_);
     s.rankImbalance = slabImbalance(s.rankParticles);
+    reportSlabs(s);
     if (s.rankImbalance <= 1.1) return;
     SlabPartition next = partitionSlabs(slabs_.axis, layers, comm_->size(), "rebalance");
     if (next.bounds == slabs_.bounds) return;
@@ -288,7 +289,14 @@ void SphCore::rebalance(FrameStats& s) {
     slabHi_ = slabs_.bounds[std::size_t(comm_->rank()) + 1];
     s.rebalanced = true;
     s.rankParticles = perRank(slabs_);
+    reportSlabs(s);
     sorted_ = false;  // migrate at the next sort; the order (cell, id) does not change
+}
+
+void SphCore::reportSlabs(FrameStats& s) const {
+    s.slabAxis = slabs_.axis;
+    s.slabBounds.clear();
+    for (int b : slabs_.bounds) s.slabBounds.push_back(grid_.layerStart(slabs_.axis, b));
 }
 
 void SphCore::gatherFrame() {

@@ -233,6 +233,7 @@ private:
     void addHalo();
     void haloLists();
     void rebalance(FrameStats& s);
+    void reportSlabs(FrameStats& s) const;
     void gatherFrame();
     std::vector<int64_t> layerCounts() const;
     int layerOf(std::size_t i) const {
