@@ -27,6 +27,9 @@ std::string setArgs(const FarmOptions& opt) {
 FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& binary) {
     if (opt.engine != "slurm") throw ShotError(fmt::format("--engine: unknown farm engine (got '{}', expected slurm)", opt.engine));
     if (opt.chunk < 1) throw ShotError(fmt::format("--chunk: must be >= 1 (got {})", opt.chunk));
+    if (opt.ranks < 1) throw ShotError(fmt::format("--ranks: must be >= 1 (got {})", opt.ranks));
+    if (opt.threadsPerRank < 1)
+        throw ShotError(fmt::format("--threads-per-rank: must be >= 1 (got {})", opt.threadsPerRank));
     const std::vector<int> frames = opt.frames ? *opt.frames : shot.frames;
     const uint64_t simHash = simParamsHash(shot), surfHash = surfaceParamsHash(shot), prevHash = previewParamsHash(shot);
     FarmPlan plan;
@@ -43,11 +46,26 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
     const std::string shotPath = fs::absolute(shot.file).string();
     const std::string logs = (shot.outputDir / "logs").string();
     const std::string all = formatFrameList(frames);
-    plan.simScript = fmt::format(
-        "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}/slurm-sim-%j.out\n"
-        "# simulate (resumes from its checkpoints; skips frames already done)\n"
-        "exec {} sim {} --frames {} -q{}\n",
-        logs, shellQuote(binary), shellQuote(shotPath), shellQuote(all), setArgs(opt));
+    if (opt.ranks == 1) {
+        plan.simScript = fmt::format(
+            "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}/slurm-sim-%j.out\n"
+            "# simulate (resumes from its checkpoints; skips frames already done)\n"
+            "exec {} sim {} --frames {} -q{}\n",
+            logs, shellQuote(binary), shellQuote(shotPath), shellQuote(all), setArgs(opt));
+    } else {
+        // One job of N tasks, the ranks started by srun through PMIx (OpenMPI
+        // needs it: without --mpi=pmix it aborts); Slurm 22.05's srun does
+        // not take -c from the job, hence SRUN_CPUS_PER_TASK.
+        plan.simScript = fmt::format(
+            "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}/slurm-sim-%j.out\n"
+            "#SBATCH --ntasks={}\n#SBATCH --cpus-per-task={}\n"
+            "# simulate over {} MPI ranks (resumes from its checkpoints, with any rank count;\n"
+            "# skips frames already done)\n"
+            "export SRUN_CPUS_PER_TASK=$SLURM_CPUS_PER_TASK\n"
+            "exec srun --mpi=pmix -n {} {} sim {} --frames {} -q --threads {}{}\n",
+            logs, opt.ranks, opt.threadsPerRank, opt.ranks, opt.ranks, shellQuote(binary), shellQuote(shotPath),
+            shellQuote(all), opt.threadsPerRank, setArgs(opt));
+    }
     std::string list;
     for (const auto& c : plan.chunks) {
         if (!list.empty()) list.push_back(' ');

@@ -20,6 +20,8 @@ struct FarmOptions {
     int chunk = 10;              ///< frames per surfacing task
     bool dryRun = false;
     std::vector<std::string> sets;  ///< --set overrides passed on to every task
+    int ranks = 1;               ///< MPI ranks of the simulation job (srun --mpi=pmix)
+    int threadsPerRank = 1;      ///< TBB threads of each rank (--cpus-per-task)
 };
 
 struct FarmPlan {

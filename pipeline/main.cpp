@@ -326,6 +326,10 @@ int runMain(int argc, char** argv) {
     submit->add_option("--engine", fo.engine, "Farm scheduler")->check(CLI::IsMember({"slurm"}));
     submit->add_option("--frames", c.frames, "Frames (default: the shot's)");
     submit->add_option("--chunk", fo.chunk, "Frames per surfacing task")->check(CLI::PositiveNumber);
+    submit->add_option("--ranks", fo.ranks, "MPI ranks of the simulation job (srun --mpi=pmix; default 1: one process)")
+        ->check(CLI::PositiveNumber);
+    submit->add_option("--threads-per-rank", fo.threadsPerRank, "Worker threads of each rank (its --cpus-per-task)")
+        ->check(CLI::PositiveNumber);
     submit->add_flag("--dry-run", fo.dryRun, "Print the job scripts and commands, submit nothing");
     CLI::App* check = app.add_subcommand("check", "Validate a shot and print its resolved parameters");
     addShotOptions(check, c, false);

@@ -142,4 +142,15 @@ grep -q "1 task(s): 3-4" "$T/submit3.txt"
 wait_idle
 check_frames
 "$BIN" farm submit "$SHOTF" --engine slurm | grep -q "nothing submitted"
+
+echo "== the simulation over 2 MPI ranks (srun --mpi=pmix) writes one process's caches"
+"$BIN" farm submit "$SHOTF" --engine slurm --ranks 2 --set output=out2 | tee "$T/submit4.txt"
+grep -q "submitted simulation job" "$T/submit4.txt"
+grep -q -- "--ntasks=2" "$OUT/../out2/.sphfx/farm/sim.sbatch"
+wait_idle
+for f in 0001 0002 0003 0004 0005 0006; do
+  cmp "$OUT/cache/particles.$f.vdb" "$OUT/../out2/cache/particles.$f.vdb" ||
+    { echo "FAIL: frame $f of the 2-rank job differs"; cat "$OUT/../out2/logs/"slurm-sim-*.out; exit 1; }
+done
+grep -q '"ranks":2' "$OUT/../out2/logs/sim.jsonl" || { echo "FAIL: the log does not say 2 ranks"; exit 1; }
 echo "PASS"
