@@ -330,6 +330,12 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             if (root) writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
             throw;
         }
+        std::vector<int64_t> rankRss;  // several ranks: each one's peak, for the log
+        if (comm) {
+            rankRss.assign(std::size_t(comm->size()), 0);
+            rankRss[std::size_t(comm->rank())] = int64_t(peakRssBytes());
+            comm->sumAll(rankRss);
+        }
         if (!root) continue;  // rank 0 writes
         const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
         if (++sinceCheckpoint >= opt.checkpointEvery) {
@@ -419,6 +425,13 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             rec["slab_axis"] = std::string(1, "xyz"[st.slabAxis]);
             rec["slab_bounds"] = st.slabBounds;
             rec["seconds_phases"]["gather"] = st.gatherSeconds;
+            rec["seconds_phases"]["comm"] = st.phases.comm;  // rank 0's, within the phases
+            rec["halo_bytes"] = st.haloBytes;
+            rec["migration_bytes"] = st.migrationBytes;
+            rec["migrated"] = st.migrated;
+            std::vector<double> mib;
+            for (int64_t b : rankRss) mib.push_back(double(b) / kMiB);
+            rec["rank_peak_rss_mib"] = mib;
         }
         const std::string record = rec.dump();
         appendFrameRecord(log, shot.logPath(), f, record, opt.verbose);

@@ -43,6 +43,9 @@ struct SolveStats {
 
 struct PhaseSeconds {
     double sort = 0, density = 0, forces = 0, integrate = 0;
+    /// Several ranks: in the message layer (migration, halo, reductions,
+    /// waiting for the slowest rank included); part of the phases above.
+    double comm = 0;
     double total() const { return sort + density + forces + integrate; }
 };
 
@@ -66,6 +69,9 @@ struct FrameStats {
     int slabAxis = 0;
     std::vector<double> slabBounds;  ///< [m] along slabAxis, ranks + 1 (the ends: the grid's, h beyond the domain)
     double gatherSeconds = 0;     ///< collecting the frame on rank 0
+    int64_t haloBytes = 0;        ///< sent for halos (particles and updates), all ranks, over the frame
+    int64_t migrationBytes = 0;   ///< sent for particles changing rank, all ranks, over the frame
+    int64_t migrated = 0;         ///< particles that changed rank
 };
 
 /// Thrown when the state becomes non-finite or a frame needs more substeps

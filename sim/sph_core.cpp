@@ -193,6 +193,15 @@ std::vector<int64_t> SphCore::layerCounts() const {
     return c;
 }
 
+std::vector<Bytes> SphCore::exchange(std::vector<Bytes> send, int64_t& bytes) {
+    const auto t0 = Clock::now();
+    for (const Bytes& b : send) bytes += int64_t(b.size());
+    bytes -= int64_t(send[std::size_t(comm_->rank())].size());
+    std::vector<Bytes> r = comm_->allToAll(std::move(send));
+    phases_.comm += since(t0);
+    return r;
+}
+
 void SphCore::dropHalo() {
     if (halo_.empty()) return;
     compactParticles(p_, [&](std::size_t i) { return halo_[i] == 0; });
@@ -215,7 +224,8 @@ void SphCore::migrate() {
     std::vector<Bytes> send(static_cast<std::size_t>(ranks));
     for (int r = 0; r < ranks; ++r)
         if (r != me && !out[std::size_t(r)].empty()) send[std::size_t(r)] = packRows(p_, out[std::size_t(r)]);
-    std::vector<Bytes> recv = comm_->allToAll(std::move(send));
+    std::vector<Bytes> recv = exchange(std::move(send), migrationBytes_);
+    for (int r = 0; r < ranks; ++r) migrated_ += int64_t(out[std::size_t(r)].size());
     compactParticles(p_, [&](std::size_t i) { return stay[i] != 0; });
     for (int r = 0; r < ranks; ++r)
         if (r != me) unpackRows(p_, recv[std::size_t(r)]);
@@ -233,7 +243,7 @@ void SphCore::addHalo() {
     std::vector<Bytes> send(static_cast<std::size_t>(ranks));
     if (me > 0) send[std::size_t(me - 1)] = packRows(p_, down);
     if (me + 1 < ranks) send[std::size_t(me + 1)] = packRows(p_, up);
-    std::vector<Bytes> recv = comm_->allToAll(std::move(send));
+    std::vector<Bytes> recv = exchange(std::move(send), haloBytes_);
     const std::size_t owned = p_.size();
     if (me > 0) unpackRows(p_, recv[std::size_t(me - 1)]);
     if (me + 1 < ranks) unpackRows(p_, recv[std::size_t(me + 1)]);
@@ -265,7 +275,7 @@ void SphCore::exchangeHalo(const std::vector<std::vector<float>*>& arrays) {
     std::vector<Bytes> send(static_cast<std::size_t>(ranks));
     if (me > 0) send[std::size_t(me - 1)] = packValues(in, sendDown_);
     if (me + 1 < ranks) send[std::size_t(me + 1)] = packValues(in, sendUp_);
-    std::vector<Bytes> recv = comm_->allToAll(std::move(send));
+    std::vector<Bytes> recv = exchange(std::move(send), haloBytes_);
     if (me > 0) unpackValues(arrays, recvDown_, recv[std::size_t(me - 1)]);
     if (me + 1 < ranks) unpackValues(arrays, recvUp_, recv[std::size_t(me + 1)]);
 }
@@ -644,9 +654,13 @@ bool SphCore::integrate(float dt, const float* ax, const float* ay, const float*
     return bad == 0.f;
 }
 
-double SphCore::chooseDt(double remaining) const {
+double SphCore::chooseDt(double remaining) {
     double dt = stableDt();
-    if (comm_) dt = -comm_->maxAll(-dt);  // the smallest over the ranks, exactly
+    if (comm_) {  // the smallest over the ranks, exactly
+        const auto t0 = Clock::now();
+        dt = -comm_->maxAll(-dt);
+        phases_.comm += since(t0);
+    }
     // Land exactly on the frame boundary without leaving a sliver step.
     if (dt >= remaining) return remaining;
     if (2 * dt > remaining) return 0.5 * remaining;
@@ -741,9 +755,11 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
         gatherFrame();
         std::vector<int64_t> c = {int64_t(counts_.emitted), int64_t(counts_.removedOutside),
                                   int64_t(counts_.removedExpired), int64_t(counts_.removedInCollider),
-                                  int64_t(counts_.collisions)};
+                                  int64_t(counts_.collisions), haloBytes_, migrationBytes_, migrated_};
         comm_->sumAll(c);
         counts_ = {uint64_t(c[0]), uint64_t(c[1]), uint64_t(c[2]), uint64_t(c[3]), uint64_t(c[4])};
+        s.haloBytes = c[5], s.migrationBytes = c[6], s.migrated = c[7];
+        haloBytes_ = migrationBytes_ = migrated_ = 0;
         float v2 = 0;
         for (std::size_t i = 0; i < global_.size(); ++i)
             v2 = std::max(v2, global_.vx[i] * global_.vx[i] + global_.vy[i] * global_.vy[i] +

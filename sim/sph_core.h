@@ -224,7 +224,7 @@ private:
     bool boxNearWall(const CellBox& b) const;
     bool boxNearBoundary(const CellBox& b) const;
     bool wallClosed(int face) const { return !((open_ >> face) & 1); }
-    double chooseDt(double remaining) const;
+    double chooseDt(double remaining);
     void measureDensityError(const ParticleFrame& f, FrameStats& s) const;
 
     // Several ranks (see the file comment); comm_ is null in one process.
@@ -249,6 +249,9 @@ private:
     std::vector<uint32_t> sendDown_, sendUp_, recvDown_, recvUp_;
     ParticleFrame global_;
     std::optional<NeighborGrid> gatherGrid_;
+    int64_t haloBytes_ = 0, migrationBytes_ = 0, migrated_ = 0;  ///< this rank's sends since the frame began
+    /// allToAll, its time in phases_.comm.
+    std::vector<Bytes> exchange(std::vector<Bytes> send, int64_t& bytes);
 
     bool sorted_ = false;
     bool boundaryMoves_ = false;
