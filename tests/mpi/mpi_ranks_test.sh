@@ -2,7 +2,7 @@
 # sphfx sim over MPI ranks against one process: the caches must be the same
 # bytes (sph_core.h, "Several processes"). Usage:
 #   mpi_ranks_test.sh SPHFX MPIEXEC CONFIGS MODE
-# MODE: dam_break | scene | torus | jet | resume | kill
+# MODE: dam_break | scene | torus | jet | fluids | resume | kill | sigterm
 set -euo pipefail
 SPHFX="$1" MPIEXEC="$2" CONFIGS="$3" MODE="$4"
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
@@ -132,6 +132,34 @@ print(w)')
         fail "the jet moves 0.25 m per frame, not more than two inner slabs ($widest m widest)"
     echo "jet: 0.25 m per frame, inner slabs at most $widest m wide"
     ;;
+fluids)
+    # two fluids of different density and viscosity, no-slip floor, wind
+    mkdir -p "$WORK/fluids"
+    cat > "$WORK/fluids/shot.yaml" <<'YAML'
+frames: 1-8
+fps: 60
+domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.03], no_slip: [y-]}
+output: out
+particle_spacing: 0.004
+fluids:
+  - name: oil
+    rest_density: 800
+    viscosity: 0.05
+    stiffness: 300
+    sources:
+      - box: {min: [0, 0, 0], max: [0.04, 0.06, 0.03]}
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 300
+    sources:
+      - box: {min: [0.08, 0, 0], max: [0.12, 0.06, 0.03]}
+forces:
+  - {type: wind, velocity: [0, 0, 0.5], drag: 2}
+YAML
+    run one 0 "$WORK/fluids/shot.yaml"
+    for n in 2 3; do run r$n $n "$WORK/fluids/shot.yaml"; same one r$n; done
+    ;;
 resume)
     # 2 ranks write frames 1-5 (checkpoints), 3 ranks resume and finish
     shot="$(scene_shot)"
@@ -162,6 +190,29 @@ kill)
     out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" --threads 1 --frames 1-12 2>&1)"
     echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the kill: $out"
     same one k
+    ;;
+sigterm)
+    # SIGTERM to one of 2 ranks (as scancel signals a job's tasks): the ranks
+    # agree on the stop at the next frame boundary, exit 4 with every
+    # written frame complete, and the next run resumes
+    shot="$CONFIGS/dam_break.yaml"
+    run one 0 "$shot" --frames 1-12
+    set +e
+    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-12 2>"$WORK/t.err" &
+    launcher=$!
+    for _ in $(seq 600); do [ -f "$WORK/t/cache/particles.0004.vdb" ] && break; sleep 0.1; done
+    victim="$(pgrep -P "$launcher" | tail -1)"
+    [ -n "$victim" ] || fail "no rank process under the launcher"
+    kill -TERM "$victim"
+    wait "$launcher"
+    rc=$?
+    set -e
+    [ "$rc" -eq 4 ] || fail "exit $rc after SIGTERM, expected 4: $(cat "$WORK/t.err")"
+    grep -q "interrupted by signal 15 before frame" "$WORK/t.err" || fail "no interrupt message: $(cat "$WORK/t.err")"
+    [ ! -f "$WORK/t/cache/particles.0012.vdb" ] || fail "the run finished before the signal"
+    out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-12 2>&1)"
+    echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the stop: $out"
+    same one t
     ;;
 *) fail "unknown mode $MODE" ;;
 esac
