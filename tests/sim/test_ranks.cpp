@@ -1,0 +1,95 @@
+// The solver split over ranks (sph_core.h, "Several processes") against one
+// process, bit for bit: ranks are threads here (thread_comm.h), so this runs
+// under the sanitizers; tests/mpi/ runs the same over OpenMPI.
+#include "solver.h"
+
+#include "sim_test_util.h"
+#include "thread_comm.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <mutex>
+
+using namespace sphfx;
+using test::box;
+using test::initial;
+
+namespace {
+SimParams smallDamBreak() {
+    SimParams p;
+    p.domain = box(0, 0, 0, 0.16f, 0.1f, 0.02f);
+    p.particleSpacing = 0.004f;
+    FluidParams f;
+    f.name = "water";
+    f.restDensity = 1000.f;
+    f.viscosity = 0.001f;
+    f.stiffness = 400.f;
+    f.boxSources.push_back(box(0, 0, 0, 0.04f, 0.08f, 0.02f));
+    p.fluids.push_back(f);
+    return p;
+}
+
+struct RankRun {
+    std::vector<ParticleFrame> frames;
+    std::vector<FrameStats> stats;
+};
+
+/// `frames` frames of 1/60 s, on one process (ranks = 0) or thread ranks.
+RankRun run(const SimParams& p, int ranks, int frames) {
+    RankRun out;
+    auto body = [&](Comm* comm) {
+        auto s = makeSolver(p, initial(p), kNextIdFromParticles, comm);
+        for (int f = 1; f <= frames; ++f) {
+            FrameStats st = s->advanceTo(f / 60.0, f);
+            if (!comm || comm->rank() == 0) {
+                out.frames.push_back(s->particles());
+                out.stats.push_back(st);
+            }
+        }
+    };
+    if (ranks == 0) body(nullptr);
+    else test::runRanks(ranks, [&](Comm& c) { body(&c); });
+    return out;
+}
+} // namespace
+
+TEST(Ranks, WcsphDamBreakOnTwoAndThreeRanksEqualsOneProcess) {
+    const SimParams p = smallDamBreak();
+    const RankRun one = run(p, 0, 4);
+    for (int ranks : {2, 3}) {
+        SCOPED_TRACE(::testing::Message() << ranks << " ranks");
+        const RankRun r = run(p, ranks, 4);
+        ASSERT_EQ(r.frames.size(), one.frames.size());
+        for (std::size_t f = 0; f < one.frames.size(); ++f) {
+            SCOPED_TRACE(::testing::Message() << "frame " << f + 1);
+            test::expectBitwiseEqual(r.frames[f], one.frames[f]);
+            EXPECT_EQ(r.frames[f].pressure, one.frames[f].pressure);
+            EXPECT_EQ(r.stats[f].substeps, one.stats[f].substeps);
+            EXPECT_EQ(r.stats[f].maxDensityError, one.stats[f].maxDensityError);
+            EXPECT_EQ(r.stats[f].averageCompression, one.stats[f].averageCompression);
+            EXPECT_EQ(r.stats[f].rankParticles.size(), std::size_t(ranks));
+        }
+    }
+    // the fluid moved: the comparison is not between two rest states
+    double maxV = 0;
+    for (float v : one.frames.back().vx) maxV = std::max(maxV, double(std::fabs(v)));
+    EXPECT_GT(maxV, 0.2);
+}
+
+TEST(Ranks, TooManyRanksForTheDomainIsRefused) {
+    // 0.16 m + 2 h of cells of h = 8 mm: 22 layers, 7 ranks need 21, 8 need 24
+    const SimParams p = smallDamBreak();
+    EXPECT_NO_THROW(run(p, 7, 1));
+    std::mutex m;
+    int refused = 0;
+    test::runRanks(8, [&](Comm& c) {
+        try {
+            makeSolver(p, initial(p), kNextIdFromParticles, &c);
+        } catch (const std::invalid_argument& e) {
+            std::lock_guard<std::mutex> lock(m);
+            refused += std::string(e.what()).find("too few for 8 ranks") != std::string::npos;
+        }
+    });
+    EXPECT_EQ(refused, 8);
+}
