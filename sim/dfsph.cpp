@@ -11,7 +11,6 @@ namespace sphfx {
 using dfsph_internal::Cand;
 
 namespace {
-constexpr std::size_t kBlock = 4096;  // fixed blocks: error sums in a fixed order
 constexpr float kWarmStart = 0.5f;  // share of the previous step's kappa a solve starts from (1 overshoots)
 constexpr float kOmega = 0.5f;  // Jacobi relaxation (1 diverges: the diagonal is not dominant)
 
@@ -44,20 +43,6 @@ void latticeGradSums(float spacing, const CubicKernel& k, double& grad2, int& ne
             }
 }
 
-/// Sum of f(i) over [0, n) in double, in fixed blocks combined in order.
-template <class F>
-double deterministicSum(std::size_t n, F&& f) {
-    const std::size_t blocks = (n + kBlock - 1) / kBlock;
-    std::vector<double> part(blocks, 0.0);
-    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
-        double s = 0;
-        for (std::size_t i = b * kBlock, e = std::min(n, i + kBlock); i < e; ++i) s += f(i);
-        part[b] = s;
-    });
-    double s = 0;
-    for (double v : part) s += v;
-    return s;
-}
 /// f(j, dx, dy, dz, r) for each of the n candidates within h of (x, y, z)
 /// (positions X, Y, Z; d = x_i - x_j).
 template <class F>
@@ -80,8 +65,8 @@ inline void solidNear(const Cand& c, float x, float y, float z, float h2, F&& f)
 }
 } // namespace
 
-DfsphSolver::DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId)
-    : SphCore(params, std::move(initial), nextId, kStateArrays, "DfsphSolver"),
+DfsphSolver::DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId, Comm* comm)
+    : SphCore(params, std::move(initial), nextId, kStateArrays, "DfsphSolver", comm),
       kern_(params.kernelRadius()),
       visc_(params.kernelRadius()) {
     for (const auto& f : params_.fluids) {
@@ -215,6 +200,12 @@ void DfsphSolver::densityPass() {
         rate_[i] = div;
         neighbors_[i] = uint16_t(std::min(count, 65535));
     });
+    exchangeHalo({&p_.density});  // several ranks: neighbours read it (viscosity, XSPH)
+}
+
+void DfsphSolver::velocitiesChanged() {
+    exchangeHalo({&p_.vx, &p_.vy, &p_.vz});
+    refreshImageVelocities();
 }
 
 void DfsphSolver::computeDensity() {
@@ -318,10 +309,11 @@ void DfsphSolver::xsphPass(float eps) {
             p_.vz[i] += anz_[i];
         }
     });
-    refreshImageVelocities();
+    velocitiesChanged();
 }
 
-void DfsphSolver::accelPass(const std::vector<float>& kappa) {
+void DfsphSolver::accelPass(std::vector<float>& kappa) {
+    exchangeHalo({&kappa});
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const CubicKernel k = kern_;
     forEach<Payload::Kappa>(
@@ -348,6 +340,7 @@ void DfsphSolver::accelPass(const std::vector<float>& kappa) {
             az_[i] = -(sz + f * bz);
         },
         kappa.data());
+    exchangeHalo({&ax_, &ay_, &az_});  // the next pass reads its neighbours'
 }
 
 void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats& stats) {
@@ -360,6 +353,7 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
     const int maxIt = densitySolve ? params_.solver.maxDensityIterations : params_.solver.maxDivergenceIterations;
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     change_.resize(n);
+    const int64_t count = globalCount();
     const CubicKernel kk = kern_;
     int it = 0;
     double err = 0;
@@ -380,10 +374,11 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
             change_[i] = fdtk * (s + restDensity_[fl ? fl[i] : 0] * sb);
         });
         ++it;
-        err = n ? deterministicSum(n, [&](std::size_t i) {
-                      return double(std::max(change_[i] - source_[i], 0.f)) / restDensity_[fl ? fl[i] : 0];
-                  }) / double(n)
-                : 0.0;
+        // the mean over all ranks' particles, summed exactly (exactSum)
+        err = count ? exactSum([&](std::size_t i) {
+                          return double(std::max(change_[i] - source_[i], 0.f)) / restDensity_[fl ? fl[i] : 0];
+                      }) / double(count)
+                    : 0.0;
         converged = err <= eta;
         if ((it >= minIt && converged) || it >= maxIt) break;
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
@@ -404,7 +399,7 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
             p_.vz[i] += fdt * az_[i];
         }
     });
-    refreshImageVelocities();
+    velocitiesChanged();
 }
 
 void DfsphSolver::prepare() {
@@ -417,7 +412,7 @@ void DfsphSolver::prepare() {
     boundaryMaxSpeed_ = 0;
     for (std::size_t k = 0; boundaryMoves() && k < b_.size(); ++k)
         boundaryMaxSpeed_ = std::max(boundaryMaxSpeed_, std::sqrt(b_.vx[k] * b_.vx[k] + b_.vy[k] * b_.vy[k] + b_.vz[k] * b_.vz[k]));
-    const double v0 = std::max(double(maxSpeed()), double(boundaryMaxSpeed_));
+    const double v0 = std::max(double(globalMax(maxSpeed())), double(boundaryMaxSpeed_));
     divergenceDt_ = params_.solver.maxDt;
     if (v0 > 0) divergenceDt_ = std::min(divergenceDt_, params_.solver.cfl * kern_.h / v0);
     // Full neighbourhood count (3D, h = 2 s: 33); fewer than 60 % of it and
@@ -433,7 +428,8 @@ void DfsphSolver::prepare() {
             kappaV_[i] = kWarmStart * warmV[i] / fdt;
         }
     });
-    if (n) solve(kappaV_, divergenceDt_, 1, divergence_);
+    const bool any = globalCount() > 0;  // every rank joins a solve's collectives
+    if (any) solve(kappaV_, divergenceDt_, 1, divergence_);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) warmV[i] = kappaV_[i] * fdt;
     });
@@ -445,25 +441,32 @@ void DfsphSolver::prepare() {
 }
 
 float DfsphSolver::pressureSpeed() const {
-    const std::size_t n = p_.size();
-    if (!n) return 0.f;
+    // Several ranks: every maximum over all of them (each rank calls this).
+    if (!distributed() && p_.empty()) return 0.f;
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const std::vector<float>& kappa = p_.state[kWarmDensity];
     // p / rho = kappa rho, with rho0 for rho: the last density solve's
     // pressures (the checkpointed warm start: a resume takes the same step).
-    const float pr = parallelMax([&](std::size_t i) { return kappa[i] * restDensity_[fl ? fl[i] : 0]; });
+    const float pr = globalMax(parallelMax([&](std::size_t i) { return kappa[i] * restDensity_[fl ? fl[i] : 0]; }));
     if (pr > 0.f) return std::sqrt(pr);
+    if (globalCount() == 0) return 0.f;
     // No pressure yet (the first step, or free fall): the hydrostatic
     // pressure of the fluid's height along gravity, sqrt(|g| H).
     const float* g = params_.gravity;
     const float gm = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
     if (gm == 0.f) return 0.f;
     const float ux = g[0] / gm, uy = g[1] / gm, uz = g[2] / gm;
-    // Heights relative to particle 0 (parallelMax starts from 0).
-    auto d = [&](std::size_t i) {
-        return ux * (p_.px[i] - p_.px[0]) + uy * (p_.py[i] - p_.py[0]) + uz * (p_.pz[i] - p_.pz[0]);
-    };
-    const float H = parallelMax(d) + parallelMax([&](std::size_t i) { return -d(i); }) + params_.particleSpacing;
+    // Heights above the domain's lowest corner along gravity, so that every
+    // rank measures from the same point (all are >= 0: parallelMax starts
+    // from 0); the fluid's height is the largest minus the smallest.
+    const Box3& dom = params_.domain;
+    const float lo[3] = {ux > 0 ? dom.min[0] : dom.max[0], uy > 0 ? dom.min[1] : dom.max[1],
+                         uz > 0 ? dom.min[2] : dom.max[2]};
+    auto d = [&](std::size_t i) { return ux * (p_.px[i] - lo[0]) + uy * (p_.py[i] - lo[1]) + uz * (p_.pz[i] - lo[2]); };
+    const float top = globalMax(parallelMax(d));
+    const float span = dom.max[0] - dom.min[0] + dom.max[1] - dom.min[1] + dom.max[2] - dom.min[2];
+    const float bottom = span - globalMax(parallelMax([&](std::size_t i) { return span - d(i); }));
+    const float H = std::max(top - bottom, 0.f) + params_.particleSpacing;
     return std::sqrt(gm * H);
 }
 
@@ -489,7 +492,7 @@ void DfsphSolver::finish(double dt) {
             p_.vz[i] += fdt * anz_[i];
         }
     });
-    refreshImageVelocities();
+    velocitiesChanged();
     if (params_.solver.xsph > 0) xsphPass(float(params_.solver.xsph));
     ratePass();  // Drho*/Dt at v*
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
@@ -502,7 +505,7 @@ void DfsphSolver::finish(double dt) {
             kappa_[i] = rhoStar > rho0 ? kWarmStart * warm[i] : 0.f;  // kappa itself: a pressure, whatever dt
         }
     });
-    if (n) solve(kappa_, dt, 2, density_);
+    if (globalCount() > 0) solve(kappa_, dt, 2, density_);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
             warm[i] = kappa_[i];

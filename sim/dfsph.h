@@ -19,7 +19,9 @@
 ///   (A)_i = dt^k [sum_j m_j (a_i - a_j) . grad W_ij + rho0_i sum_b V_b a_i . grad W_ib]
 ///   kappa_i <- max(kappa_i - omega (s_i - (A)_i) / (dt^k alpha_i), 0)
 /// (k = 2 density, 1 divergence), stopped when the average compression
-/// mean_i max((A)_i - s_i, 0) / rho0_i is at most max_density_error (density)
+/// mean_i max((A)_i - s_i, 0) / rho0_i (summed exactly, in fixed point, so
+/// that one process and any number of ranks stop at the same iteration)
+/// is at most max_density_error (density)
 /// or max_divergence_error / dt (divergence), after the minimum and before
 /// the maximum iterations. Warm start: each solve starts from half of the
 /// previous step's value, stored in the particle state (so a resume
@@ -92,7 +94,8 @@ struct Cand {
 
 class DfsphSolver final : public SphCore {
 public:
-    DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId = kNextIdFromParticles);
+    DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId = kNextIdFromParticles,
+                Comm* comm = nullptr);
     float particleMass(int fluid) const override { return mass_[fluid]; }
 
     /// Per-particle state arrays (ParticleFrame::state).
@@ -120,9 +123,12 @@ private:
     /// under gravity before any (the step limit's wave speed).
     float pressureSpeed() const;
     /// Pressure accelerations from kappa into ax_ (images read it mirrored).
-    void accelPass(const std::vector<float>& kappa);
+    void accelPass(std::vector<float>& kappa);
     /// One solve (density if k = 2, divergence if k = 1) from source_.
     void solve(std::vector<float>& kappa, double dt, int k, SolveStats& stats);
+    /// After velocities changed: several ranks copy the halo's from their
+    /// owners; images take their sources' again.
+    void velocitiesChanged();
 
     CubicKernel kern_;
     SphKernels visc_;  // viscosity-kernel Laplacian

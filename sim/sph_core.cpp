@@ -202,6 +202,15 @@ std::vector<Bytes> SphCore::exchange(std::vector<Bytes> send, int64_t& bytes) {
     return r;
 }
 
+int64_t SphCore::globalCount() const {
+    int64_t own = 0;
+    for (std::size_t i = 0; i < p_.size(); ++i) own += isHalo(i) ? 0 : 1;
+    if (!comm_) return own;
+    std::vector<int64_t> c(1, own);
+    comm_->sumAll(c);
+    return c[0];
+}
+
 void SphCore::dropHalo() {
     if (halo_.empty()) return;
     compactParticles(p_, [&](std::size_t i) { return halo_[i] == 0; });

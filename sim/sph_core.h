@@ -57,6 +57,9 @@
 /// copied from their owners after the density pass, never computed here.
 /// Passes skip the halo's cells; the step is the minimum over the ranks
 /// (exact); emitted particles go to rank 0 and migrate at the next sort.
+/// A solver whose passes read what an earlier pass of the same substep
+/// wrote (DFSPH's kappa, accelerations, velocities) calls exchangeHalo
+/// after each such pass, and reduces through globalMax / exactSum.
 /// At a frame's end rank 0 gathers the whole frame in one process's order
 /// (particles()), so caches and checkpoints do not depend on the ranks.
 #pragma once
@@ -71,6 +74,7 @@
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <cmath>
 
 #include <chrono>
 #include <optional>
@@ -169,6 +173,15 @@ protected:
     /// No-op in one process.
     void exchangeHalo(const std::vector<std::vector<float>*>& arrays);
     bool distributed() const { return comm_ != nullptr; }
+    /// The largest v over the ranks (v itself in one process); exact.
+    float globalMax(float v) const { return comm_ ? float(comm_->maxAll(double(v))) : v; }
+    /// Particles on all ranks (the halo not counted); exact.
+    int64_t globalCount() const;
+    /// Sum over particles (the halo skipped) and ranks of f(i) >= 0, in fixed
+    /// point (2^-40 per unit, each term rounded): exact, so the same for any
+    /// thread or rank count, where a float sum is not.
+    template <class F>
+    double exactSum(F&& f) const;
     /// Particle i is a copy of a neighbouring rank's (sorted order).
     bool isHalo(std::size_t i) const { return !halo_.empty() && halo_[i] != 0; }
 
@@ -293,6 +306,22 @@ void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withI
             for (uint32_t i = s; i < e; ++i) body(i, c);
         }
     });
+}
+
+template <class F>
+double SphCore::exactSum(F&& f) const {
+    constexpr double kScale = 1099511627776.0;  // 2^40
+    const std::size_t n = p_.size();
+    std::vector<int64_t> s(1, tbb::parallel_reduce(
+                                  tbb::blocked_range<std::size_t>(0, n, 4096), int64_t(0),
+                                  [&](const tbb::blocked_range<std::size_t>& r, int64_t a) {
+                                      for (std::size_t i = r.begin(); i != r.end(); ++i)
+                                          if (halo_.empty() || !halo_[i]) a += int64_t(std::llround(double(f(i)) * kScale));
+                                      return a;
+                                  },
+                                  [](int64_t a, int64_t b) { return a + b; }));
+    if (comm_) comm_->sumAll(s);
+    return double(s[0]) / kScale;
 }
 
 template <class F>

@@ -1,6 +1,7 @@
 // The solver split over ranks (sph_core.h, "Several processes") against one
 // process, bit for bit: ranks are threads here (thread_comm.h), so this runs
 // under the sanitizers; tests/mpi/ runs the same over OpenMPI.
+#include "dfsph.h"
 #include "solver.h"
 
 #include "sim_test_util.h"
@@ -36,10 +37,12 @@ struct RankRun {
 };
 
 /// `frames` frames of 1/60 s, on one process (ranks = 0) or thread ranks.
-RankRun run(const SimParams& p, int ranks, int frames) {
+RankRun run(const SimParams& p, int ranks, int frames, bool dfsph = false) {
     RankRun out;
     auto body = [&](Comm* comm) {
-        auto s = makeSolver(p, initial(p), kNextIdFromParticles, comm);
+        std::unique_ptr<FluidSolver> s =
+            dfsph ? std::make_unique<DfsphSolver>(p, initial(p), kNextIdFromParticles, comm)
+                  : makeSolver(p, initial(p), kNextIdFromParticles, comm);
         for (int f = 1; f <= frames; ++f) {
             FrameStats st = s->advanceTo(f / 60.0, f);
             if (!comm || comm->rank() == 0) {
@@ -72,6 +75,31 @@ TEST(Ranks, WcsphDamBreakOnTwoAndThreeRanksEqualsOneProcess) {
         }
     }
     // the fluid moved: the comparison is not between two rest states
+    double maxV = 0;
+    for (float v : one.frames.back().vx) maxV = std::max(maxV, double(std::fabs(v)));
+    EXPECT_GT(maxV, 0.2);
+}
+
+TEST(Ranks, DfsphDamBreakOnTwoAndThreeRanksEqualsOneProcess) {
+    // Both pressure solves iterate over the ranks' halos (kappa, the
+    // accelerations and the velocities copied after each pass) and stop on
+    // an exactly summed error: the same iterations and bits as one process.
+    const SimParams p = smallDamBreak();
+    const RankRun one = run(p, 0, 3, true);
+    for (int ranks : {2, 3}) {
+        SCOPED_TRACE(::testing::Message() << ranks << " ranks");
+        const RankRun r = run(p, ranks, 3, true);
+        ASSERT_EQ(r.frames.size(), one.frames.size());
+        for (std::size_t f = 0; f < one.frames.size(); ++f) {
+            SCOPED_TRACE(::testing::Message() << "frame " << f + 1);
+            test::expectBitwiseEqual(r.frames[f], one.frames[f]);  // warm-start state included
+            EXPECT_EQ(r.stats[f].substeps, one.stats[f].substeps);
+            EXPECT_EQ(r.stats[f].densitySolve.iterations, one.stats[f].densitySolve.iterations);
+            EXPECT_EQ(r.stats[f].divergenceSolve.iterations, one.stats[f].divergenceSolve.iterations);
+            EXPECT_EQ(r.stats[f].densitySolve.lastError, one.stats[f].densitySolve.lastError);
+        }
+    }
+    EXPECT_GT(one.stats.back().densitySolve.iterations, one.stats.back().densitySolve.solves);  // it iterated
     double maxV = 0;
     for (float v : one.frames.back().vx) maxV = std::max(maxV, double(std::fabs(v)));
     EXPECT_GT(maxV, 0.2);
