@@ -2,7 +2,7 @@
 # sphfx sim over MPI ranks against one process: the caches must be the same
 # bytes (sph_core.h, "Several processes"). Usage:
 #   mpi_ranks_test.sh SPHFX MPIEXEC CONFIGS MODE
-# MODE: dam_break | scene | torus | jet | fluids | resume | kill | sigterm
+# MODE: dam_break | scene | torus | jet | fluids | resume | kill | sigterm | failure
 set -euo pipefail
 SPHFX="$1" MPIEXEC="$2" CONFIGS="$3" MODE="$4"
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
@@ -213,6 +213,28 @@ sigterm)
     out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-12 2>&1)"
     echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the stop: $out"
     same one t
+    ;;
+failure)
+    # a substep limit every rank reaches alike: exit 3 from all, one message
+    # naming the frame; an I/O failure of rank 0 alone (its cache path is a
+    # directory): MPI_Abort, exit 3, the path named
+    shot="$CONFIGS/dam_break.yaml"
+    set +e
+    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/f1" --set solver.max_substeps=5 -q --threads 1 \
+        --frames 1-3 2>"$WORK/f1.err"
+    rc=$?
+    set -e
+    [ "$rc" -eq 3 ] || fail "max_substeps: exit $rc, expected 3: $(cat "$WORK/f1.err")"
+    [ "$(grep -c "frame 2: needed more than max_substeps = 5" "$WORK/f1.err")" -eq 1 ] ||
+        fail "max_substeps: not one message naming frame 2: $(cat "$WORK/f1.err")"
+    [ -f "$WORK/f1/.sphfx/sim/frame.0002.failed" ] || fail "max_substeps: no failure record for frame 2"
+    mkdir -p "$WORK/f2/cache/particles.0002.vdb"
+    set +e
+    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/f2" -q --threads 1 --frames 1-3 2>"$WORK/f2.err"
+    rc=$?
+    set -e
+    [ "$rc" -eq 3 ] || fail "I/O: exit $rc, expected 3: $(cat "$WORK/f2.err")"
+    grep -q "rank 0: error: .*particles.0002.vdb: write failed" "$WORK/f2.err" || fail "I/O: $(cat "$WORK/f2.err")"
     ;;
 *) fail "unknown mode $MODE" ;;
 esac
