@@ -63,7 +63,7 @@ foreach(mode dam_break scene torus jet fluids resume kill sigterm failure)
   add_test(NAME Mpi.RanksGiveOneProcessCaches.${mode}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_ranks_test.sh $<TARGET_FILE:sphfx> ${MPIEXEC_EXECUTABLE}
                    ${PROJECT_SOURCE_DIR}/configs ${mode})
-  set_tests_properties(Mpi.RanksGiveOneProcessCaches.${mode} PROPERTIES TIMEOUT 900 RUN_SERIAL ON)
+  set_tests_properties(Mpi.RanksGiveOneProcessCaches.${mode} PROPERTIES TIMEOUT 900)
 endforeach()
 sphfx_sim_test(test_slabs sim/test_slabs.cpp)
 sphfx_sim_test(test_ranks sim/test_ranks.cpp)

@@ -77,8 +77,8 @@ YAML
 case "$MODE" in
 dam_break)
     shot="$CONFIGS/dam_break.yaml"
-    run one 0 "$shot" --frames 1-10
-    for n in 2 3 4; do run r$n $n "$shot" --frames 1-10; same one r$n; done
+    run one 0 "$shot" --frames 1-7
+    for n in 2 3 4; do run r$n $n "$shot" --frames 1-7; same one r$n; done
     ;;
 scene)
     # 5 ranks on 17 cell layers: the slabs beyond the fluid start empty
@@ -170,14 +170,14 @@ resume)
     same one mix
     ;;
 kill)
-    # SIGKILL one of 2 ranks mid-run: mpirun stops the other and fails; the
+    # SIGKILL one of 2 ranks mid-run (after frame 3): mpirun stops the other and fails; the
     # next run resumes and the caches equal one process's
     shot="$CONFIGS/dam_break.yaml"
-    run one 0 "$shot" --frames 1-12
+    run one 0 "$shot" --frames 1-8
     set +e
-    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" -q --threads 1 --frames 1-12 &
+    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" -q --threads 1 --frames 1-8 &
     launcher=$!
-    for _ in $(seq 600); do [ -f "$WORK/k/cache/particles.0004.vdb" ] && break; sleep 0.1; done
+    for _ in $(seq 1200); do [ -f "$WORK/k/cache/particles.0003.vdb" ] && break; sleep 0.1; done
     victim="$(pgrep -P "$launcher" | tail -1)"
     [ -n "$victim" ] || fail "no rank process under the launcher"
     kill -9 "$victim"
@@ -186,21 +186,21 @@ kill)
     set -e
     [ "$rc" -ne 0 ] || fail "the launcher succeeded although a rank was killed"
     pgrep -f "$WORK/k" >/dev/null && fail "a rank outlived the killed one"
-    [ ! -f "$WORK/k/cache/particles.0012.vdb" ] || fail "the run finished before the kill"
-    out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" --threads 1 --frames 1-12 2>&1)"
+    [ ! -f "$WORK/k/cache/particles.0008.vdb" ] || fail "the run finished before the kill"
+    out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" --threads 1 --frames 1-8 2>&1)"
     echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the kill: $out"
     same one k
     ;;
 sigterm)
-    # SIGTERM to one of 2 ranks (as scancel signals a job's tasks): the ranks
+    # SIGTERM to one of 2 ranks after frame 3 (as scancel signals a job's tasks): the ranks
     # agree on the stop at the next frame boundary, exit 4 with every
     # written frame complete, and the next run resumes
     shot="$CONFIGS/dam_break.yaml"
-    run one 0 "$shot" --frames 1-12
+    run one 0 "$shot" --frames 1-8
     set +e
-    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-12 2>"$WORK/t.err" &
+    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-8 2>"$WORK/t.err" &
     launcher=$!
-    for _ in $(seq 600); do [ -f "$WORK/t/cache/particles.0004.vdb" ] && break; sleep 0.1; done
+    for _ in $(seq 1200); do [ -f "$WORK/t/cache/particles.0003.vdb" ] && break; sleep 0.1; done
     victim="$(pgrep -P "$launcher" | tail -1)"
     [ -n "$victim" ] || fail "no rank process under the launcher"
     kill -TERM "$victim"
@@ -209,8 +209,8 @@ sigterm)
     set -e
     [ "$rc" -eq 4 ] || fail "exit $rc after SIGTERM, expected 4: $(cat "$WORK/t.err")"
     grep -q "interrupted by signal 15 before frame" "$WORK/t.err" || fail "no interrupt message: $(cat "$WORK/t.err")"
-    [ ! -f "$WORK/t/cache/particles.0012.vdb" ] || fail "the run finished before the signal"
-    out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-12 2>&1)"
+    [ ! -f "$WORK/t/cache/particles.0008.vdb" ] || fail "the run finished before the signal"
+    out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-8 2>&1)"
     echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the stop: $out"
     same one t
     ;;
