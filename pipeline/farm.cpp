@@ -55,14 +55,16 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
     } else {
         // One job of N tasks, the ranks started by srun through PMIx (OpenMPI
         // needs it: without --mpi=pmix it aborts); Slurm 22.05's srun does
-        // not take -c from the job, hence SRUN_CPUS_PER_TASK.
+        // not take -c from the job, hence SRUN_CPUS_PER_TASK. A rank that
+        // exits with an error ends the others (--kill-on-bad-exit), as
+        // mpirun does, instead of leaving them waiting for it.
         plan.simScript = fmt::format(
             "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}/slurm-sim-%j.out\n"
             "#SBATCH --ntasks={}\n#SBATCH --cpus-per-task={}\n"
             "# simulate over {} MPI ranks (resumes from its checkpoints, with any rank count;\n"
             "# skips frames already done)\n"
             "export SRUN_CPUS_PER_TASK=$SLURM_CPUS_PER_TASK\n"
-            "exec srun --mpi=pmix -n {} {} sim {} --frames {} -q --threads {}{}\n",
+            "exec srun --mpi=pmix --kill-on-bad-exit=1 -n {} {} sim {} --frames {} -q --threads {}{}\n",
             logs, opt.ranks, opt.threadsPerRank, opt.ranks, opt.ranks, shellQuote(binary), shellQuote(shotPath),
             shellQuote(all), opt.threadsPerRank, setArgs(opt));
     }
