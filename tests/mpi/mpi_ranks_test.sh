@@ -41,37 +41,31 @@ for line in open(sys.argv[1]):
 ' "$WORK/$1/logs/sim.jsonl" "$2"
 }
 
-# The emitter scene of tests/pipeline/test_scene_shots.cpp (open face,
-# lifetimes, moving collider, vortex), written here.
+# The emitter scene (tests/data/scenes/emitter_paddle: open face, lifetimes,
+# a moving collider, a vortex), copied to a fresh folder.
 scene_shot() {
     mkdir -p "$WORK/scene"
-    printf 'v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nf 1 4 3\nf 1 3 2\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\nf 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n' > "$WORK/scene/paddle.obj"
-    cat > "$WORK/scene/shot.yaml" <<'YAML'
-frames: 1-10
-fps: 60
-domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.04], open: [x+]}
-output: out
-particle_spacing: 0.004
-fluids:
-  - name: water
-    rest_density: 1000
-    viscosity: 0.001
-    stiffness: 300
-    sources:
-      - box: {min: [0, 0, 0], max: [0.04, 0.03, 0.04]}
-    emitters:
-      - {shape: disc, center: [0.02, 0.08, 0.02], normal: [0, -1, 0], radius: 0.01, rate: 4000,
-         velocity: [0.5, -0.5, 0], jitter: 0.05, lifetime: 0.1, seed: 11}
-colliders:
-  - name: paddle
-    mesh: paddle.obj
-    transform: {scale: [0.01, 0.04, 0.03], translate: [0.06, 0.0, 0.005]}
-    motion:
-      translate: [{frame: 1, value: [0, 0, 0]}, {frame: 10, value: [-0.03, 0, 0]}]
-forces:
-  - {type: vortex, center: [0.06, 0, 0.02], axis: [0, 1, 0], strength: 2, radius: 0.03}
-YAML
+    cp "$(dirname "$0")/../data/scenes/emitter_paddle/"{shot.yaml,paddle.obj} "$WORK/scene/"
     echo "$WORK/scene/shot.yaml"
+}
+
+# signal_run SIGNAL OUT: 2 ranks on the dam break, frames 1-8; after frame 3
+# SIGNAL goes to one rank; returns the launcher's exit code (stderr in OUT.err)
+signal_run() {
+    local sig="$1" out="$2" launcher victim rc
+    set +e
+    "$MPIEXEC" -n 2 "$SPHFX" sim "$CONFIGS/dam_break.yaml" --set output="$WORK/$out" -q --threads 1 --frames 1-8 \
+        2>"$WORK/$out.err" &
+    launcher=$!
+    for _ in $(seq 1200); do [ -f "$WORK/$out/cache/particles.0003.vdb" ] && break; sleep 0.1; done
+    victim="$(pgrep -P "$launcher" | tail -1)"
+    [ -n "$victim" ] || fail "no rank process under the launcher"
+    kill "-$sig" "$victim"
+    wait "$launcher"
+    rc=$?
+    set -e
+    [ ! -f "$WORK/$out/cache/particles.0008.vdb" ] || fail "the run finished before the signal"
+    return "$rc"
 }
 
 case "$MODE" in
@@ -170,46 +164,28 @@ resume)
     same one mix
     ;;
 kill)
-    # SIGKILL one of 2 ranks mid-run (after frame 3): mpirun stops the other and fails; the
-    # next run resumes and the caches equal one process's
+    # SIGKILL one of 2 ranks mid-run (after frame 3): mpirun stops the other
+    # and fails; the next run resumes and the caches equal one process's
     shot="$CONFIGS/dam_break.yaml"
     run one 0 "$shot" --frames 1-8
-    set +e
-    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" -q --threads 1 --frames 1-8 &
-    launcher=$!
-    for _ in $(seq 1200); do [ -f "$WORK/k/cache/particles.0003.vdb" ] && break; sleep 0.1; done
-    victim="$(pgrep -P "$launcher" | tail -1)"
-    [ -n "$victim" ] || fail "no rank process under the launcher"
-    kill -9 "$victim"
-    wait "$launcher"
-    rc=$?
-    set -e
+    rc=0
+    signal_run KILL k || rc=$?
     [ "$rc" -ne 0 ] || fail "the launcher succeeded although a rank was killed"
     pgrep -f "$WORK/k" >/dev/null && fail "a rank outlived the killed one"
-    [ ! -f "$WORK/k/cache/particles.0008.vdb" ] || fail "the run finished before the kill"
     out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" --threads 1 --frames 1-8 2>&1)"
     echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the kill: $out"
     same one k
     ;;
 sigterm)
-    # SIGTERM to one of 2 ranks after frame 3 (as scancel signals a job's tasks): the ranks
-    # agree on the stop at the next frame boundary, exit 4 with every
-    # written frame complete, and the next run resumes
+    # SIGTERM to one of 2 ranks after frame 3 (as scancel signals a job's
+    # tasks): the ranks agree on the stop at the next frame boundary, exit 4
+    # with every written frame complete, and the next run resumes
     shot="$CONFIGS/dam_break.yaml"
     run one 0 "$shot" --frames 1-8
-    set +e
-    "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-8 2>"$WORK/t.err" &
-    launcher=$!
-    for _ in $(seq 1200); do [ -f "$WORK/t/cache/particles.0003.vdb" ] && break; sleep 0.1; done
-    victim="$(pgrep -P "$launcher" | tail -1)"
-    [ -n "$victim" ] || fail "no rank process under the launcher"
-    kill -TERM "$victim"
-    wait "$launcher"
-    rc=$?
-    set -e
+    rc=0
+    signal_run TERM t || rc=$?
     [ "$rc" -eq 4 ] || fail "exit $rc after SIGTERM, expected 4: $(cat "$WORK/t.err")"
     grep -q "interrupted by signal 15 before frame" "$WORK/t.err" || fail "no interrupt message: $(cat "$WORK/t.err")"
-    [ ! -f "$WORK/t/cache/particles.0008.vdb" ] || fail "the run finished before the signal"
     out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-8 2>&1)"
     echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the stop: $out"
     same one t

@@ -72,15 +72,15 @@ TEST(SceneShots, TorusBoxKeepsTheWaterOutOfTheTorus) {
 }
 
 namespace {
+const fs::path kSceneData = fs::path(SPHFX_SOURCE_DIR) / "tests/data/scenes/emitter_paddle";
+
 /// A shot folder with a unit cube "paddle.obj" and shot.yaml: `head`
 /// (frames, domain) + a water fluid + `rest` (its sources onwards).
 fs::path shotDir(const std::string& name, const std::string& head, const std::string& rest) {
     const fs::path dir = fs::temp_directory_path() / ("sphfx_scene_" + name + "_" + std::to_string(::getpid()));
     fs::remove_all(dir);
     fs::create_directories(dir);
-    std::ofstream(dir / "paddle.obj") << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
-                                         "f 1 4 3\nf 1 3 2\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\n"
-                                         "f 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n";
+    fs::copy_file(kSceneData / "paddle.obj", dir / "paddle.obj");
     std::ofstream(dir / "shot.yaml") << head << R"(
 output: out
 particle_spacing: 0.004
@@ -94,23 +94,11 @@ fluids:
     return dir;
 }
 
+/// tests/data/scenes/emitter_paddle (shared with tests/mpi) in a fresh folder.
 fs::path emitterShot(const std::string& name) {
-    return shotDir(name, R"(frames: 1-10
-fps: 60
-domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.04], open: [x+]})", R"(
-      - box: {min: [0, 0, 0], max: [0.04, 0.03, 0.04]}
-    emitters:
-      - {shape: disc, center: [0.02, 0.08, 0.02], normal: [0, -1, 0], radius: 0.01, rate: 4000,
-         velocity: [0.5, -0.5, 0], jitter: 0.05, lifetime: 0.1, seed: 11}
-colliders:
-  - name: paddle
-    mesh: paddle.obj
-    transform: {scale: [0.01, 0.04, 0.03], translate: [0.06, 0.0, 0.005]}
-    motion:
-      translate: [{frame: 1, value: [0, 0, 0]}, {frame: 10, value: [-0.03, 0, 0]}]
-forces:
-  - {type: vortex, center: [0.06, 0, 0.02], axis: [0, 1, 0], strength: 2, radius: 0.03}
-)");
+    const fs::path dir = shotDir(name, "", "");
+    fs::copy_file(kSceneData / "shot.yaml", dir / "shot.yaml", fs::copy_options::overwrite_existing);
+    return dir;
 }
 } // namespace
 
