@@ -64,6 +64,14 @@ foreach(mode dam_break scene torus jet fluids resume kill sigterm failure)
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_ranks_test.sh $<TARGET_FILE:sphfx> ${MPIEXEC_EXECUTABLE}
                    ${PROJECT_SOURCE_DIR}/configs ${mode})
   set_tests_properties(Mpi.RanksGiveOneProcessCaches.${mode} PROPERTIES TIMEOUT 900)
+  if(SPHFX_SANITIZE)
+    # Address and UB checks stay on; leak checks off: OpenMPI 4.1.4 leaves
+    # its own allocations at MPI_Finalize from plugins it has unloaded by
+    # then (reported as "<unknown module>", no frame to suppress by). The
+    # split over ranks itself runs with leak checks in Ranks.* (threads).
+    set_tests_properties(Mpi.RanksGiveOneProcessCaches.${mode} PROPERTIES
+      ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:strict_string_checks=1:check_initialization_order=1")
+  endif()
 endforeach()
 sphfx_sim_test(test_slabs sim/test_slabs.cpp)
 sphfx_sim_test(test_ranks sim/test_ranks.cpp)

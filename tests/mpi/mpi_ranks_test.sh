@@ -67,6 +67,14 @@ signal_run() {
     [ ! -f "$WORK/$out/cache/particles.0008.vdb" ] || fail "the run finished before the signal"
     return "$rc"
 }
+# resume_equal OUT: a 2-rank rerun of signal_run's shot resumes from a
+# checkpoint and ends with one process's caches
+resume_equal() {
+    local o
+    o="$("$MPIEXEC" -n 2 "$SPHFX" sim "$CONFIGS/dam_break.yaml" --set output="$WORK/$1" --threads 1 --frames 1-8 2>&1)"
+    echo "$o" | grep -q "resumed from the checkpoint" || fail "$1: no resume: $o"
+    same one "$1"
+}
 
 case "$MODE" in
 dam_break)
@@ -172,9 +180,7 @@ kill)
     signal_run KILL k || rc=$?
     [ "$rc" -ne 0 ] || fail "the launcher succeeded although a rank was killed"
     pgrep -f "$WORK/k" >/dev/null && fail "a rank outlived the killed one"
-    out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/k" --threads 1 --frames 1-8 2>&1)"
-    echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the kill: $out"
-    same one k
+    resume_equal k
     ;;
 sigterm)
     # SIGTERM to one of 2 ranks after frame 3 (as scancel signals a job's
@@ -186,9 +192,7 @@ sigterm)
     signal_run TERM t || rc=$?
     [ "$rc" -eq 4 ] || fail "exit $rc after SIGTERM, expected 4: $(cat "$WORK/t.err")"
     grep -q "interrupted by signal 15 before frame" "$WORK/t.err" || fail "no interrupt message: $(cat "$WORK/t.err")"
-    out="$("$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/t" --threads 1 --frames 1-8 2>&1)"
-    echo "$out" | grep -q "resumed from the checkpoint" || fail "no resume after the stop: $out"
-    same one t
+    resume_equal t
     ;;
 failure)
     # a substep limit every rank reaches alike: exit 3 from all, one message
