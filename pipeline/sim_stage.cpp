@@ -281,28 +281,34 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         init.frame = shot.firstFrame();
         init.timeSeconds = 0;
     }
-    auto solver = makeSolver(shot.sim, std::move(init), nextId, comm);
+    std::unique_ptr<FluidSolver> solver;
+    try {
+        solver = makeSolver(shot.sim, std::move(init), nextId, comm);
+    } catch (const std::invalid_argument& e) {
+        if (!comm) throw;
+        throw ShotError(fmt::format("{}: {}", shot.file.string(), e.what()));  // too many ranks for the domain
+    }
 
     std::ofstream log;
     if (root) {
-    fs::create_directories(shot.logPath().parent_path());
-    log.open(shot.logPath(), std::ios::app);
-    if (!log) throw IoError(fmt::format("{}: cannot write the frame log", shot.logPath().string()));
-    log << json{{"type", "run"},
-                {"ranks", comm ? comm->size() : 1},
-                {"shot", fs::absolute(shot.file).string()},
-                {"version", kSphfxVersion},
-                {"particles", solver->particles().size()},
-                {"frames_written", formatFrameList(want)},
-                {"first_stale", *firstStale},
-                {"resumed_from_frame", res.resumedFromFrame},
-                {"params_hash", hex64(paramsHash)},
-                {"params", paramsJson(shot)},
-                {"meshes", meshesJson(shot)},
-                {"warnings", shot.warnings}}
-               .dump()
-        << '\n';
-    log.flush();
+        fs::create_directories(shot.logPath().parent_path());
+        log.open(shot.logPath(), std::ios::app);
+        if (!log) throw IoError(fmt::format("{}: cannot write the frame log", shot.logPath().string()));
+        log << json{{"type", "run"},
+                    {"ranks", comm ? comm->size() : 1},
+                    {"shot", fs::absolute(shot.file).string()},
+                    {"version", kSphfxVersion},
+                    {"particles", solver->particles().size()},
+                    {"frames_written", formatFrameList(want)},
+                    {"first_stale", *firstStale},
+                    {"resumed_from_frame", res.resumedFromFrame},
+                    {"params_hash", hex64(paramsHash)},
+                    {"params", paramsJson(shot)},
+                    {"meshes", meshesJson(shot)},
+                    {"warnings", shot.warnings}}
+                   .dump()
+            << '\n';
+        log.flush();
     }
 
     Progress progress("sim", int(want.size()),

@@ -170,7 +170,7 @@ SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId
                                                     "ranks needs one that is not",
                                                     name));
         slabs_.axis = axis;
-        slabs_ = partitionSlabs(axis, layerCounts(), comm_->size(), name);
+        slabs_ = partitionSlabs(axis, layerCounts(), comm_->size(), "domain");
         slabLo_ = slabs_.bounds[std::size_t(comm_->rank())];
         slabHi_ = slabs_.bounds[std::size_t(comm_->rank()) + 1];
         if (comm_->rank() == 0) global_ = p_;

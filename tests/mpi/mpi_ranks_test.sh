@@ -197,7 +197,7 @@ sigterm)
 failure)
     # a substep limit every rank reaches alike: exit 3 from all, one message
     # naming the frame; an I/O failure of rank 0 alone (its cache path is a
-    # directory): MPI_Abort, exit 3, the path named
+    # directory): MPI_Abort, exit 3, the path named; too many ranks
     shot="$CONFIGS/dam_break.yaml"
     set +e
     "$MPIEXEC" -n 2 "$SPHFX" sim "$shot" --set output="$WORK/f1" --set solver.max_substeps=5 -q --threads 1 \
@@ -215,6 +215,15 @@ failure)
     set -e
     [ "$rc" -eq 3 ] || fail "I/O: exit $rc, expected 3: $(cat "$WORK/f2.err")"
     grep -q "rank 0: error: .*particles.0002.vdb: write failed" "$WORK/f2.err" || fail "I/O: $(cat "$WORK/f2.err")"
+    # more ranks than the domain has room for (17 layers, 3 each): bad input,
+    # exit 2 from every rank, one message naming the shot file
+    set +e
+    "$MPIEXEC" -n 6 "$SPHFX" sim "$(scene_shot)" --set output="$WORK/f3" -q --threads 1 2>"$WORK/f3.err"
+    rc=$?
+    set -e
+    [ "$rc" -eq 2 ] || fail "6 ranks: exit $rc, expected 2: $(cat "$WORK/f3.err")"
+    [ "$(grep -c "shot.yaml: domain: the domain is 17 cells .* too few for 6 ranks" "$WORK/f3.err")" -eq 1 ] ||
+        fail "6 ranks: not one message naming the shot: $(cat "$WORK/f3.err")"
     ;;
 *) fail "unknown mode $MODE" ;;
 esac
