@@ -456,7 +456,7 @@ float DfsphSolver::pressureSpeed() const {
     const float gm = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
     if (gm == 0.f) return 0.f;
     const float ux = g[0] / gm, uy = g[1] / gm, uz = g[2] / gm;
-    // Heights above the domain's lowest corner along gravity, so that every
+    // Depths along gravity below the domain's highest corner, so that every
     // rank measures from the same point (all are >= 0: parallelMax starts
     // from 0); the fluid's height is the largest minus the smallest.
     const Box3& dom = params_.domain;
