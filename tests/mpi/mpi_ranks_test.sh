@@ -102,13 +102,15 @@ torus)
     ;;
 jet)
     # a jet at 6 m/s along a 0.3 m open channel, 24 fps: 0.25 m per frame,
-    # more than two slabs' width on 4 ranks
+    # more than two slabs' width on 4 ranks; the emitter stops after frame 3
+    # and the water falls out of the open end (gravity along +x): the slabs
+    # empty
     mkdir -p "$WORK/jet"
     cat > "$WORK/jet/shot.yaml" <<'YAML'
-frames: 1-6
+frames: 1-10
 fps: 24
 domain: {min: [0, 0, 0], max: [0.3, 0.05, 0.05], open: [x+]}
-gravity: [0, 0, 0]
+gravity: [20, 0, 0]
 output: out
 particle_spacing: 0.004
 fluids:
@@ -118,7 +120,7 @@ fluids:
     stiffness: 2000
     emitters:
       - {shape: disc, center: [0.01, 0.025, 0.025], normal: [1, 0, 0], radius: 0.008, rate: 20000,
-         velocity: [6, 0, 0], seed: 3}
+         velocity: [6, 0, 0], seed: 3, end_frame: 3}
 YAML
     run one 0 "$WORK/jet/shot.yaml"
     run r4 4 "$WORK/jet/shot.yaml"
@@ -133,6 +135,12 @@ print(w)')
     python3 -c "import sys; sys.exit(0 if 6.0 / 24 > 2 * $widest else 1)" ||
         fail "the jet moves 0.25 m per frame, not more than two inner slabs ($widest m widest)"
     echo "jet: 0.25 m per frame, inner slabs at most $widest m wide"
+    log_field r4 rank_particles | python3 -c '
+import json, sys
+rows = [json.loads(l) for l in sys.stdin]
+print("particles per rank, each frame:", rows)
+emptied = [r for r in range(4) if any(a[r] > 0 and b[r] == 0 for a, b in zip(rows, rows[1:]))]
+sys.exit(0 if emptied else 1)' || fail "no slab emptied"
     ;;
 fluids)
     # two fluids of different density and viscosity, no-slip floor, wind
