@@ -203,8 +203,7 @@ std::vector<Bytes> SphCore::exchange(std::vector<Bytes> send, int64_t& bytes) {
 }
 
 int64_t SphCore::globalCount() const {
-    int64_t own = 0;
-    for (std::size_t i = 0; i < p_.size(); ++i) own += isHalo(i) ? 0 : 1;
+    const int64_t own = int64_t(p_.size() - haloCount_);
     if (!comm_) return own;
     std::vector<int64_t> c(1, own);
     comm_->sumAll(c);
@@ -215,6 +214,7 @@ void SphCore::dropHalo() {
     if (halo_.empty()) return;
     compactParticles(p_, [&](std::size_t i) { return halo_[i] == 0; });
     halo_.clear();
+    haloCount_ = 0;
 }
 
 void SphCore::migrate() {
@@ -258,6 +258,7 @@ void SphCore::addHalo() {
     if (me + 1 < ranks) unpackRows(p_, recv[std::size_t(me + 1)]);
     halo_.assign(p_.size(), 1);
     std::fill(halo_.begin(), halo_.begin() + std::ptrdiff_t(owned), uint8_t(0));
+    haloCount_ = p_.size() - owned;
 }
 
 void SphCore::haloLists() {

@@ -257,6 +257,7 @@ private:
     SlabPartition slabs_;
     int slabLo_ = 0, slabHi_ = 0;  ///< my layers [lo, hi)
     std::vector<uint8_t> halo_, haloScratch_;
+    std::size_t haloCount_ = 0;  ///< particles of halo_ that are the halo
     /// Sorted indices: owned in my first / last layer (sent down / up), halo
     /// of the layer below / above (received from down / up).
     std::vector<uint32_t> sendDown_, sendUp_, recvDown_, recvUp_;
