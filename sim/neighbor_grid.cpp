@@ -170,6 +170,19 @@ void applyPermutation(std::vector<uint32_t>& a, const std::vector<uint32_t>& per
     });
 }
 
+void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool withDensity, std::vector<float>& scratch,
+                      std::vector<uint8_t>& byteScratch) {
+    for (auto* a : {&f.px, &f.py, &f.pz, &f.vx, &f.vy, &f.vz}) applyPermutation(*a, perm, scratch);
+    applyPermutation(f.id, perm, scratch);
+    if (withDensity) {
+        applyPermutation(f.density, perm, scratch);
+        if (!f.pressure.empty()) applyPermutation(f.pressure, perm, scratch);
+    }
+    if (!f.fluid.empty()) applyPermutation(f.fluid, perm, byteScratch);
+    if (!f.death.empty()) applyPermutation(f.death, perm, scratch);
+    for (auto& a : f.state) applyPermutation(a, perm, scratch);
+}
+
 template void applyPermutation<float>(std::vector<float>&, const std::vector<uint32_t>&, std::vector<float>&);
 template void applyPermutation<uint32_t>(std::vector<uint32_t>&, const std::vector<uint32_t>&, std::vector<uint32_t>&);
 template void applyPermutation<uint8_t>(std::vector<uint8_t>&, const std::vector<uint32_t>&, std::vector<uint8_t>&);

@@ -335,15 +335,8 @@ void SphCore::gatherFrame() {
     gatherGrid_->build(g.px.data(), g.py.data(), g.pz.data(), g.size(), g.id.data());
     const auto& perm = gatherGrid_->perm();
     std::vector<float> fs;
-    for (auto* a : {&g.px, &g.py, &g.pz, &g.vx, &g.vy, &g.vz, &g.density}) applyPermutation(*a, perm, fs);
-    if (!g.pressure.empty()) applyPermutation(g.pressure, perm, fs);
-    if (!g.death.empty()) applyPermutation(g.death, perm, fs);
-    for (auto& a : g.state) applyPermutation(a, perm, fs);
-    applyPermutation(g.id, perm, fs);
-    if (!g.fluid.empty()) {
-        std::vector<uint8_t> u8;
-        applyPermutation(g.fluid, perm, u8);
-    }
+    std::vector<uint8_t> u8;
+    applyPermutation(g, perm, true, fs, u8);
     g.frame = p_.frame;
     g.timeSeconds = p_.timeSeconds;
     // the arrays one process keeps in use even when it has no particles
@@ -414,16 +407,7 @@ void SphCore::sortByCell() {
     grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, p_.id.data());
     const auto& perm = grid_.perm();
     // The acceleration arrays are dead between substeps: use them as scratch.
-    applyPermutation(p_.px, perm, ax_);
-    applyPermutation(p_.py, perm, ax_);
-    applyPermutation(p_.pz, perm, ax_);
-    applyPermutation(p_.vx, perm, ax_);
-    applyPermutation(p_.vy, perm, ax_);
-    applyPermutation(p_.vz, perm, ax_);
-    applyPermutation(p_.id, perm, ax_);
-    if (!p_.fluid.empty()) applyPermutation(p_.fluid, perm, fluidScratch_);
-    if (!p_.death.empty()) applyPermutation(p_.death, perm, ax_);
-    for (auto& a : p_.state) applyPermutation(a, perm, ax_);
+    applyPermutation(p_, perm, false, ax_, fluidScratch_);
     if (comm_) {
         applyPermutation(halo_, perm, haloScratch_);
         haloLists();
