@@ -187,6 +187,7 @@ kill)
     rc=0
     signal_run KILL k || rc=$?
     [ "$rc" -ne 0 ] || fail "the launcher succeeded although a rank was killed"
+    echo "kill: the launcher exited $rc"
     pgrep -f "$WORK/k" >/dev/null && fail "a rank outlived the killed one"
     resume_equal k
     ;;
@@ -201,6 +202,21 @@ sigterm)
     [ "$rc" -eq 4 ] || fail "exit $rc after SIGTERM, expected 4: $(cat "$WORK/t.err")"
     grep -q "interrupted by signal 15 before frame" "$WORK/t.err" || fail "no interrupt message: $(cat "$WORK/t.err")"
     resume_equal t
+    # SIGTERM to mpirun itself: OpenMPI kills its ranks (the frame in flight
+    # is lost, every written one complete); the rerun resumes all the same
+    set +e
+    "$MPIEXEC" -n 2 "$SPHFX" sim "$CONFIGS/dam_break.yaml" --set output="$WORK/m" -q --threads 1 --frames 1-8 \
+        2>"$WORK/m.err" &
+    launcher=$!
+    for _ in $(seq 1200); do [ -f "$WORK/m/cache/particles.0003.vdb" ] && break; sleep 0.1; done
+    kill -TERM "$launcher"
+    wait "$launcher"
+    rc=$?
+    set -e
+    [ "$rc" -ne 0 ] || fail "mpirun exited 0 after its SIGTERM"
+    pgrep -f "$WORK/m" >/dev/null && fail "a rank outlived mpirun's SIGTERM"
+    echo "SIGTERM to mpirun: exit $rc"
+    resume_equal m
     ;;
 failure)
     # a substep limit every rank reaches alike: exit 3 from all, one message
