@@ -304,6 +304,7 @@ void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withI
             if (bound && boxNearBoundary(box))
                 boundaryGrid_->forEachNeighborRange(
                     key, [&](uint32_t b, uint32_t en) { gather(c, Source::Boundary, b, en, box); });
+            if constexpr (requires { c.padToLanes(box); }) c.padToLanes(box);
             for (uint32_t i = s; i < e; ++i) body(i, c);
         }
     });

@@ -25,7 +25,9 @@ View viewOf(const ParticleFrame& f) {
             f.density.data(), f.pressure.data(), f.fluid.empty() ? nullptr : f.fluid.data()};
 }
 
-/// Append the candidates [b, e) of a view: a plain copy of the range.
+/// Append the candidates [b, e) of a view: a plain copy of the range; for
+/// the forces also each candidate's m/rho and p m/rho (one division per
+/// candidate and cell instead of one per pair).
 template <bool kForces, bool kMulti>
 void gather(CellCandidates& c, const View& v, uint32_t b, uint32_t e, const float* mass, const float* mu) {
     const std::size_t n = e - b, k = c.n;
@@ -38,14 +40,27 @@ void gather(CellCandidates& c, const View& v, uint32_t b, uint32_t e, const floa
         std::copy_n(v.vy + b, n, c.vy.data() + k);
         std::copy_n(v.vz + b, n, c.vz.data() + k);
         std::copy_n(v.rho + b, n, c.rho.data() + k);
-        std::copy_n(v.p + b, n, c.p.data() + k);
-    }
-    if constexpr (kMulti)
-        for (std::size_t j = 0; j < n; ++j) {
-            const int f = v.fl[b + j];
-            c.m[k + j] = mass[f];
-            if constexpr (kForces) c.mu[k + j] = mu[f];
+        float *vol = c.vol.data() + k, *pv = c.pv.data() + k;
+        const float *rho = v.rho + b, *p = v.p + b;
+        if constexpr (kMulti) {
+            for (std::size_t j = 0; j < n; ++j) {
+                const int f = v.fl[b + j];
+                c.m[k + j] = mass[f];
+                c.mu[k + j] = mu[f];
+                vol[j] = mass[f] / rho[j];
+                pv[j] = p[j] * vol[j];
+            }
+        } else {
+            const float m = mass[0];
+#pragma omp simd
+            for (std::size_t j = 0; j < n; ++j) {
+                vol[j] = m / rho[j];
+                pv[j] = p[j] * vol[j];
+            }
         }
+    } else if constexpr (kMulti) {
+        for (std::size_t j = 0; j < n; ++j) c.m[k + j] = mass[v.fl[b + j]];
+    }
     c.n = k + n;
 }
 
@@ -122,8 +137,10 @@ template <bool kMulti, bool kVisc, bool kAV>
 inline void forceSum(const CellCandidates& c, const ParticleI& pi, const PairConst& k, float out[3]) {
     const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data();
     const float *VX = c.vx.data(), *VY = c.vy.data(), *VZ = c.vz.data();
-    const float *RHO = c.rho.data(), *P = c.p.data(), *M = c.m.data(), *MU = c.mu.data();
+    const float *RHO = c.rho.data(), *VOL = c.vol.data(), *PV = c.pv.data(), *M = c.m.data(), *MU = c.mu.data();
     const std::size_t n = c.n;
+    // Artificial viscosity, multiplied by rho_i: the sum is divided by rho_i at the end.
+    const float av = pi.rho * k.cAV;
     float sx = 0.f, sy = 0.f, sz = 0.f;
 #pragma omp simd reduction(+ : sx, sy, sz)
     for (std::size_t j = 0; j < n; ++j) {
@@ -132,24 +149,27 @@ inline void forceSum(const CellCandidates& c, const ParticleI& pi, const PairCon
         const bool in = r2 < k.h2 && r2 > 0.f;  // r2 == 0: itself (or coincident: no direction)
         const float rr = std::sqrt(in ? r2 : k.h2);
         const float t = in ? k.h - rr : 0.f;     // 0 beyond h: the candidate adds exact zeros
-        const float tt = t * t / rr;  // |grad W_spiky| / r up to its constant
-        const float mj = kMulti ? M[j] : k.m;
-        const float vol = mj / RHO[j];  // m_j / rho_j
-        // -m_j (p_i+p_j)/(2 rho_j) grad W_spiky, grad W = -45/(pi h^6) (h-r)^2 r_ij/r
-        float fp = vol * (pi.p + P[j]) * k.cP * tt;
+        // -m_j (p_i+p_j)/(2 rho_j) grad W_spiky, grad W = -45/(pi h^6) (h-r)^2 r_ij/r:
+        // (p_i m_j/rho_j + p_j m_j/rho_j) cP (h-r)^2 / r
+        const float fpre = (pi.p * VOL[j] + PV[j]) * k.cP;
         const float dvx = VX[j] - pi.vx, dvy = VY[j] - pi.vy, dvz = VZ[j] - pi.vz;
+        float fp;
         if constexpr (kAV) {
             const float vr = -(dvx * dx + dvy * dy + dvz * dz);  // v_ij . r_ij
             const float approach = vr < 0.f ? -vr : 0.f;
-            // multiplied by rho_i: the sum is divided by rho_i at the end
-            fp += pi.rho * mj * k.cAV * approach / ((pi.rho + RHO[j]) * (r2 + k.eps2)) * tt;
+            const float mj = kMulti ? M[j] : k.m;
+            // both terms over one denominator: r (rho_i + rho_j)(r^2 + 0.01 h^2)
+            const float d = (pi.rho + RHO[j]) * (r2 + k.eps2);
+            fp = t * t * (fpre * d + av * mj * approach) / (rr * d);
+        } else {
+            fp = fpre * t * t / rr;
         }
         sx += fp * dx;
         sy += fp * dy;
         sz += fp * dz;
         if constexpr (kVisc) {
             const float muij = kMulti ? 0.5f * (pi.mu + MU[j]) : pi.mu;
-            const float fv = muij * vol * k.cV * t;  // mu m_j (v_j - v_i)/rho_j lap W_visc
+            const float fv = muij * VOL[j] * k.cV * t;  // mu m_j (v_j - v_i)/rho_j lap W_visc
             sx += fv * dvx;
             sy += fv * dvy;
             sz += fv * dvz;

@@ -46,19 +46,47 @@ namespace wcsph_internal {
 /// to the cell's reach, summed separately.
 struct CellCandidates {
     std::vector<float> x, y, z, vx, vy, vz;
-    std::vector<float> rho, p;  ///< density and pressure (forces)
+    /// Forces: density, volume m/rho and pressure volume p m/rho, formed once
+    /// per candidate at the gather instead of once per pair.
+    std::vector<float> rho, vol, pv;
     std::vector<float> m, mu;   ///< mass and viscosity (several fluids only)
     std::size_t n = 0;
     std::vector<float> bx, by, bz, bvx, bvy, bvz, bvol;  ///< boundary samples: position, velocity, volume
     std::size_t nb = 0;
     void clear() { n = nb = 0; }
     void reserve(std::size_t c, bool forces, bool multi) {
+        if (x.size() >= c && (!forces || vx.size() >= c) && (!multi || m.size() >= c)) return;  // the usual case
         if (x.size() < c)
             for (auto* a : {&x, &y, &z}) a->resize(2 * c);
         if (forces && vx.size() < c)
-            for (auto* a : {&vx, &vy, &vz, &rho, &p}) a->resize(2 * c);
+            for (auto* a : {&vx, &vy, &vz, &rho, &vol, &pv}) a->resize(2 * c);
         if (multi && m.size() < c)
             for (auto* a : {&m, &mu}) a->resize(2 * c);
+    }
+    /// Pads the candidates to a multiple of 16 (a 512-bit vector of floats)
+    /// with entries 3-4 cells beyond the box, whose every pair term is an
+    /// exact zero, so the pair loops run whole vectors: the compiler's
+    /// remainder loop is scalar, and its 0-15 candidates of ~165 took about a
+    /// fifth of the force loop (perf, 60k dam break).
+    void padToLanes(const CellBox& box) {
+        constexpr std::size_t kLanes = 16;
+        const std::size_t end = (n + kLanes - 1) / kLanes * kLanes;
+        if (end == n) return;
+        const bool forces = !vx.empty(), multi = !m.empty();
+        reserve(end, forces, multi);
+        const float far = box.lo[0] - 4.f * (box.hi[0] - box.lo[0]);
+        for (std::size_t j = n; j < end; ++j) {
+            x[j] = far;
+            y[j] = box.lo[1];
+            z[j] = box.lo[2];
+            if (forces) {
+                vx[j] = vy[j] = vz[j] = 0.f;
+                rho[j] = 1.f;  // any positive density: it only enters a zero term
+                vol[j] = pv[j] = 0.f;
+            }
+            if (multi) m[j] = mu[j] = 0.f;
+        }
+        n = end;
     }
     void reserveBoundary(std::size_t c) {
         if (bx.size() < c)
