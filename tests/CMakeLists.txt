@@ -43,6 +43,12 @@ sphfx_test(test_surface surface/test_surface.cpp)
 target_link_libraries(test_surface PRIVATE sphfx_surface CGAL::CGAL)
 sphfx_test(test_surface_io surface/test_surface_io.cpp)
 target_link_libraries(test_surface_io PRIVATE sphfx_surface OpenVDB::openvdb)
+if(SPHFX_SANITIZE)
+  # OpenVDB templates instantiated in the test itself: 110 s to compile at
+  # -O1 under the sanitizers; it runs in ~1 s. (test_surface.cpp at -O0 was
+  # tried: 27 s less to compile, 9 min more to run, its CGAL checks.)
+  set_source_files_properties(surface/test_surface_io.cpp PROPERTIES COMPILE_OPTIONS -O0)
+endif()
 sphfx_test(test_resume pipeline/test_resume.cpp)
 sphfx_test(test_scene_shots pipeline/test_scene_shots.cpp)
 sphfx_test(test_study pipeline/test_study.cpp)
@@ -53,7 +59,7 @@ add_dependencies(test_resume sphfx)
 # from Debian when missing). Exit 77 = skipped when not root.
 add_test(NAME Farm.SlurmSubmitFailAndResubmit
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/farm/slurm_farm_test.sh $<TARGET_FILE:sphfx>)
-set_tests_properties(Farm.SlurmSubmitFailAndResubmit PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+set_tests_properties(Farm.SlurmSubmitFailAndResubmit PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900 COST 30)
 
 # sphfx sim over MPI ranks (mpirun, oversubscribed on 2 cores) against one
 # process: caches compared byte for byte (tests/mpi/mpi_ranks_test.sh).
@@ -63,7 +69,9 @@ foreach(mode dam_break scene torus jet fluids resume kill sigterm failure)
   add_test(NAME Mpi.RanksGiveOneProcessCaches.${mode}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_ranks_test.sh $<TARGET_FILE:sphfx> ${MPIEXEC_EXECUTABLE}
                    ${PROJECT_SOURCE_DIR}/configs ${mode})
-  set_tests_properties(Mpi.RanksGiveOneProcessCaches.${mode} PROPERTIES TIMEOUT 900)
+  # COST (seconds, roughly): a clean clone has no timings yet, and ctest
+  # would start these last, one long run ending the suite alone.
+  set_tests_properties(Mpi.RanksGiveOneProcessCaches.${mode} PROPERTIES TIMEOUT 900 COST 20)
   if(SPHFX_SANITIZE)
     # Address and UB checks stay on; leak checks off: OpenMPI 4.1.4 leaves
     # its own allocations at MPI_Finalize from plugins it has unloaded by
