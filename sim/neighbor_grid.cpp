@@ -42,13 +42,6 @@ NeighborGrid::NeighborGrid(const Box3& domain, float cellSize) {
     }
 }
 
-NeighborGrid::Key NeighborGrid::keyOf(float x, float y, float z) const {
-    // NaN compares false both ways and ends up in cell 0 (cellCoord): the
-    // solver reports non-finite state itself, the grid must just not crash.
-    const Key c[3] = {Key(cellCoord(0, x)), Key(cellCoord(1, y)), Key(cellCoord(2, z))};
-    return (c[2] * Key(dims_[1]) + c[1]) * Key(dims_[0]) + c[0];
-}
-
 void NeighborGrid::build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids) {
     perm_.resize(n);
     const std::size_t blocks = (n + kGrain - 1) / kGrain;

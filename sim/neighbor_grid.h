@@ -80,7 +80,12 @@ public:
     int dim(int axis) const { return dims_[axis]; }
     float cellSize() const { return cell_; }
 
-    Key keyOf(float x, float y, float z) const;
+    Key keyOf(float x, float y, float z) const {
+        // NaN compares false both ways and ends up in cell 0 (cellCoord): the
+        // solver reports non-finite state itself, the grid must just not crash.
+        const Key c[3] = {Key(cellCoord(0, x)), Key(cellCoord(1, y)), Key(cellCoord(2, z))};
+        return (c[2] * Key(dims_[1]) + c[1]) * Key(dims_[0]) + c[0];
+    }
     /// World-space box of a cell.
     void cellBounds(Key key, float lo[3], float hi[3]) const {
         const Key c[3] = {key % Key(dims_[0]), (key / Key(dims_[0])) % Key(dims_[1]),
