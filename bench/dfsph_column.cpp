@@ -17,7 +17,7 @@
 //         the limit but no XSPH (a probe) it reached 0.1-0.4 m/s and
 //         1-2.5 % compression; with neither, 0.5-0.7 m/s and 7-40 %.
 //   tank: does not hold (the collider boundary's open problem, issue 11).
-#include "box_field.h"  // tests/sim: the exact box distance the tests use
+#include "box_field.h"  // tests/sim: the exact box and tank distances the tests use
 #include "dfsph.h"
 #include "solver.h"
 #include "sources.h"
@@ -31,40 +31,6 @@
 
 using namespace sphfx;
 
-namespace {
-/// A solid box with an open-topped cavity: max(d_outer, -d_cavity), the
-/// cavity reaching above the rim (the tests' BoxField for both boxes).
-class TankField final : public ShapeField {
-public:
-    TankField(const Box3& cavity, float wall) {
-        Box3 outer = cavity, hole = cavity;
-        for (int a = 0; a < 3; ++a) outer.min[a] -= wall, outer.max[a] += wall;
-        hole.max[1] += 2 * wall;
-        outer_ = test::BoxField::fromBounds(outer);
-        hole_ = test::BoxField::fromBounds(hole);
-    }
-    struct Q final : ShapeQuery {
-        std::unique_ptr<ShapeQuery> o, h;
-        float distance(const float p[3]) override { return std::max(o->distance(p), -h->distance(p)); }
-        void normal(const float p[3], float n[3]) override {
-            if (o->distance(p) >= -h->distance(p)) return o->normal(p, n);
-            h->normal(p, n);
-            for (int a = 0; a < 3; ++a) n[a] = -n[a];
-        }
-    };
-    std::unique_ptr<ShapeQuery> query() const override {
-        auto q = std::make_unique<Q>();
-        q->o = outer_->query();
-        q->h = hole_->query();
-        return q;
-    }
-    Box3 bounds() const override { return outer_->bounds(); }
-    float band() const override { return 1e30f; }
-
-private:
-    std::shared_ptr<test::BoxField> outer_, hole_;
-};
-} // namespace
 
 int main(int argc, char** argv) {
     double frame = 0.005;
@@ -90,7 +56,7 @@ int main(int argc, char** argv) {
         for (int a = 0; a < 3; ++a) p.domain.min[a] -= 0.032f, p.domain.max[a] += 0.032f;  // 8 spacings: the same lattice
         ColliderParams c;
         c.name = "tank";
-        c.shape = std::make_shared<TankField>(cavity, 0.012f);
+        c.shape = std::make_shared<test::TankField>(cavity, 0.012f);
         p.scene.colliders.push_back(c);
     }
     uint32_t id = 0;

@@ -124,6 +124,13 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
     Box3 col = p.domain;
     col.max[1] = float(d.depth);
     p.fluids[0].boxSources = {col};
+    if (d.tank) {
+        ColliderParams c;
+        c.name = "tank";
+        c.shape = d.tank(p.domain);
+        p.scene.colliders.push_back(c);
+        for (int a = 0; a < 3; ++a) p.domain.min[a] -= float(8 * s), p.domain.max[a] += float(8 * s);
+    }
     uint32_t id = 0;
     auto solver = d.create ? d.create(p, buildInitialParticles(p, id)) : makeSolver(p, buildInitialParticles(p, id));
     const double rho0 = p.fluids[0].restDensity, g = g3(p.gravity);
@@ -135,10 +142,13 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
     std::map<int, double> pSum, dSum;
     std::map<int, int> count;
     const int snaps = std::max(1, int(std::lround(d.averageSeconds / d.sampleSeconds)));
+    long averagedSubsteps = 0, collisions = 0;
     for (int k = 0; k < snaps; ++k) {
         t += d.sampleSeconds;
         const FrameStats st = solver->advanceTo(t, 0);
         r.substeps += st.substeps;
+        averagedSubsteps += st.substeps;
+        collisions += long(st.scene.collisions);
         r.averageCompression += st.averageCompression / snaps;
         r.largestCompression = std::max(r.largestCompression, st.maxDensityError);
         r.finalMaxSpeed = st.maxSpeed;
@@ -164,6 +174,7 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
         }
     }
     r.wallSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    r.collisionsPerSubstep = averagedSubsteps ? double(collisions) / double(averagedSubsteps) : 0.0;
     // Lower half of the column (near the free surface the kernel is cut
     // off and the clamp lowers p: see README).
     double sum2 = 0;

@@ -76,6 +76,11 @@ struct HydrostaticSetup {
     /// How the solver is made; empty: makeSolver (the registry). Lets a
     /// method that is not registered yet (DFSPH) run the same measure.
     std::function<std::unique_ptr<FluidSolver>(const SimParams&, ParticleFrame)> create;
+    /// Set: the column stands in a collider tank instead of the domain box:
+    /// tank(cavity) is the solid whose open-topped cavity is the box the
+    /// column otherwise fills (walls and floor of the domain then 8
+    /// spacings away: never reached).
+    std::function<std::shared_ptr<const ShapeField>(const Box3& cavity)> tank;
 };
 struct HydrostaticResult {
     double meanDensityError = 0;   ///< mean over particles and snapshots of |rho/rho0 - 1|
@@ -85,6 +90,7 @@ struct HydrostaticResult {
     double finalMaxSpeed = 0;       ///< largest speed at the last snapshot [m/s]
     int unconvergedSolves = 0;      ///< pressure solves that hit their iteration limit (DFSPH)
     int pressureLayers = 0;         ///< layers in the lower half that the pressure errors cover
+    double collisionsPerSubstep = 0;  ///< particles the colliders projected out, per substep, while averaging
     double pressureRmsError = 0;   ///< layers in the lower half: RMS of (p - rho0 g d) / (rho0 g d)
     double pressureMaxError = 0;   ///< the same, worst layer
     std::size_t particles = 0;

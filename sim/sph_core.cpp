@@ -353,7 +353,7 @@ double SphCore::bytesPerParticle() const {
         for (const auto& a : f.state) b += a.capacity() * 4.0;
         return b;
     };
-    double bb = (b_.rx.capacity() * 11.0 + b_.collider.capacity() * 0.5) * 4.0;
+    double bb = (b_.rx.capacity() * 11.0 + b_.p.capacity() + b_.collider.capacity() * 0.5) * 4.0;
     for (const auto& a : boundaryScratch_) bb += a.capacity() * 4.0;
     const double bytes = frameBytes(p_) + frameBytes(g_) + imageFaces_.capacity() * 2.0 +
                          (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 +
@@ -589,6 +589,79 @@ void SphCore::imageVelocity(const float v[3], uint16_t faces, float out[3]) cons
             out[f / 2] = -out[f / 2];
         }
     }
+}
+
+void SphCore::interpolateBoundaryPressure(const float g[3], bool clampNegative) {
+    if (!hasBoundary()) return;
+    const NeighborGrid& bg = *boundaryGrid_;
+    const auto& starts = bg.cellStart();
+    const auto& keys = bg.cellKeys();
+    const std::size_t cells = keys.size();
+    b_.p.assign(b_.size(), 0.f);
+    const bool images = hasImages();
+    const bool slab = comm_ != nullptr;
+    const int axis = slabs_.axis, lo = slabLo_, hi = slabHi_;
+    const float h2 = h_ * h_;
+    struct Range {
+        const ParticleFrame* f;
+        uint32_t b, e;
+    };
+    tbb::enumerable_thread_specific<std::vector<Range>> tls;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 16), [&](const auto& r) {
+        std::vector<Range>& ranges = tls.local();
+        for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
+            const NeighborGrid::Key key = keys[ci];
+            if (slab) {  // the layers next to my slab are my neighbours' (below)
+                const int layer = grid_.keyCoord(axis, key);
+                if (layer < lo || layer >= hi) continue;
+            }
+            ranges.clear();
+            grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) { ranges.push_back({&p_, b, e}); });
+            if (images) ghostGrid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) { ranges.push_back({&g_, b, e}); });
+            if (ranges.empty()) continue;
+            for (uint32_t k = starts[ci]; k < starts[ci + 1]; ++k) {
+                const float bx = b_.x[k], by = b_.y[k], bz = b_.z[k];
+                float sw = 0.f, sp = 0.f;
+                for (const Range& rg : ranges) {
+                    const ParticleFrame& f = *rg.f;
+                    const float *x = f.px.data(), *y = f.py.data(), *z = f.pz.data();
+                    const float *rho = f.density.data(), *pr = f.pressure.data();
+                    for (uint32_t j = rg.b; j < rg.e; ++j) {
+                        const float dx = bx - x[j], dy = by - y[j], dz = bz - z[j];
+                        const float t = std::max(h2 - (dx * dx + dy * dy + dz * dz), 0.f);
+                        const float w = t * t * t;
+                        sw += w;
+                        sp += w * (pr[j] + rho[j] * (g[0] * dx + g[1] * dy + g[2] * dz));
+                    }
+                }
+                const float pb = sw > 0.f ? sp / sw : 0.f;
+                b_.p[k] = clampNegative ? std::max(pb, 0.f) : pb;
+            }
+        }
+    });
+    if (!comm_) return;
+    // My first and last layers' samples to the ranks below and above; theirs
+    // into the layers next to my slab. Both sides walk the same boundary
+    // grid (every rank holds all samples), so the orders match.
+    const int ranks = comm_->size(), me = comm_->rank();
+    std::vector<uint32_t> sendDown, sendUp, recvDown, recvUp;
+    for (std::size_t ci = 0; ci < cells; ++ci) {
+        const int l = grid_.keyCoord(axis, keys[ci]);
+        std::vector<uint32_t>* to = nullptr;
+        if (l == lo - 1) to = &recvDown;
+        else if (l == hi) to = &recvUp;
+        else if (l == lo && me > 0) to = &sendDown;
+        else if (l == hi - 1 && me + 1 < ranks) to = &sendUp;
+        if (to)
+            for (uint32_t k = starts[ci]; k < starts[ci + 1]; ++k) to->push_back(k);
+    }
+    std::vector<Bytes> send(static_cast<std::size_t>(ranks));
+    const std::vector<const std::vector<float>*> in{&b_.p};
+    if (me > 0) send[std::size_t(me - 1)] = packValues(in, sendDown);
+    if (me + 1 < ranks) send[std::size_t(me + 1)] = packValues(in, sendUp);
+    std::vector<Bytes> recv = exchange(std::move(send), haloBytes_);
+    if (me > 0) unpackValues({&b_.p}, recvDown, recv[std::size_t(me - 1)]);
+    if (me + 1 < ranks) unpackValues({&b_.p}, recvUp, recv[std::size_t(me + 1)]);
 }
 
 void SphCore::refreshImageVelocities() {

@@ -106,6 +106,7 @@ struct BoundarySamples {
     std::vector<float> x, y, z;     ///< world position [m]
     std::vector<float> vx, vy, vz;  ///< body velocity there [m/s]
     std::vector<float> frac;        ///< rfrac of the sample
+    std::vector<float> p;           ///< pressure [Pa] (interpolateBoundaryPressure; WCSPH)
     std::size_t size() const { return x.size(); }
     bool empty() const { return x.empty(); }
 };
@@ -163,6 +164,20 @@ protected:
     /// skipped: f is not called for it).
     template <class F>
     float parallelMax(F&& f) const;
+
+    /// Each boundary sample's pressure from the fluid around it (Adami, Hu &
+    /// Adams 2012, "A generalized wall boundary condition for SPH"):
+    ///   p_b = (sum_j p_j W_bj + g . sum_j rho_j (x_b - x_j) W_bj) / sum_j W_bj
+    /// over the fluid and its images within h (poly6 weights), so a wall
+    /// carries the fluid's hydrostatic gradient along it (p_b = p_i, the
+    /// mirror rule of Akinci et al. 2012, carries none: fluid against a side
+    /// wall slides down). `g`: the uniform acceleration (gravity and
+    /// keyframed fields; the body's own acceleration is not included).
+    /// Negative pressures clamped to 0 when `clampNegative`. Needs density
+    /// and pressure of the particles and images. Several ranks: each
+    /// computes its own layers' samples, the layers next to the slab come
+    /// from the neighbours (exact copies, as for the halo).
+    void interpolateBoundaryPressure(const float g[3], bool clampNegative);
 
     /// Images take their sources' current velocities again (reflected as
     /// when built): after a solver changes velocities within a substep.

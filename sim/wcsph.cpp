@@ -78,6 +78,7 @@ void gatherBoundary(CellCandidates& c, const BoundarySamples& s, uint32_t b, uin
         c.bvy[k] = s.vy[j];
         c.bvz[k] = s.vz[j];
         c.bvol[k] = s.frac[j] * latticeVolume;
+        c.bp[k] = s.p.empty() ? 0.f : s.p[j];  // empty in a density pass before the first
         k += box.dist2(px, py, pz) < h2 ? 1 : 0;
     }
     c.nb = k;
@@ -181,8 +182,8 @@ inline void forceSum(const CellCandidates& c, const ParticleI& pi, const PairCon
 }
 
 /// The boundary samples' share: solid at the fluid's rest density rho0_i
-/// with the pressure mirrored (p_b = p_i, so (p_i + p_b)/2 = p_i), moving
-/// with the body; same terms as forceSum.
+/// with the sample's interpolated pressure p_b, moving with the body; same
+/// terms as forceSum.
 template <bool kVisc, bool kAV>
 inline void boundaryForceSum(const CellCandidates& c, const ParticleI& pi, float rho0, const PairConst& k,
                              float out[3]) {
@@ -195,7 +196,7 @@ inline void boundaryForceSum(const CellCandidates& c, const ParticleI& pi, float
         const float t = k.h - rr;
         const float tt = t * t / rr;
         const float V = c.bvol[j];
-        float fp = 2.f * pi.p * V * k.cP * tt;
+        float fp = (pi.p + c.bp[j]) * V * k.cP * tt;
         const float dvx = c.bvx[j] - pi.vx, dvy = c.bvy[j] - pi.vy, dvz = c.bvz[j] - pi.vz;
         if constexpr (kAV) {
             const float vr = -(dvx * dx + dvy * dy + dvz * dz);
@@ -308,6 +309,11 @@ void WcsphSolver::densityPass() {
                 g_.pressure[k] = p_.pressure[g_.id[k]];
             }
         });
+    if (hasBoundary()) {
+        const auto gt = scene_.uniformAcceleration(p_.timeSeconds);
+        const float g[3] = {gt[0], gt[1], gt[2]};
+        interpolateBoundaryPressure(g, clamp);
+    }
 }
 
 void WcsphSolver::computeDensity() {

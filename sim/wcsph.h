@@ -17,8 +17,10 @@
 ///
 /// Walls and solids (sph_core.h): the domain's mirror images carry their
 /// source's density and pressure; a collider's boundary samples count as
-/// solid at the fluid's rest density, with the pressure mirrored (p_b = p_i)
-/// and the body's velocity in the viscous sum.
+/// solid at the fluid's rest density, with the pressure interpolated from
+/// the fluid around each sample plus the hydrostatic step to it (Adami et
+/// al. 2012, SphCore::interpolateBoundaryPressure) and the body's velocity
+/// in the viscous sum.
 ///
 /// Every pass is a gather over the 27 cells around a particle (each particle
 /// writes only itself), parallel with TBB, so the result is bitwise the same
@@ -51,7 +53,7 @@ struct CellCandidates {
     std::vector<float> rho, vol, pv;
     std::vector<float> m, mu;   ///< mass and viscosity (several fluids only)
     std::size_t n = 0;
-    std::vector<float> bx, by, bz, bvx, bvy, bvz, bvol;  ///< boundary samples: position, velocity, volume
+    std::vector<float> bx, by, bz, bvx, bvy, bvz, bvol, bp;  ///< boundary samples: position, velocity, volume, pressure
     std::size_t nb = 0;
     void clear() { n = nb = 0; }
     void reserve(std::size_t c, bool forces, bool multi) {
@@ -90,7 +92,7 @@ struct CellCandidates {
     }
     void reserveBoundary(std::size_t c) {
         if (bx.size() < c)
-            for (auto* a : {&bx, &by, &bz, &bvx, &bvy, &bvz, &bvol}) a->resize(2 * c);
+            for (auto* a : {&bx, &by, &bz, &bvx, &bvy, &bvz, &bvol, &bp}) a->resize(2 * c);
     }
 };
 

@@ -57,4 +57,38 @@ private:
     std::array<float, 3> c_, h_;
 };
 
+/// A solid box with an open-topped cavity (a tank): max(d_outer, -d_cavity),
+/// the outer box `wall` thicker than the cavity all round, the cavity
+/// reaching above the rim.
+class TankField final : public ShapeField {
+public:
+    TankField(const Box3& cavity, float wall) {
+        Box3 outer = cavity, hole = cavity;
+        for (int a = 0; a < 3; ++a) outer.min[a] -= wall, outer.max[a] += wall;
+        hole.max[1] += 2 * wall;
+        outer_ = BoxField::fromBounds(outer);
+        hole_ = BoxField::fromBounds(hole);
+    }
+    struct Q final : ShapeQuery {
+        std::unique_ptr<ShapeQuery> o, h;
+        float distance(const float p[3]) override { return std::max(o->distance(p), -h->distance(p)); }
+        void normal(const float p[3], float n[3]) override {
+            if (o->distance(p) >= -h->distance(p)) return o->normal(p, n);
+            h->normal(p, n);
+            for (int a = 0; a < 3; ++a) n[a] = -n[a];
+        }
+    };
+    std::unique_ptr<ShapeQuery> query() const override {
+        auto q = std::make_unique<Q>();
+        q->o = outer_->query();
+        q->h = hole_->query();
+        return q;
+    }
+    Box3 bounds() const override { return outer_->bounds(); }
+    float band() const override { return 1e30f; }
+
+private:
+    std::shared_ptr<BoxField> outer_, hole_;
+};
+
 } // namespace sphfx::test

@@ -3,6 +3,7 @@
 // tests/surface/test_mesh_field.cpp).
 #include "box_field.h"
 #include "mesh_field.h"
+#include "reference_scenes.h"
 #include "scene.h"
 #include "solver.h"
 #include "sources.h"
@@ -171,6 +172,38 @@ int thinPlateLeaks(std::shared_ptr<const ShapeField> plate, std::array<float, 3>
     return int(below.size());
 }
 } // namespace
+
+TEST(Collider, TankHoldsAColumnLikeTheDomainBox) {
+    // The study's hydrostatic column (runHydrostatic: 0.06 x 0.12 x 0.024 m
+    // at 4 mm, settled 0.5 s, averaged over 1.2 s), once on the floor of the
+    // domain box and once in a collider tank of the same inner size (12 mm
+    // walls, the domain 32 mm larger all round), both held to the bounds
+    // Solver.HydrostaticColumnSettles sets the box: every lower-half layer's
+    // mean pressure within 5 % of rho0 g d, mean |rho/rho0 - 1| <= 1 %.
+    // The boundary samples must carry the fluid's pressure gradient along a
+    // wall: with the mirror rule p_b = p_i (before Adami's interpolation)
+    // they carried none, the particles next to the side walls slid down,
+    // and the tank's worst layer was 7.8 % off (box 3.8 %), its largest
+    // speed at the end 67 mm/s (box 32 mm/s); with the interpolation 4.2 %
+    // and 17 mm/s.
+    HydrostaticSetup inBox;
+    inBox.base = water(box(0, 0, 0, 1, 1, 1), 0.004f, 400.f);
+    HydrostaticSetup inTank = inBox;
+    inTank.tank = [](const Box3& cavity) { return std::make_shared<test::TankField>(cavity, 0.012f); };
+    const HydrostaticResult a = runHydrostatic(inBox), b = runHydrostatic(inTank);
+    for (const auto* r : {&a, &b}) {
+        const char* where = r == &a ? "box" : "tank";
+        std::printf("%s: worst lower-half layer pressure %.2f%% (RMS %.2f%%, %d layers), mean |rho/rho0 - 1| %.3f%%, "
+                    "largest speed at the end %.1f mm/s, collider contacts %.1f per substep\n",
+                    where, 100 * r->pressureMaxError, 100 * r->pressureRmsError, r->pressureLayers,
+                    100 * r->meanDensityError, 1000 * r->finalMaxSpeed, r->collisionsPerSubstep);
+        EXPECT_LE(r->pressureMaxError, 0.05) << where;
+        EXPECT_LE(r->meanDensityError, 0.01) << where;
+        EXPECT_GE(r->pressureLayers, 12) << where;
+    }
+    EXPECT_EQ(a.collisionsPerSubstep, 0.0);
+    EXPECT_GT(b.collisionsPerSubstep, 0.0);  // the tank is a collider, and the projection its hard limit
+}
 
 TEST(Collider, ThinSlantedPlateHitByFastWaterDoesNotLeak) {
     const float s = 0.004f;
