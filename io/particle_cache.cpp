@@ -14,7 +14,11 @@
 #include <openvdb/tools/PointIndexGrid.h>
 
 #include <fmt/format.h>
+#include <tbb/parallel_for.h>
+
 #include <mutex>
+#include <optional>
+#include <stdexcept>
 
 namespace sphfx {
 
@@ -107,43 +111,62 @@ namespace {
 /// missing attribute or metadata item (the caller names the file).
 ParticleFrame decodeCache(const vp::PointDataGrid& grid, CacheMetadata* meta) {
     ParticleFrame out;
-    const openvdb::Index64 n = vp::pointCount(grid.tree());
-    out.reserve(n);
     auto leaf0 = grid.tree().cbeginLeaf();
     const bool hasPressure = leaf0 && leaf0->hasAttribute("pressure");
     const bool hasFluid = leaf0 && leaf0->hasAttribute("fluid");
     const bool hasLife = leaf0 && leaf0->hasAttribute("life_left");
     const double time = grid.metaValue<double>("time");
+    // Leaves in tree order and where each one's points start in the frame,
+    // then every leaf decoded on its own (in parallel): the same order as
+    // one pass over the tree, so the frame does not depend on the threads.
+    using Leaf = vp::PointDataTree::LeafNodeType;
+    std::vector<const Leaf*> leaves;
+    std::vector<std::size_t> start{0};
     for (auto leaf = grid.tree().cbeginLeaf(); leaf; ++leaf) {
-        vp::AttributeHandle<openvdb::Vec3f> P(leaf->constAttributeArray("P"));
-        vp::AttributeHandle<openvdb::Vec3f> V(leaf->constAttributeArray("v"));
-        vp::AttributeHandle<float> D(leaf->constAttributeArray("density"));
-        vp::AttributeHandle<int32_t> I(leaf->constAttributeArray("id"));
-        std::unique_ptr<vp::AttributeHandle<float>> Pr;
-        std::unique_ptr<vp::AttributeHandle<int32_t>> F;
-        std::unique_ptr<vp::AttributeHandle<float>> L;
-        if (hasLife) L = std::make_unique<vp::AttributeHandle<float>>(leaf->constAttributeArray("life_left"));
-        if (hasPressure) Pr = std::make_unique<vp::AttributeHandle<float>>(leaf->constAttributeArray("pressure"));
-        if (hasFluid) F = std::make_unique<vp::AttributeHandle<int32_t>>(leaf->constAttributeArray("fluid"));
-        for (auto it = leaf->beginIndexOn(); it; ++it) {
-            const openvdb::Vec3d w = grid.transform().indexToWorld(P.get(*it) + it.getCoord().asVec3d());
-            const openvdb::Vec3f v = V.get(*it);
-            out.px.push_back(float(w[0]));
-            out.py.push_back(float(w[1]));
-            out.pz.push_back(float(w[2]));
-            out.vx.push_back(v[0]);
-            out.vy.push_back(v[1]);
-            out.vz.push_back(v[2]);
-            out.density.push_back(D.get(*it));
-            out.id.push_back(uint32_t(I.get(*it)));
-            if (Pr) out.pressure.push_back(Pr->get(*it));
-            if (F) out.fluid.push_back(uint8_t(F->get(*it)));
-            if (L) {
-                const float left = L->get(*it);
-                out.death.push_back(left < 0.f ? std::numeric_limits<float>::infinity() : float(time + left));
-            }
-        }
+        leaves.push_back(&*leaf);
+        start.push_back(start.back() + std::size_t(leaf->onPointCount()));
     }
+    const std::size_t n = start.back();
+    for (auto* a : {&out.px, &out.py, &out.pz, &out.vx, &out.vy, &out.vz, &out.density}) a->resize(n);
+    out.id.resize(n);
+    if (hasPressure) out.pressure.resize(n);
+    if (hasFluid) out.fluid.resize(n);
+    if (hasLife) out.death.resize(n);
+    const openvdb::math::Transform& xform = grid.transform();
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves.size(), 8), [&](const auto& r) {
+        for (std::size_t l = r.begin(); l != r.end(); ++l) {
+            const Leaf& leaf = *leaves[l];
+            vp::AttributeHandle<openvdb::Vec3f> P(leaf.constAttributeArray("P"));
+            vp::AttributeHandle<openvdb::Vec3f> V(leaf.constAttributeArray("v"));
+            vp::AttributeHandle<float> D(leaf.constAttributeArray("density"));
+            vp::AttributeHandle<int32_t> I(leaf.constAttributeArray("id"));
+            std::optional<vp::AttributeHandle<float>> Pr, L;
+            std::optional<vp::AttributeHandle<int32_t>> F;
+            if (hasLife) L.emplace(leaf.constAttributeArray("life_left"));
+            if (hasPressure) Pr.emplace(leaf.constAttributeArray("pressure"));
+            if (hasFluid) F.emplace(leaf.constAttributeArray("fluid"));
+            std::size_t k = start[l];
+            for (auto it = leaf.beginIndexOn(); it; ++it, ++k) {
+                const openvdb::Vec3d w = xform.indexToWorld(P.get(*it) + it.getCoord().asVec3d());
+                const openvdb::Vec3f v = V.get(*it);
+                out.px[k] = float(w[0]);
+                out.py[k] = float(w[1]);
+                out.pz[k] = float(w[2]);
+                out.vx[k] = v[0];
+                out.vy[k] = v[1];
+                out.vz[k] = v[2];
+                out.density[k] = D.get(*it);
+                out.id[k] = uint32_t(I.get(*it));
+                if (Pr) out.pressure[k] = Pr->get(*it);
+                if (F) out.fluid[k] = uint8_t(F->get(*it));
+                if (L) {
+                    const float left = L->get(*it);
+                    out.death[k] = left < 0.f ? std::numeric_limits<float>::infinity() : float(time + left);
+                }
+            }
+            if (k != start[l + 1]) throw std::runtime_error("a leaf's point count does not match its voxels");
+        }
+    });
     if (meta) {
         meta->frame = grid.metaValue<int32_t>("frame");
         meta->timeSeconds = grid.metaValue<double>("time");

@@ -12,6 +12,7 @@
 #include <fstream>
 #include <limits>
 #include <fmt/format.h>
+#include <tbb/parallel_for.h>
 
 namespace sphfx {
 
@@ -24,26 +25,41 @@ void writeObj(const fs::path& path, const TriangleMesh& m, const SurfaceMetadata
         fmt::memory_buffer buf;
         fmt::format_to(std::back_inserter(buf), "# sphfx surface: frame {} time {} source {}\n# {} vertices, {} triangles\n",
                        meta.frame, meta.timeSeconds, meta.sourceCache, m.vertices.size(), m.triangles.size());
-        auto flush = [&] {
-            if (std::fwrite(buf.data(), 1, buf.size(), f) != buf.size()) {
+        auto put = [&](const fmt::memory_buffer& b) {
+            if (std::fwrite(b.data(), 1, b.size(), f) != b.size()) {
                 std::fclose(f);
                 throw IoError(fmt::format("{}: write failed (disk full?)", tmp.string()));
             }
-            buf.clear();
         };
-        for (const auto& v : m.vertices) {
-            fmt::format_to(std::back_inserter(buf), "v {} {} {}\n", v[0], v[1], v[2]);
-            if (buf.size() > (1 << 20)) flush();
-        }
-        for (const auto& n : m.normals) {
-            fmt::format_to(std::back_inserter(buf), "vn {} {} {}\n", n[0], n[1], n[2]);
-            if (buf.size() > (1 << 20)) flush();
-        }
-        for (const auto& t : m.triangles) {  // OBJ indices are 1-based; normal index = vertex index
-            fmt::format_to(std::back_inserter(buf), "f {0}//{0} {1}//{1} {2}//{2}\n", t[0] + 1, t[1] + 1, t[2] + 1);
-            if (buf.size() > (1 << 20)) flush();
-        }
-        flush();
+        put(buf);
+        // The lines are formatted in parallel, a batch of blocks at a time,
+        // and written in order: the same bytes as one formatting pass.
+        auto lines = [&](std::size_t count, auto&& line) {
+            constexpr std::size_t kBlock = 16384, kBatch = 32;
+            std::vector<fmt::memory_buffer> out(kBatch);
+            for (std::size_t b0 = 0; b0 < count; b0 += kBlock * kBatch) {
+                const std::size_t blocks = std::min(kBatch, (count - b0 + kBlock - 1) / kBlock);
+                tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t k) {
+                    fmt::memory_buffer& o = out[k];
+                    o.clear();
+                    const std::size_t lo = b0 + k * kBlock, hi = std::min(count, lo + kBlock);
+                    for (std::size_t i = lo; i < hi; ++i) line(o, i);
+                });
+                for (std::size_t k = 0; k < blocks; ++k) put(out[k]);
+            }
+        };
+        lines(m.vertices.size(), [&](fmt::memory_buffer& o, std::size_t i) {
+            const auto& v = m.vertices[i];
+            fmt::format_to(std::back_inserter(o), "v {} {} {}\n", v[0], v[1], v[2]);
+        });
+        lines(m.normals.size(), [&](fmt::memory_buffer& o, std::size_t i) {
+            const auto& n = m.normals[i];
+            fmt::format_to(std::back_inserter(o), "vn {} {} {}\n", n[0], n[1], n[2]);
+        });
+        lines(m.triangles.size(), [&](fmt::memory_buffer& o, std::size_t i) {  // 1-based; normal index = vertex index
+            const auto& t = m.triangles[i];
+            fmt::format_to(std::back_inserter(o), "f {0}//{0} {1}//{1} {2}//{2}\n", t[0] + 1, t[1] + 1, t[2] + 1);
+        });
         if (std::fclose(f) != 0) throw IoError(fmt::format("{}: close failed", tmp.string()));
     });
 }

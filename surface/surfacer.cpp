@@ -299,28 +299,41 @@ SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) 
             const float amp = (A ? ak.amplitude[pi] : 1.f) / rho[pi];
             std::array<float, 6> m{};
             if constexpr (A) m = ak.m[pi];
+            // A row of the leaf along z is 8 voxels: every row runs all 8
+            // lanes (one vector), the voxels outside [lo, hi] masked to 0,
+            // so the sums are those of the loop over [lo, hi] to the bit.
+            float dz[8];
+            for (int z = 0; z < 8; ++z) dz[z] = float((org[2] + z) * dx) - c[2];
+            const int zlo = lo[2], zhi = hi[2];
             for (int x = lo[0]; x <= hi[0]; ++x) {
                 const float ddx = float((org[0] + x) * dx) - c[0];
                 for (int y = lo[1]; y <= hi[1]; ++y) {
                     const float ddy = float((org[1] + y) * dx) - c[1];
                     const int row = (x << 6) | (y << 3);
-                    for (int z = lo[2]; z <= hi[2]; ++z) {
-                        const float ddz = float((org[2] + z) * dx) - c[2];
-                        float w;
+                    float* ph = phi.data() + row;
+                    float w[8];
+#pragma omp simd
+                    for (int z = 0; z < 8; ++z) {
+                        const float ddz = dz[z];
+                        float wz;
                         if constexpr (A) {
                             const float qf = m[0] * ddx * ddx + m[3] * ddy * ddy + m[5] * ddz * ddz +
                                              2.f * (m[1] * ddx * ddy + m[2] * ddx * ddz + m[4] * ddy * ddz);
                             const float t = 1.f - qf;
-                            w = t > 0.f ? t * t * t : 0.f;
+                            wz = t > 0.f ? t * t * t : 0.f;
                         } else {
-                            w = metaball(ddx * ddx + ddy * ddy + ddz * ddz, invR2);
+                            wz = metaball(ddx * ddx + ddy * ddy + ddz * ddz, invR2);
                         }
-                        phi[row | z] += amp * w;
-                        if (sp.velocity && w > 0.f) {
-                            wsum[row | z] += amp * w;
-                            vel[row | z] += amp * w * openvdb::Vec3s(p.vx[pi], p.vy[pi], p.vz[pi]);
-                        }
+                        wz = (z >= zlo && z <= zhi) ? wz : 0.f;
+                        w[z] = wz;
+                        ph[z] += amp * wz;
                     }
+                    if (sp.velocity)
+                        for (int z = zlo; z <= zhi; ++z)
+                            if (w[z] > 0.f) {
+                                wsum[row | z] += amp * w[z];
+                                vel[row | z] += amp * w[z] * openvdb::Vec3s(p.vx[pi], p.vy[pi], p.vz[pi]);
+                            }
                 }
             }
         };

@@ -2,9 +2,12 @@
 #include "particle_cache.h"
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <limits>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -73,6 +76,49 @@ TEST(ParticleCache, RoundTripsAttributesAndMetadata) {
         EXPECT_EQ(q.density[j], p.density[i]);
         EXPECT_EQ(q.pressure[j], p.pressure[i]);
         EXPECT_EQ(q.fluid[j], p.fluid[i]);
+    }
+    fs::remove_all(dir);
+}
+
+TEST(ParticleCache, ManyLeavesDecodeInParallelToTheSameFrame) {
+    // 30,000 particles over 3 m at voxel 1 cm: thousands of leaves, decoded
+    // in parallel into their tree-order slots. One and two threads give
+    // the same frame to the bit, and every attribute comes back by id.
+    const fs::path dir = tempDir("leaves");
+    ParticleFrame p = sample(30000, true);
+    p.death.assign(p.size(), std::numeric_limits<float>::infinity());
+    for (std::size_t i = 0; i < p.size(); ++i) {
+        p.px[i] = 3.f * float((i * 7919) % 30000) / 30000.f;
+        p.py[i] = 0.5f * float((i * 104729) % 30000) / 30000.f;
+        if (i % 3 == 0) p.death[i] = 2.f + 0.001f * float(i % 100);
+    }
+    p.timeSeconds = 1.0;
+    CacheMetadata meta;
+    meta.timeSeconds = p.timeSeconds;
+    writeParticleCache(dir / "p.vdb", p, 0.01f, meta);
+    ParticleFrame one, two;
+    tbb::task_arena(1).execute([&] { one = readParticleCache(dir / "p.vdb"); });
+    tbb::task_arena(2).execute([&] { two = readParticleCache(dir / "p.vdb"); });
+    ASSERT_EQ(one.size(), p.size());
+    for (const auto& [a, b] : {std::pair{&one.px, &two.px}, {&one.py, &two.py}, {&one.pz, &two.pz},
+                               {&one.vx, &two.vx}, {&one.density, &two.density}, {&one.pressure, &two.pressure},
+                               {&one.death, &two.death}})
+        EXPECT_TRUE(std::equal(a->begin(), a->end(), b->begin(), b->end(),
+                               [](float x, float y) { return std::memcmp(&x, &y, sizeof x) == 0; }));
+    EXPECT_EQ(one.id, two.id);
+    EXPECT_EQ(one.fluid, two.fluid);
+    std::map<uint32_t, std::size_t> at;
+    for (std::size_t i = 0; i < one.size(); ++i) at[one.id[i]] = i;
+    ASSERT_EQ(at.size(), p.size());
+    for (std::size_t i = 0; i < p.size(); ++i) {
+        const std::size_t j = at.at(p.id[i]);
+        ASSERT_NEAR(one.px[j], p.px[i], 1e-6);
+        ASSERT_NEAR(one.py[j], p.py[i], 1e-6);
+        ASSERT_EQ(one.vy[j], p.vy[i]);
+        ASSERT_EQ(one.density[j], p.density[i]);
+        ASSERT_EQ(one.fluid[j], p.fluid[i]);
+        if (std::isinf(p.death[i])) ASSERT_TRUE(std::isinf(one.death[j]));
+        else ASSERT_NEAR(one.death[j], p.death[i], 1e-5);
     }
     fs::remove_all(dir);
 }
