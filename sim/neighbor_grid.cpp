@@ -43,7 +43,7 @@ NeighborGrid::NeighborGrid(const Box3& domain, float cellSize) {
 }
 
 void NeighborGrid::build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids) {
-    perm_.resize(n);
+    resizeWithHeadroom(perm_, n);
     const std::size_t blocks = (n + kGrain - 1) / kGrain;
     heads_.resize(blocks);
     // Per block the keys that start a run of equal keys (the input is mostly
@@ -57,14 +57,17 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
         }
         std::sort(h.begin(), h.end());
         h.erase(std::unique(h.begin(), h.end()), h.end());
-        if (h.capacity() > 2 * h.size() + 64) h.shrink_to_fit();  // an unsorted first build left it large
+        if (h.capacity() > h.size() + h.size() / 4 + 64) h.shrink_to_fit();  // e.g. an unsorted first build left it large
     });
     // The occupied cells, ascending, and a key -> rank table at most half full.
-    cells_.clear();
-    for (const auto& h : heads_) cells_.insert(cells_.end(), h.begin(), h.end());
+    std::size_t heads = 0;
+    for (const auto& h : heads_) heads += h.size();
+    resizeWithHeadroom(cells_, heads);
+    std::size_t at = 0;
+    for (const auto& h : heads_) at = std::size_t(std::copy(h.begin(), h.end(), cells_.begin() + std::ptrdiff_t(at)) - cells_.begin());
     tbb::parallel_sort(cells_.begin(), cells_.end());
     cells_.erase(std::unique(cells_.begin(), cells_.end()), cells_.end());
-    if (cells_.capacity() > 2 * cells_.size() + 64) cells_.shrink_to_fit();
+    if (cells_.capacity() > cells_.size() + cells_.size() / 4 + 64) cells_.shrink_to_fit();
     const std::size_t m = cells_.size();
     int bits = 4;
     while ((std::size_t(1) << bits) < 2 * m) ++bits;
@@ -94,7 +97,7 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
             ++cnt[rank];
         }
     });
-    cellStart_.resize(m + 1);
+    resizeWithHeadroom(cellStart_, m + 1);
     uint32_t run = 0;
     for (std::size_t r = 0; r < m; ++r) {
         cellStart_[r] = run;

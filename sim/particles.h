@@ -19,6 +19,17 @@ namespace sphfx {
 /// are re-sorted or, later, migrated between ranks). `fluid` is allocated only
 /// when the scene has more than one fluid; `pressure` only when an output
 /// asks for it.
+/// Resize v to n, growing its storage to n + n/16 when it must grow (not
+/// the standard library's doubling) and returning storage held beyond
+/// n + n/4: arrays rebuilt every substep whose length drifts (images, cell
+/// tables) then hold at most a quarter more than they use.
+template <class V>
+void resizeWithHeadroom(V& v, std::size_t n) {
+    if (v.capacity() < n) v.reserve(n + n / 16);
+    v.resize(n);
+    if (v.capacity() > n + n / 4 + 64) v.shrink_to_fit();
+}
+
 struct ParticleFrame {
     std::vector<float> px, py, pz;   ///< position [m]
     std::vector<float> vx, vy, vz;   ///< velocity [m/s]

@@ -519,8 +519,14 @@ void SphCore::buildImages() {
     g_.fluid.clear();
     g_.pressure.assign(1, 0.f);  // mark as in use so resize() sizes it
     if (multi) g_.fluid.assign(1, 0);
-    g_.resize(offset[blocks]);
-    imageFaces_.resize(keepImageFaces_ ? offset[blocks] : 0);
+    // The image count drifts from substep to substep: grow by a sixteenth,
+    // not by doubling (density is the permutation's scratch below).
+    const std::size_t images = offset[blocks];
+    for (auto* a : {&g_.px, &g_.py, &g_.pz, &g_.vx, &g_.vy, &g_.vz, &g_.density, &g_.pressure})
+        resizeWithHeadroom(*a, images);
+    resizeWithHeadroom(g_.id, images);
+    if (multi) resizeWithHeadroom(g_.fluid, images);
+    imageFaces_.resize(keepImageFaces_ ? images : 0);
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
         std::size_t o = offset[b];
         for (std::size_t i = b * kGhostBlock, e = std::min(n, i + kGhostBlock); i < e; ++i) {

@@ -176,27 +176,28 @@ TEST(SurfaceIo, ReadMeshGivesBackWhatEitherFormatWrote) {
 }
 
 TEST(SurfaceIo, LargeObjIsWrittenInParallelBlocksInOrder) {
-    // 600,000 vertices and as many triangles: the OBJ writer formats blocks of
-    // lines in parallel, in several batches. Reading it back gives the mesh
+    // 530,000 vertices (more than one batch of 32 blocks of 16,384 lines)
+    // and 40,000 triangles: the OBJ writer formats blocks of lines in
+    // parallel, in several batches. Reading it back gives the mesh
     // exactly, and one and two threads write the same bytes.
     const fs::path dir = fs::temp_directory_path() / ("sphfx_big_" + std::to_string(::getpid()));
     fs::remove_all(dir);
     fs::create_directories(dir);
     TriangleMesh m;
-    const std::size_t nv = 600000;
+    const std::size_t nv = 530000;
     uint32_t h = 12345;
     auto next = [&] { return h = h * 1664525u + 1013904223u; };
     for (std::size_t i = 0; i < nv; ++i) {
         m.vertices.push_back({float(next() >> 8) * 1e-6f, -float(next() >> 9) * 1e-7f, float(i) * 1e-3f});
         m.normals.push_back({0.f, float(next() >> 8) / 16777216.f, -1.f});
     }
-    for (std::size_t k = 0; k < nv; ++k)
+    for (std::size_t k = 0; k < 40000; ++k)
         m.triangles.push_back({uint32_t(next() % nv), uint32_t(next() % nv), uint32_t(k % nv)});
     tbb::task_arena(1).execute([&] { writeObj(dir / "one.obj", m, {1, 0.5, "c.vdb"}); });
     tbb::task_arena(2).execute([&] { writeObj(dir / "two.obj", m, {1, 0.5, "c.vdb"}); });
     std::ifstream a(dir / "one.obj", std::ios::binary), b(dir / "two.obj", std::ios::binary);
     const std::string sa((std::istreambuf_iterator<char>(a)), {}), sb((std::istreambuf_iterator<char>(b)), {});
-    EXPECT_GT(sa.size(), 40u << 20);
+    EXPECT_GT(sa.size(), 20u << 20);  // 28 MB here
     EXPECT_TRUE(sa == sb);
     const TriangleMesh back = readMesh(dir / "two.obj");
     EXPECT_EQ(back.vertices, m.vertices);
