@@ -261,33 +261,39 @@ void SphCore::addHalo() {
     haloCount_ = p_.size() - owned;
 }
 
-void SphCore::haloLists() {
-    sendDown_.clear(), sendUp_.clear(), recvDown_.clear(), recvUp_.clear();
-    const auto& starts = grid_.cellStart();
-    const auto& keys = grid_.cellKeys();
+SphCore::LayerLists SphCore::layerLists(const NeighborGrid& g) const {
+    LayerLists out;
+    const auto& starts = g.cellStart();
+    const auto& keys = g.cellKeys();
     const int me = comm_->rank(), ranks = comm_->size();
     for (std::size_t c = 0; c < keys.size(); ++c) {
         const int l = grid_.keyCoord(slabs_.axis, keys[c]);
         std::vector<uint32_t>* to = nullptr;
-        if (l == slabLo_ - 1) to = &recvDown_;
-        else if (l == slabHi_) to = &recvUp_;
-        else if (l == slabLo_ && me > 0) to = &sendDown_;
-        else if (l == slabHi_ - 1 && me + 1 < ranks) to = &sendUp_;
+        if (l == slabLo_ - 1) to = &out.recvDown;
+        else if (l == slabHi_) to = &out.recvUp;
+        else if (l == slabLo_ && me > 0) to = &out.sendDown;
+        else if (l == slabHi_ - 1 && me + 1 < ranks) to = &out.sendUp;
         if (to)
             for (uint32_t i = starts[c]; i < starts[c + 1]; ++i) to->push_back(i);
     }
+    return out;
 }
 
-void SphCore::exchangeHalo(const std::vector<std::vector<float>*>& arrays) {
-    if (!comm_) return;
+void SphCore::haloLists() { haloLayers_ = layerLists(grid_); }
+
+void SphCore::exchangeLayers(const std::vector<std::vector<float>*>& arrays, const LayerLists& l) {
     const int ranks = comm_->size(), me = comm_->rank();
     std::vector<const std::vector<float>*> in(arrays.begin(), arrays.end());
     std::vector<Bytes> send(static_cast<std::size_t>(ranks));
-    if (me > 0) send[std::size_t(me - 1)] = packValues(in, sendDown_);
-    if (me + 1 < ranks) send[std::size_t(me + 1)] = packValues(in, sendUp_);
+    if (me > 0) send[std::size_t(me - 1)] = packValues(in, l.sendDown);
+    if (me + 1 < ranks) send[std::size_t(me + 1)] = packValues(in, l.sendUp);
     std::vector<Bytes> recv = exchange(std::move(send), haloBytes_);
-    if (me > 0) unpackValues(arrays, recvDown_, recv[std::size_t(me - 1)]);
-    if (me + 1 < ranks) unpackValues(arrays, recvUp_, recv[std::size_t(me + 1)]);
+    if (me > 0) unpackValues(arrays, l.recvDown, recv[std::size_t(me - 1)]);
+    if (me + 1 < ranks) unpackValues(arrays, l.recvUp, recv[std::size_t(me + 1)]);
+}
+
+void SphCore::exchangeHalo(const std::vector<std::vector<float>*>& arrays) {
+    if (comm_) exchangeLayers(arrays, haloLayers_);
 }
 
 void SphCore::rebalance(FrameStats& s) {
@@ -645,29 +651,10 @@ void SphCore::interpolateBoundaryPressure(const float g[3], bool clampNegative) 
             }
         }
     });
-    if (!comm_) return;
     // My first and last layers' samples to the ranks below and above; theirs
     // into the layers next to my slab. Both sides walk the same boundary
     // grid (every rank holds all samples), so the orders match.
-    const int ranks = comm_->size(), me = comm_->rank();
-    std::vector<uint32_t> sendDown, sendUp, recvDown, recvUp;
-    for (std::size_t ci = 0; ci < cells; ++ci) {
-        const int l = grid_.keyCoord(axis, keys[ci]);
-        std::vector<uint32_t>* to = nullptr;
-        if (l == lo - 1) to = &recvDown;
-        else if (l == hi) to = &recvUp;
-        else if (l == lo && me > 0) to = &sendDown;
-        else if (l == hi - 1 && me + 1 < ranks) to = &sendUp;
-        if (to)
-            for (uint32_t k = starts[ci]; k < starts[ci + 1]; ++k) to->push_back(k);
-    }
-    std::vector<Bytes> send(static_cast<std::size_t>(ranks));
-    const std::vector<const std::vector<float>*> in{&b_.p};
-    if (me > 0) send[std::size_t(me - 1)] = packValues(in, sendDown);
-    if (me + 1 < ranks) send[std::size_t(me + 1)] = packValues(in, sendUp);
-    std::vector<Bytes> recv = exchange(std::move(send), haloBytes_);
-    if (me > 0) unpackValues({&b_.p}, recvDown, recv[std::size_t(me - 1)]);
-    if (me + 1 < ranks) unpackValues({&b_.p}, recvUp, recv[std::size_t(me + 1)]);
+    if (comm_) exchangeLayers({&b_.p}, layerLists(bg));
 }
 
 void SphCore::refreshImageVelocities() {

@@ -273,9 +273,17 @@ private:
     int slabLo_ = 0, slabHi_ = 0;  ///< my layers [lo, hi)
     std::vector<uint8_t> halo_, haloScratch_;
     std::size_t haloCount_ = 0;  ///< particles of halo_ that are the halo
-    /// Sorted indices: owned in my first / last layer (sent down / up), halo
-    /// of the layer below / above (received from down / up).
-    std::vector<uint32_t> sendDown_, sendUp_, recvDown_, recvUp_;
+    /// Indices in a grid's order: in my first / last layer (sent down / up),
+    /// in the layer below / above my slab (received from down / up).
+    struct LayerLists {
+        std::vector<uint32_t> sendDown, sendUp, recvDown, recvUp;
+    };
+    /// The lists of grid g's cells (the halo's of grid_, or the boundary samples').
+    LayerLists layerLists(const NeighborGrid& g) const;
+    /// Send my layers' values of `arrays` to the neighbouring ranks and put
+    /// theirs in the layers next to my slab.
+    void exchangeLayers(const std::vector<std::vector<float>*>& arrays, const LayerLists& l);
+    LayerLists haloLayers_;  ///< of the particles (sorted order)
     ParticleFrame global_;
     std::optional<NeighborGrid> gatherGrid_;
     int64_t haloBytes_ = 0, migrationBytes_ = 0, migrated_ = 0;  ///< this rank's sends since the frame began
