@@ -11,14 +11,6 @@
 
 namespace sphfx {
 
-/// Struct-of-arrays particle store. Positions/velocities are single precision
-/// (metres, metres per second): float resolves 0.1 micrometre at 10 m, far
-/// below any particle spacing a shot uses.
-///
-/// `id` is a stable global id (never reused, never renumbered when particles
-/// are re-sorted or, later, migrated between ranks). `fluid` is allocated only
-/// when the scene has more than one fluid; `pressure` only when an output
-/// asks for it.
 /// Resize v to n, growing its storage to n + n/16 when it must grow (not
 /// the standard library's doubling) and returning storage held beyond
 /// n + n/4: arrays rebuilt every substep whose length drifts (images, cell
@@ -30,6 +22,14 @@ void resizeWithHeadroom(V& v, std::size_t n) {
     if (v.capacity() > n + n / 4 + 64) v.shrink_to_fit();
 }
 
+/// Struct-of-arrays particle store. Positions/velocities are single precision
+/// (metres, metres per second): float resolves 0.1 micrometre at 10 m, far
+/// below any particle spacing a shot uses.
+///
+/// `id` is a stable global id (never reused, never renumbered when particles
+/// are re-sorted or, later, migrated between ranks). `fluid` is allocated only
+/// when the scene has more than one fluid; `pressure` only when an output
+/// asks for it.
 struct ParticleFrame {
     std::vector<float> px, py, pz;   ///< position [m]
     std::vector<float> vx, vy, vz;   ///< velocity [m/s]

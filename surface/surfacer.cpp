@@ -300,8 +300,10 @@ SurfaceResult surfaceParticles(const ParticleFrame& p, const SurfaceParams& sp) 
             std::array<float, 6> m{};
             if constexpr (A) m = ak.m[pi];
             // A row of the leaf along z is 8 voxels: every row runs all 8
-            // lanes (one vector), the voxels outside [lo, hi] masked to 0,
-            // so the sums are those of the loop over [lo, hi] to the bit.
+            // lanes (one vector), the voxels outside [lo, hi] masked to an
+            // exact 0. The vector code rounds a few voxels' last bits
+            // differently from the scalar loop it replaced (measured: the
+            // meshes differ there); the same for any thread count.
             float dz[8];
             for (int z = 0; z < 8; ++z) dz[z] = float((org[2] + z) * dx) - c[2];
             const int zlo = lo[2], zhi = hi[2];
