@@ -1,5 +1,8 @@
 // Solver throughput on a dam break from rest (not a test: prints figures).
-//   bench_solver [particles ...] [--substeps N] [--threads T] [--domain-scale K]
+//   bench_solver [particles ...] [--substeps N] [--threads T] [--domain-scale K] [--warmup S]
+// --warmup S: seconds of flow before measuring (0.02: the front has formed;
+// 0 measures from the lattice at rest: the only choice at 10M particles,
+// whose 0.02 s take ~600 substeps of ~2.5 s here).
 // --domain-scale K: the same fluid in a domain K times larger along each
 // axis (K^3 the volume; the walls at x, y, z = 0 stay where they are).
 // For each size: particle-steps per second, the share of time per phase,
@@ -54,10 +57,12 @@ int main(int argc, char** argv) {
     std::vector<std::size_t> sizes;
     int substeps = 40, threads = 0;
     float domainScale = 1;
+    double warmup = 0.02;
     for (int i = 1; i < argc; ++i) {
         if (!std::strcmp(argv[i], "--substeps") && i + 1 < argc) substeps = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--domain-scale") && i + 1 < argc) domainScale = float(std::atof(argv[++i]));
+        else if (!std::strcmp(argv[i], "--warmup") && i + 1 < argc) warmup = std::atof(argv[++i]);
         else sizes.push_back(std::strtoull(argv[i], nullptr, 10));
     }
     if (sizes.empty()) sizes = {10000, 60000, 1000000};
@@ -71,11 +76,11 @@ int main(int argc, char** argv) {
         ParticleFrame init = buildInitialParticles(p, id);
         const std::size_t n = init.size();
         auto solver = makeSolver(p, std::move(init));
-        // Warm up 0.02 s of flow so the front has formed, then measure.
-        solver->advanceTo(0.02, 0);
+        // Warm up (0.02 s of flow by default: the front has formed), then measure.
+        if (warmup > 0) solver->advanceTo(warmup, 0);
         PhaseSeconds ph;
         int done = 0;
-        double t = 0.02;
+        double t = warmup;
         const auto t0 = std::chrono::steady_clock::now();
         while (done < substeps) {
             t += 1.0 / 2400;

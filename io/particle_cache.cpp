@@ -183,6 +183,14 @@ ParticleFrame decodeCache(const vp::PointDataGrid& grid, CacheMetadata* meta) {
 ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
     initOpenVdb();
     if (!fs::exists(path)) throw IoError(fmt::format("{}: particle cache does not exist", path.string()));
+    // OpenVDB does not notice every cut: a cache one byte short read without
+    // an error (the truncation test found it). The header UUID is the hash
+    // of the content (vdb_uuid.h), so any cut or change shows; hashing a
+    // 264 MB frame costs ~0.1 s.
+    if (!hasContentUuid(path))
+        throw IoError(fmt::format("{}: not a complete sphfx particle cache (its content does not match the hash in "
+                                  "its header: cut short, or changed after sphfx wrote it)",
+                                  path.string()));
     vp::PointDataGrid::Ptr grid;
     try {
         openvdb::io::File file(path.string());

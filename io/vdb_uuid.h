@@ -14,4 +14,10 @@ namespace sphfx {
 /// file is not a VDB file.
 void stampContentUuid(const std::filesystem::path& vdbFile);
 
+/// Whether the header UUID of a VDB file is its content UUID: false for a
+/// file cut short or changed after it was stamped (or written by another
+/// program, whose UUID is random). Throws IoError if the file cannot be read
+/// or is not a VDB file.
+bool hasContentUuid(const std::filesystem::path& vdbFile);
+
 } // namespace sphfx

@@ -4,6 +4,7 @@ add_library(sphfx_pipeline STATIC
   farm.cpp
   file_lock.cpp
   frame_jobs.cpp
+  huge_pages.cpp
   interrupt.cpp
   mpi_comm.cpp
   preview_stage.cpp

@@ -10,6 +10,7 @@
 #include "farm.h"
 #include "interrupt.h"
 #include "frame_range.h"
+#include "huge_pages.h"
 #include "mesh_field.h"
 #include "mpi_comm.h"
 #include "shot.h"
@@ -421,6 +422,7 @@ int runMain(int argc, char** argv) {
 }
 
 int main(int argc, char** argv) {
+    reexecWithHugePages(argv);  // returns unless the program starts again with huge pages (huge_pages.h)
     std::unique_ptr<Comm> comm;
     if (launchedByMpi()) comm = startMpi(argc, argv);
     gComm = comm.get();

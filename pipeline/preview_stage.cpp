@@ -1,5 +1,6 @@
 #include "preview_stage.h"
 
+#include "huge_pages.h"
 #include "peak_rss.h"
 #include "sim_stage.h"
 #include "surface_stage.h"
@@ -293,7 +294,8 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
                 {"frames", frames.size()},
                 {"resolution", {shot.preview.width, shot.preview.height}},
                 {"camera", {{"eye", cam.eye}, {"target", cam.target}, {"up", cam.up}, {"fov", cam.fovDegrees}}},
-                {"speed_max", shot.preview.speedMax}}
+                {"speed_max", shot.preview.speedMax},
+                {"huge_pages", hugePageMode()}}
                .dump()
         << '\n';
     Progress progress("preview", int(frames.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);

@@ -1,5 +1,6 @@
 #include "sim_stage.h"
 
+#include "huge_pages.h"
 #include "checkpoint.h"
 #include "content_hash.h"
 #include "atomic_file.h"
@@ -305,7 +306,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"params_hash", hex64(paramsHash)},
                     {"params", paramsJson(shot)},
                     {"meshes", meshesJson(shot)},
-                    {"warnings", shot.warnings}}
+                    {"warnings", shot.warnings},
+                    {"huge_pages", hugePageMode()}}
                    .dump()
             << '\n';
         log.flush();

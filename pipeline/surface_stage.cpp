@@ -1,5 +1,6 @@
 #include "surface_stage.h"
 
+#include "huge_pages.h"
 #include "peak_rss.h"
 #include "sim_stage.h"
 
@@ -106,7 +107,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                 {"method", shot.surface.anisotropic ? "anisotropic" : "metaball"},
                 {"anisotropy_smoothing", sp.anisotropySmoothing},
                 {"anisotropy_max_stretch", sp.anisotropyMaxStretch},
-                {"anisotropy_min_neighbours", sp.anisotropyMinNeighbours}}
+                {"anisotropy_min_neighbours", sp.anisotropyMinNeighbours},
+                {"huge_pages", hugePageMode()}}
                .dump()
         << '\n';
     Progress progress("surface", int(frames.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);

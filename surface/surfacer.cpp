@@ -11,11 +11,14 @@
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <mutex>
 #include <stdexcept>
 #include <tuple>
@@ -45,30 +48,69 @@ struct LeafBins {
     std::size_t index(int i, int j, int k) const { return (std::size_t(k) * dims[1] + j) * dims[0] + i; }
 };
 
-/// Kernel centres binned by the leaf (8^3 voxels) their centre voxel lies in.
+/// Kernel centres binned by the leaf (8^3 voxels) their centre voxel lies in:
+/// bounds, keys and a stable counting sort over contiguous chunks, all in
+/// parallel (one serial pass over 10M particles took 0.75 s of a frame). The
+/// order is stable whatever the chunking, so it does not depend on threads.
 LeafBins binByLeaf(const float* px, const float* py, const float* pz, std::size_t n, double dx) {
     LeafBins b;
-    std::vector<openvdb::Coord> c(n);
-    openvdb::Coord lo(std::numeric_limits<int>::max()), hi(std::numeric_limits<int>::min());
-    for (std::size_t i = 0; i < n; ++i) {
-        const openvdb::Coord v(int(std::floor(px[i] / dx + 0.5)), int(std::floor(py[i] / dx + 0.5)),
-                               int(std::floor(pz[i] / dx + 0.5)));
-        c[i] = openvdb::Coord(v.x() >> 3, v.y() >> 3, v.z() >> 3);
-        lo.minComponent(c[i]);
-        hi.maxComponent(c[i]);
-    }
+    auto leafOf = [&](std::size_t i) {
+        return openvdb::Coord(int(std::floor(px[i] / dx + 0.5)) >> 3, int(std::floor(py[i] / dx + 0.5)) >> 3,
+                              int(std::floor(pz[i] / dx + 0.5)) >> 3);
+    };
+    using Bounds = std::pair<openvdb::Coord, openvdb::Coord>;
+    const Bounds bounds = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, n, 1 << 14),
+        Bounds(openvdb::Coord(std::numeric_limits<int>::max()), openvdb::Coord(std::numeric_limits<int>::min())),
+        [&](const auto& r, Bounds acc) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                const openvdb::Coord c = leafOf(i);
+                acc.first.minComponent(c);
+                acc.second.maxComponent(c);
+            }
+            return acc;
+        },
+        [](Bounds a, const Bounds& o) {
+            a.first.minComponent(o.first);
+            a.second.maxComponent(o.second);
+            return a;
+        });
+    const openvdb::Coord lo = bounds.first;
     b.origin = lo;
-    for (int a = 0; a < 3; ++a) b.dims[a] = hi[a] - lo[a] + 1;
-    b.start.assign(std::size_t(b.dims[0]) * b.dims[1] * b.dims[2] + 1, 0);
+    for (int a = 0; a < 3; ++a) b.dims[a] = bounds.second[a] - lo[a] + 1;
+    const std::size_t bins = std::size_t(b.dims[0]) * b.dims[1] * b.dims[2];
     std::vector<uint32_t> key(n);
-    for (std::size_t i = 0; i < n; ++i) {
-        key[i] = uint32_t(b.index(c[i].x() - lo.x(), c[i].y() - lo.y(), c[i].z() - lo.z()));
-        ++b.start[key[i] + 1];
+    // At most 8 chunks: each holds a count per bin.
+    const std::size_t chunks = std::max<std::size_t>(
+        1, std::min<std::size_t>({(n + (1 << 16) - 1) >> 16, std::size_t(tbb::this_task_arena::max_concurrency()),
+                                  std::size_t(8)}));
+    const std::size_t per = (n + chunks - 1) / chunks;
+    std::vector<uint32_t> count(chunks * bins, 0u);
+    tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
+        uint32_t* cnt = count.data() + c * bins;
+        for (std::size_t i = c * per, e = std::min(n, i + per); i < e; ++i) {
+            const openvdb::Coord v = leafOf(i);
+            key[i] = uint32_t(b.index(v.x() - lo.x(), v.y() - lo.y(), v.z() - lo.z()));
+            ++cnt[key[i]];
+        }
+    });
+    // Per bin its start, and within it each chunk's offset (chunk order).
+    b.start.resize(bins + 1);
+    uint32_t run = 0;
+    for (std::size_t k = 0; k < bins; ++k) {
+        b.start[k] = run;
+        for (std::size_t c = 0; c < chunks; ++c) {
+            const uint32_t m = count[c * bins + k];
+            count[c * bins + k] = run;
+            run += m;
+        }
     }
-    for (std::size_t k = 1; k < b.start.size(); ++k) b.start[k] += b.start[k - 1];
-    std::vector<uint32_t> cur(b.start.begin(), b.start.end() - 1);
+    b.start[bins] = run;
     b.order.resize(n);
-    for (std::size_t i = 0; i < n; ++i) b.order[cur[key[i]]++] = uint32_t(i);
+    tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
+        uint32_t* off = count.data() + c * bins;
+        for (std::size_t i = c * per, e = std::min(n, i + per); i < e; ++i) b.order[off[key[i]]++] = uint32_t(i);
+    });
     return b;
 }
 

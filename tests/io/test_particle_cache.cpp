@@ -3,6 +3,9 @@
 
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
+#include <xxhash.h>
+
+#include <fmt/format.h>
 
 #include <algorithm>
 #include <cmath>
@@ -10,7 +13,9 @@
 #include <limits>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
+#include <string>
 
 using namespace sphfx;
 namespace fs = std::filesystem;
@@ -130,12 +135,66 @@ TEST(ParticleCache, EmptyFrameIsAValidFile) {
     fs::remove_all(dir);
 }
 
+// OpenVDB writes a random UUID into each header; the cache's is the xxHash
+// of the file with those 36 bytes zeroed, so writing a frame twice gives the
+// same bytes (resume and manifests rely on it). The file spans several of
+// the stamp's 1 MiB read blocks.
+TEST(ParticleCache, HeaderUuidIsTheContentHashOfTheWholeFile) {
+    const fs::path dir = tempDir("uuid");
+    const ParticleFrame p = sample(300000, true);
+    writeParticleCache(dir / "a.vdb", p, 0.04f, CacheMetadata{});
+    writeParticleCache(dir / "b.vdb", p, 0.04f, CacheMetadata{});
+    auto bytes = [](const fs::path& f) {
+        std::ifstream in(f, std::ios::binary);
+        return std::string((std::istreambuf_iterator<char>(in)), {});
+    };
+    std::string a = bytes(dir / "a.vdb");
+    ASSERT_GT(a.size(), std::size_t(1) << 20);  // more than one block
+    EXPECT_TRUE(a == bytes(dir / "b.vdb"));
+    constexpr std::size_t kAt = 21, kLen = 36;
+    const std::string uuid = a.substr(kAt, kLen);
+    std::memset(a.data() + kAt, '0', kLen);
+    const XXH128_hash_t h = XXH3_128bits(a.data(), a.size());
+    const std::string hex = fmt::format("{:016x}{:016x}", h.high64, h.low64);
+    EXPECT_EQ(uuid, hex.substr(0, 8) + "-" + hex.substr(8, 4) + "-" + hex.substr(12, 4) + "-" + hex.substr(16, 4) +
+                        "-" + hex.substr(20, 12));
+    ParticleFrame q = p;
+    q.vx[123456] += 1.f;
+    writeParticleCache(dir / "c.vdb", q, 0.04f, CacheMetadata{});
+    EXPECT_NE(bytes(dir / "c.vdb").substr(kAt, kLen), uuid);
+    fs::remove_all(dir);
+}
+
+// Also with several compressed pages per attribute: a cut anywhere, or a
+// changed byte, is an error, never a wrong frame (OpenVDB alone read a file
+// one byte short without complaint; the content hash in the header catches it).
 TEST(ParticleCache, TruncatedOrMissingFileIsAnError) {
     const fs::path dir = tempDir("trunc");
     writeParticleCache(dir / "t.vdb", sample(200, false), 0.04f, CacheMetadata{});
     const auto size = fs::file_size(dir / "t.vdb");
     fs::resize_file(dir / "t.vdb", size / 2);
     EXPECT_THROW(readParticleCache(dir / "t.vdb"), IoError);
+    writeParticleCache(dir / "big.vdb", sample(300000, true), 0.04f, CacheMetadata{});
+    const auto big = fs::file_size(dir / "big.vdb");
+    ASSERT_GT(big, std::uintmax_t(1) << 20);
+    for (double f : {0.05, 0.3, 0.5, 0.7, 0.9, 0.99}) {
+        fs::copy_file(dir / "big.vdb", dir / "cut.vdb", fs::copy_options::overwrite_existing);
+        fs::resize_file(dir / "cut.vdb", std::uintmax_t(double(big) * f));
+        EXPECT_THROW(readParticleCache(dir / "cut.vdb"), IoError) << "cut at " << f;
+    }
+    for (std::uintmax_t less : {1, 16, 4096}) {
+        fs::copy_file(dir / "big.vdb", dir / "cut.vdb", fs::copy_options::overwrite_existing);
+        fs::resize_file(dir / "cut.vdb", big - less);
+        EXPECT_THROW(readParticleCache(dir / "cut.vdb"), IoError) << "cut " << less << " bytes short";
+    }
+    {  // one byte changed in the middle (a bad copy): refused too
+        std::fstream f(dir / "big.vdb", std::ios::in | std::ios::out | std::ios::binary);
+        f.seekg(std::streamoff(big / 2));
+        const char c = char(f.get());
+        f.seekp(std::streamoff(big / 2));
+        f.put(char(c ^ 0x10));
+    }
+    EXPECT_THROW(readParticleCache(dir / "big.vdb"), IoError);
     EXPECT_THROW(readParticleCache(dir / "missing.vdb"), IoError);
     fs::remove_all(dir);
 }

@@ -115,6 +115,40 @@ TEST(Cli, SimWritesOneCachePerFrameAndALogLine) {
     fs::remove_all(d);
 }
 
+// Where the kernel gives huge pages only on request (THP `madvise`), sphfx
+// runs itself again with glibc's malloc asking for them (huge_pages.h); the
+// logs say which paging a run had, and SPHFX_HUGE_PAGES=0 turns it off.
+TEST(Cli, MallocAsksForHugePagesWhereTheKernelWantsToBeAsked) {
+    std::string mode;
+    {
+        std::ifstream in("/sys/kernel/mm/transparent_hugepage/enabled");
+        std::string s;
+        std::getline(in, s);
+        const auto a = s.find('['), b = s.find(']');
+        if (a != std::string::npos && b != std::string::npos) mode = s.substr(a + 1, b - a - 1);
+    }
+#if defined(__SANITIZE_ADDRESS__)
+    const std::string expected = "off";  // the sanitizers' allocator, not glibc's
+#else
+    const std::string expected = mode == "always" ? "kernel" : mode == "madvise" ? "malloc" : "off";
+#endif
+    const fs::path d = makeShot("hugepages", "", "1-2");
+    auto paging = [&](const std::string& env) {
+        fs::remove_all(d / "out");
+        const Timed t = timedRun("env -u GLIBC_TUNABLES " + env, "sim " + (d / "shot.yaml").string() + " --quiet");
+        EXPECT_EQ(t.r.code, 0) << t.r.out;
+        std::ifstream log(d / "out/logs/sim.jsonl");
+        std::string first;
+        std::getline(log, first);
+        const auto j = nlohmann::json::parse(first);
+        EXPECT_EQ(lines(d / "out/logs/sim.jsonl"), 3u);  // the run record and both frames: same arguments
+        return j.value("huge_pages", std::string("missing"));
+    };
+    EXPECT_EQ(paging(""), expected);
+    EXPECT_EQ(paging("SPHFX_HUGE_PAGES=0"), expected == "malloc" ? "off" : expected);
+    fs::remove_all(d);
+}
+
 TEST(Cli, ALongFrameShowsProgressWithinIt) {
     // Frames of millions of particles take minutes: the log gets lines within
     // a frame (every SPHFX_PROGRESS_SECONDS; 0 here: after every substep).
