@@ -96,32 +96,69 @@ public:
         }
     }
 
+    /// What forEachNeighborRange found for the last cell it was asked about,
+    /// so that the next cell of the same row is answered from it without
+    /// hash look-ups. One per thread and sweep; default-constructed = empty.
+    struct Cursor {
+        Key key = ~Key(0);
+        uint32_t a[9], b[9];  // per row: ranks [a, b) of its occupied cells x-1..x+1 (a: their lower bound)
+        bool known[9];        // whether a is that lower bound (false: none of them is occupied)
+    };
+
     /// Calls f(begin, end) for each of the (up to) 9 non-empty contiguous
     /// sorted-index ranges covering the 27 cells around the cell `key`
     /// (which need not be occupied), in z, y order.
     template <class F>
     void forEachNeighborRange(Key key, F&& f) const {
+        Cursor c;
+        forEachNeighborRange(key, c, f);
+    }
+    /// The same, and when `key` follows the cursor's cell in its row (a
+    /// sweep over cells in key order), each row's ranks come from the
+    /// previous cell's: the cell that left the reach is dropped, the one
+    /// that entered it is the next rank or absent. The same ranges as the
+    /// look-ups (tested); at 10M particles the hash table (20 MB with the
+    /// keys) misses the caches on nearly every look-up.
+    template <class F>
+    void forEachNeighborRange(Key key, Cursor& cur, F&& f) const {
         if (cells_.empty()) return;
         const Key nx = Key(dims_[0]), ny = Key(dims_[1]), nz = Key(dims_[2]);
         const Key cx = key % nx, cy = (key / nx) % ny, cz = key / (nx * ny);
         const Key x0 = cx > 0 ? cx - 1 : 0, x1 = cx + 1 < nx ? cx + 1 : nx - 1;
+        const bool next = cx > 0 && key == cur.key + 1;
+        const std::size_t m = cells_.size();
+        int r = 0;
         for (Key z = cz > 0 ? cz - 1 : 0; z <= cz + 1 && z < nz; ++z)
-            for (Key y = cy > 0 ? cy - 1 : 0; y <= cy + 1 && y < ny; ++y) {
-                // Occupied cells of a row are consecutive ranks: look up the
-                // middle one and take its occupied x-neighbours by rank.
+            for (Key y = cy > 0 ? cy - 1 : 0; y <= cy + 1 && y < ny; ++y, ++r) {
                 const Key mid = (z * ny + y) * nx + cx;
-                uint32_t lo = find(mid), hi = lo;
-                if (lo != kNone) {
-                    if (x0 < cx && lo > 0 && cells_[lo - 1] == mid - 1) --lo;
-                    if (x1 > cx && hi + 1 < cells_.size() && cells_[hi + 1] == mid + 1) ++hi;
+                uint32_t a, b;
+                if (next && cur.known[r]) {
+                    a = cur.a[r];
+                    b = cur.b[r];
+                    if (a < m && cells_[a] == mid - 2) ++a;  // x-2 left the reach (never matches at cx = 1)
+                    if (cx + 1 < nx && b < m && cells_[b] == mid + 1) ++b;  // x+1 entered it
                 } else {
-                    lo = x0 < cx ? find(mid - 1) : kNone;
-                    hi = x1 > cx ? find(mid + 1) : kNone;
-                    if (lo == kNone) lo = hi;
-                    if (hi == kNone) hi = lo;
+                    // Occupied cells of a row are consecutive ranks: look up the
+                    // middle one and take its occupied x-neighbours by rank.
+                    uint32_t lo = find(mid), hi = lo;
+                    if (lo != kNone) {
+                        if (x0 < cx && lo > 0 && cells_[lo - 1] == mid - 1) --lo;
+                        if (x1 > cx && hi + 1 < m && cells_[hi + 1] == mid + 1) ++hi;
+                    } else {
+                        lo = x0 < cx ? find(mid - 1) : kNone;
+                        hi = x1 > cx ? find(mid + 1) : kNone;
+                        if (lo == kNone) lo = hi;
+                        if (hi == kNone) hi = lo;
+                    }
+                    cur.known[r] = lo != kNone;
+                    a = lo != kNone ? lo : 0;
+                    b = lo != kNone ? hi + 1 : 0;
                 }
-                if (lo != kNone) f(cellStart_[lo], cellStart_[hi + 1]);
+                cur.a[r] = a;
+                cur.b[r] = b;
+                if (a < b) f(cellStart_[a], cellStart_[b]);
             }
+        cur.key = key;
     }
 
     /// Bytes held (for memory reports).

@@ -310,6 +310,7 @@ void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withI
     const int axis = slabs_.axis, lo = slabLo_, hi = slabHi_;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 16), [&](const auto& r) {
         Cand& c = tls.local();
+        NeighborGrid::Cursor real, image, boundary;  // the cells of a range come in key order
         for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
             const uint32_t s = starts[ci], e = starts[ci + 1];
             const NeighborGrid::Key key = keys[ci];
@@ -320,13 +321,14 @@ void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withI
             CellBox box;
             grid_.cellBounds(key, box.lo, box.hi);
             c.clear();
-            grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t en) { gather(c, Source::Real, b, en, box); });
+            grid_.forEachNeighborRange(key, real,
+                                       [&](uint32_t b, uint32_t en) { gather(c, Source::Real, b, en, box); });
             if (images && boxNearWall(box))
-                ghostGrid_.forEachNeighborRange(key,
-                                                [&](uint32_t b, uint32_t en) { gather(c, Source::Image, b, en, box); });
+                ghostGrid_.forEachNeighborRange(
+                    key, image, [&](uint32_t b, uint32_t en) { gather(c, Source::Image, b, en, box); });
             if (bound && boxNearBoundary(box))
                 boundaryGrid_->forEachNeighborRange(
-                    key, [&](uint32_t b, uint32_t en) { gather(c, Source::Boundary, b, en, box); });
+                    key, boundary, [&](uint32_t b, uint32_t en) { gather(c, Source::Boundary, b, en, box); });
             if constexpr (requires { c.padToLanes(box); }) c.padToLanes(box);
             for (uint32_t i = s; i < e; ++i) body(i, c);
         }

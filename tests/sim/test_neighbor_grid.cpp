@@ -229,3 +229,47 @@ TEST(NeighborGrid, WithIdsAnySubsetSortsIntoTheWholesOrder) {
         if (chosen.count(id)) expected.push_back(id);
     EXPECT_EQ(partOrder, expected);
 }
+
+// A sweep in key order with a cursor (forEachCell's) gives every cell the
+// same ranges as fresh look-ups: over all keys of the domain (occupied or
+// not, rows with gaps, cells on the domain's faces) and over the occupied
+// cells alone (the sweep skips the empty ones between them).
+TEST(NeighborGrid, CursorSweepGivesTheLookUpsRanges) {
+    Box3 d;
+    for (int a = 0; a < 3; ++a) d.min[a] = 0.f;
+    d.max[0] = 1.2f;
+    d.max[1] = 0.7f;
+    d.max[2] = 0.5f;
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> ux(0.f, 1.2f), uy(0.f, 0.7f), uz(0.f, 0.5f);
+    std::vector<float> x, y, z;
+    for (int i = 0; i < 150; ++i) {  // sparse: many rows with gaps and empty rows
+        x.push_back(ux(rng));
+        y.push_back(uy(rng));
+        z.push_back(uz(rng));
+    }
+    NeighborGrid g(d, 0.1f);
+    g.build(x.data(), y.data(), z.data(), x.size());
+    using Ranges = std::vector<std::pair<uint32_t, uint32_t>>;
+    auto fresh = [&](NeighborGrid::Key k) {
+        Ranges r;
+        g.forEachNeighborRange(k, [&](uint32_t b, uint32_t e) { r.emplace_back(b, e); });
+        return r;
+    };
+    const NeighborGrid::Key all = NeighborGrid::Key(g.dim(0)) * g.dim(1) * g.dim(2);
+    NeighborGrid::Cursor cur;
+    std::size_t nonEmpty = 0;
+    for (NeighborGrid::Key k = 0; k < all; ++k) {
+        Ranges r;
+        g.forEachNeighborRange(k, cur, [&](uint32_t b, uint32_t e) { r.emplace_back(b, e); });
+        ASSERT_EQ(r, fresh(k)) << "key " << k;
+        nonEmpty += !r.empty();
+    }
+    EXPECT_GT(nonEmpty, std::size_t(100));
+    NeighborGrid::Cursor occ;
+    for (NeighborGrid::Key k : g.cellKeys()) {
+        Ranges r;
+        g.forEachNeighborRange(k, occ, [&](uint32_t b, uint32_t e) { r.emplace_back(b, e); });
+        ASSERT_EQ(r, fresh(k)) << "key " << k;
+    }
+}
