@@ -90,10 +90,10 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
         uint32_t* cnt = counts_.data() + c * m;
         Key prev = ~Key(0);
-        uint32_t rank = 0;
+        uint32_t rank = kNone;
         for (std::size_t i = c * per, e = std::min(n, i + per); i < e; ++i) {
             const Key k = keyOf(x[i], y[i], z[i]);
-            if (k != prev) prev = k, rank = find(k);
+            if (k != prev) prev = k, rank = nextRankOf(k, rank);
             ++cnt[rank];
         }
     });
@@ -111,10 +111,10 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
         uint32_t* off = counts_.data() + c * m;
         Key prev = ~Key(0);
-        uint32_t rank = 0;
+        uint32_t rank = kNone;
         for (std::size_t i = c * per, e = std::min(n, i + per); i < e; ++i) {
             const Key k = keyOf(x[i], y[i], z[i]);  // again: cheaper than storing a rank per point
-            if (k != prev) prev = k, rank = find(k);
+            if (k != prev) prev = k, rank = nextRankOf(k, rank);
             perm_[off[rank]++] = uint32_t(i);
         }
     });

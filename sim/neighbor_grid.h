@@ -177,6 +177,13 @@ private:
             s = (s + 1) & tableMask_;
         }
     }
+    /// The rank of `key` (occupied), tried first as the one after `prev`
+    /// (kNone: none before): the points come mostly in the previous
+    /// substep's cell order, so a new run of keys is usually the next cell.
+    uint32_t nextRankOf(Key key, uint32_t prev) const {
+        const uint32_t r = prev + 1;  // kNone + 1 = 0
+        return r < cells_.size() && cells_[r] == key ? r : find(key);
+    }
     std::size_t slot(Key key) const { return std::size_t((key * 0x9E3779B97F4A7C15ull) >> tableShift_); }
 
     float origin_[3];

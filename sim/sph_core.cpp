@@ -621,6 +621,7 @@ void SphCore::interpolateBoundaryPressure(const float g[3], bool clampNegative) 
     tbb::enumerable_thread_specific<std::vector<Range>> tls;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 16), [&](const auto& r) {
         std::vector<Range>& ranges = tls.local();
+        NeighborGrid::Cursor real, image;  // the samples' cells come in key order
         for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
             const NeighborGrid::Key key = keys[ci];
             if (slab) {  // the layers next to my slab are my neighbours' (below)
@@ -628,8 +629,10 @@ void SphCore::interpolateBoundaryPressure(const float g[3], bool clampNegative) 
                 if (layer < lo || layer >= hi) continue;
             }
             ranges.clear();
-            grid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) { ranges.push_back({&p_, b, e}); });
-            if (images) ghostGrid_.forEachNeighborRange(key, [&](uint32_t b, uint32_t e) { ranges.push_back({&g_, b, e}); });
+            grid_.forEachNeighborRange(key, real, [&](uint32_t b, uint32_t e) { ranges.push_back({&p_, b, e}); });
+            if (images)
+                ghostGrid_.forEachNeighborRange(key, image,
+                                                [&](uint32_t b, uint32_t e) { ranges.push_back({&g_, b, e}); });
             if (ranges.empty()) continue;
             for (uint32_t k = starts[ci]; k < starts[ci + 1]; ++k) {
                 const float bx = b_.x[k], by = b_.y[k], bz = b_.z[k];
