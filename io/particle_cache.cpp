@@ -186,7 +186,7 @@ ParticleFrame readParticleCache(const fs::path& path, CacheMetadata* meta) {
     // OpenVDB does not notice every cut: a cache one byte short read without
     // an error (the truncation test found it). The header UUID is the hash
     // of the content (vdb_uuid.h), so any cut or change shows; hashing a
-    // 264 MB frame costs ~0.1 s.
+    // 264 MB frame costs 0.08-0.13 s from the page cache.
     if (!hasContentUuid(path))
         throw IoError(fmt::format("{}: not a complete sphfx particle cache (its content does not match the hash in "
                                   "its header: cut short, or changed after sphfx wrote it)",

@@ -50,8 +50,9 @@ struct LeafBins {
 
 /// Kernel centres binned by the leaf (8^3 voxels) their centre voxel lies in:
 /// bounds, keys and a stable counting sort over contiguous chunks, all in
-/// parallel (one serial pass over 10M particles took 0.75 s of a frame). The
-/// order is stable whatever the chunking, so it does not depend on threads.
+/// parallel (one serial pass over 10M particles took 0.76 s of a frame with
+/// the page faults of its arrays). The order is stable whatever the
+/// chunking, so it does not depend on threads.
 LeafBins binByLeaf(const float* px, const float* py, const float* pz, std::size_t n, double dx) {
     LeafBins b;
     auto leafOf = [&](std::size_t i) {
