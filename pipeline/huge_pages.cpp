@@ -71,7 +71,8 @@ std::string hugePageMode() {
     const std::string k = kernelMode();
     if (k == "always") return "kernel";
     const char* t = std::getenv("GLIBC_TUNABLES");
-    if (k == "madvise" && glibcHasTunable() && t && std::strstr(t, "glibc.malloc.hugetlb=1")) return "malloc";
+    if (k == "madvise" && glibcHasTunable() && t && std::strstr(t, (std::string(kTunable) + "=1").c_str()))
+        return "malloc";
     return "off";
 }
 

@@ -5,6 +5,7 @@
 #include <Eigen/Dense>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <cmath>
@@ -24,19 +25,32 @@ struct CellSorted {
         grid.build(p.px.data(), p.py.data(), p.pz.data(), n);
         const auto& perm = grid.perm();
         x.resize(n), y.resize(n), z.resize(n);
-        for (std::size_t i = 0; i < n; ++i) {
-            x[i] = p.px[perm[i]];
-            y[i] = p.py[perm[i]];
-            z[i] = p.pz[perm[i]];
-        }
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                x[i] = p.px[perm[i]];
+                y[i] = p.py[perm[i]];
+                z[i] = p.pz[perm[i]];
+            }
+        });
     }
+    /// The particles' bounding box (min and max are exact in any order, so
+    /// the parallel reduction gives the serial loop's box).
     static Box3 bounds(const ParticleFrame& p, float cell) {
-        Box3 bb;
-        for (int a = 0; a < 3; ++a) bb.min[a] = 1e30f, bb.max[a] = -1e30f;
-        for (std::size_t i = 0; i < p.size(); ++i) {
-            const float q[3] = {p.px[i], p.py[i], p.pz[i]};
-            for (int a = 0; a < 3; ++a) bb.min[a] = std::min(bb.min[a], q[a]), bb.max[a] = std::max(bb.max[a], q[a]);
-        }
+        Box3 init;
+        for (int a = 0; a < 3; ++a) init.min[a] = 1e30f, init.max[a] = -1e30f;
+        Box3 bb = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, p.size(), 1 << 14), init,
+            [&](const auto& r, Box3 b) {
+                for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                    const float q[3] = {p.px[i], p.py[i], p.pz[i]};
+                    for (int a = 0; a < 3; ++a) b.min[a] = std::min(b.min[a], q[a]), b.max[a] = std::max(b.max[a], q[a]);
+                }
+                return b;
+            },
+            [](Box3 a, const Box3& o) {
+                for (int k = 0; k < 3; ++k) a.min[k] = std::min(a.min[k], o.min[k]), a.max[k] = std::max(a.max[k], o.max[k]);
+                return a;
+            });
         for (int a = 0; a < 3; ++a) bb.max[a] = std::max(bb.max[a], bb.min[a] + cell);
         return bb;
     }
@@ -51,10 +65,11 @@ struct CellSorted {
         const Key nx = Key(grid.dim(0)), ny = Key(grid.dim(1)), nz = Key(grid.dim(2)), r = Key(reach);
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keys.size(), 64), [&](const auto& br) {
             std::vector<std::pair<uint32_t, uint32_t>> ranges;
+            NeighborGrid::Cursor cur;  // the cells come in key order: rows without hash look-ups
             for (std::size_t c = br.begin(); c != br.end(); ++c) {
                 ranges.clear();
                 if (reach == 1) {
-                    grid.forEachNeighborRange(keys[c], [&](uint32_t b, uint32_t e) { ranges.emplace_back(b, e); });
+                    grid.forEachNeighborRange(keys[c], cur, [&](uint32_t b, uint32_t e) { ranges.emplace_back(b, e); });
                 } else {
                     // The occupied cells of one row segment are consecutive in
                     // key order: one binary search for each end.
