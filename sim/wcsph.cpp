@@ -25,41 +25,48 @@ View viewOf(const ParticleFrame& f) {
             f.density.data(), f.pressure.data(), f.fluid.empty() ? nullptr : f.fluid.data()};
 }
 
-/// Append the candidates [b, e) of a view: a plain copy of the range; for
-/// the forces also each candidate's m/rho and p m/rho (one division per
-/// candidate and cell instead of one per pair).
+/// Append the candidates [b, e) of a view: a copy of the range; for the
+/// forces also each candidate's m/rho and p m/rho (one division per
+/// candidate and cell instead of one per pair). One loop over all arrays:
+/// a call to memmove per array and range (~20 candidates) took 18 % of a
+/// 10M-particle substep (perf), more than the copying.
 template <bool kForces, bool kMulti>
 void gather(CellCandidates& c, const View& v, uint32_t b, uint32_t e, const float* mass, const float* mu) {
     const std::size_t n = e - b, k = c.n;
     c.reserve(k + n, kForces, kMulti);
-    std::copy_n(v.x + b, n, c.x.data() + k);
-    std::copy_n(v.y + b, n, c.y.data() + k);
-    std::copy_n(v.z + b, n, c.z.data() + k);
+    float *X = c.x.data() + k, *Y = c.y.data() + k, *Z = c.z.data() + k;
+    const float *sx = v.x + b, *sy = v.y + b, *sz = v.z + b;
     if constexpr (kForces) {
-        std::copy_n(v.vx + b, n, c.vx.data() + k);
-        std::copy_n(v.vy + b, n, c.vy.data() + k);
-        std::copy_n(v.vz + b, n, c.vz.data() + k);
-        std::copy_n(v.rho + b, n, c.rho.data() + k);
-        float *vol = c.vol.data() + k, *pv = c.pv.data() + k;
-        const float *rho = v.rho + b, *p = v.p + b;
+        float *VX = c.vx.data() + k, *VY = c.vy.data() + k, *VZ = c.vz.data() + k;
+        float *R = c.rho.data() + k, *VOL = c.vol.data() + k, *PV = c.pv.data() + k;
+        const float *svx = v.vx + b, *svy = v.vy + b, *svz = v.vz + b, *sr = v.rho + b, *sp = v.p + b;
         if constexpr (kMulti) {
             for (std::size_t j = 0; j < n; ++j) {
                 const int f = v.fl[b + j];
+                X[j] = sx[j], Y[j] = sy[j], Z[j] = sz[j];
+                VX[j] = svx[j], VY[j] = svy[j], VZ[j] = svz[j];
+                R[j] = sr[j];
                 c.m[k + j] = mass[f];
                 c.mu[k + j] = mu[f];
-                vol[j] = mass[f] / rho[j];
-                pv[j] = p[j] * vol[j];
+                VOL[j] = mass[f] / sr[j];
+                PV[j] = sp[j] * VOL[j];
             }
         } else {
             const float m = mass[0];
 #pragma omp simd
             for (std::size_t j = 0; j < n; ++j) {
-                vol[j] = m / rho[j];
-                pv[j] = p[j] * vol[j];
+                X[j] = sx[j], Y[j] = sy[j], Z[j] = sz[j];
+                VX[j] = svx[j], VY[j] = svy[j], VZ[j] = svz[j];
+                R[j] = sr[j];
+                VOL[j] = m / sr[j];
+                PV[j] = sp[j] * VOL[j];
             }
         }
-    } else if constexpr (kMulti) {
-        for (std::size_t j = 0; j < n; ++j) c.m[k + j] = mass[v.fl[b + j]];
+    } else {
+#pragma omp simd
+        for (std::size_t j = 0; j < n; ++j) X[j] = sx[j], Y[j] = sy[j], Z[j] = sz[j];
+        if constexpr (kMulti)
+            for (std::size_t j = 0; j < n; ++j) c.m[k + j] = mass[v.fl[b + j]];
     }
     c.n = k + n;
 }

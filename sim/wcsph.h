@@ -58,6 +58,10 @@ struct CellCandidates {
     void clear() { n = nb = 0; }
     void reserve(std::size_t c, bool forces, bool multi) {
         if (x.size() >= c && (!forces || vx.size() >= c) && (!multi || m.size() >= c)) return;  // the usual case
+        grow(c, forces, multi);
+    }
+    /// Out of line, so that the check above inlines into the gathers.
+    [[gnu::noinline]] void grow(std::size_t c, bool forces, bool multi) {
         if (x.size() < c)
             for (auto* a : {&x, &y, &z}) a->resize(2 * c);
         if (forces && vx.size() < c)
