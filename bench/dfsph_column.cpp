@@ -16,7 +16,10 @@
 //         0.2 s (the lattice rearranging) falling to 7 mm/s at 1 s. With
 //         the limit but no XSPH (a probe) it reached 0.1-0.4 m/s and
 //         1-2.5 % compression; with neither, 0.5-0.7 m/s and 7-40 %.
-//   tank: does not hold (the collider boundary's open problem, issue 11).
+//   tank: with the samples' pressure interpolated in the density solve,
+//         from 0.3 s average compression 0.056-0.064 %, largest 0.57-1.9 %,
+//         largest speed 0.05-0.20 m/s, ~460 collider contacts per substep
+//         (with p_b = p_i before: 0.1-0.3 %, 1.6-8 %, 0.25-3.3 m/s).
 #include "box_field.h"  // tests/sim: the exact box and tank distances the tests use
 #include "dfsph.h"
 #include "solver.h"

@@ -110,6 +110,7 @@ void DfsphSolver::forEach(Body&& body, const float* kappa) {
                     c.by[k] = b_.y[j];
                     c.bz[k] = b_.z[j];
                     c.bv[k] = b_.frac[j] * vol;
+                    if constexpr (P == Payload::Kappa) c.bq0[k] = b_.p.empty() ? 0.f : b_.p[j];
                     if constexpr (P == Payload::Velocity || P == Payload::Viscous) {
                         c.bq0[k] = b_.vx[j];
                         c.bq1[k] = b_.vy[j];
@@ -312,10 +313,33 @@ void DfsphSolver::xsphPass(float eps) {
     velocitiesChanged();
 }
 
-void DfsphSolver::accelPass(std::vector<float>& kappa) {
+void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
     exchangeHalo({&kappa});
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const CubicKernel k = kern_;
+    // The density solve: a collider's samples carry the pressure of the
+    // fluid around them plus the hydrostatic step to each (Adami et al.
+    // 2012, as WCSPH's), recomputed from this iteration's kappa: with the
+    // mirror rule p_b = p_i a wall carries no pressure gradient, and a
+    // column in a collider tank moved at 0.6 m/s (README). The divergence
+    // solve keeps p_b = p_i: its kappa is a correction, not a pressure
+    // field (interpolating it too changed nothing measurable).
+    const bool interpolated = densitySolve && hasBoundary();
+    if (interpolated) {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), 1024), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) p_.pressure[i] = kappa[i] * p_.density[i] * p_.density[i];
+        });
+        if (hasImages())  // an image carries its source's density and pressure
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, g_.size(), 1024), [&](const auto& r) {
+                for (std::size_t q = r.begin(); q != r.end(); ++q) {
+                    g_.density[q] = p_.density[g_.id[q]];
+                    g_.pressure[q] = p_.pressure[g_.id[q]];
+                }
+            });
+        const auto gt = scene_.uniformAcceleration(p_.timeSeconds);
+        const float g[3] = {gt[0], gt[1], gt[2]};
+        interpolateBoundaryPressure(g, true);
+    }
     forEach<Payload::Kappa>(
         [&](uint32_t i, const Cand& c) {
             const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
@@ -327,14 +351,27 @@ void DfsphSolver::accelPass(std::vector<float>& kappa) {
                 sy += d * dy;
                 sz += d * dz;
             });
-            if (ki > 0.f)
+            const float rho0 = restDensity_[fl ? fl[i] : 0];
+            float f;  // a_i = -(fluid + f * sum_b V_b (...) grad W)
+            if (interpolated) {  // rho0 V_b (kappa_i + p_b / rho0^2)
+                const float inv = 1.f / (rho0 * rho0);
                 solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-                    const float d = c.bv[j] * k.dWdrOverR(r);
+                    const float d = c.bv[j] * (ki + c.bq0[j] * inv) * k.dWdrOverR(r);
                     bx += d * dx;
                     by += d * dy;
                     bz += d * dz;
                 });
-            const float f = 2.f * ki * restDensity_[fl ? fl[i] : 0];  // mirrored: p_b = p_i
+                f = rho0;
+            } else {  // mirrored: p_b = p_i
+                if (ki > 0.f)
+                    solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
+                        const float d = c.bv[j] * k.dWdrOverR(r);
+                        bx += d * dx;
+                        by += d * dy;
+                        bz += d * dz;
+                    });
+                f = 2.f * ki * rho0;
+            }
             ax_[i] = -(sx + f * bx);
             ay_[i] = -(sy + f * by);
             az_[i] = -(sz + f * bz);
@@ -359,7 +396,7 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
     double err = 0;
     bool converged = false;
     while (true) {
-        accelPass(kappa);
+        accelPass(kappa, densitySolve);
         forEach<Payload::Accel>([&](uint32_t i, const Cand& c) {
             const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
             const float axi = ax_[i], ayi = ay_[i], azi = az_[i];

@@ -16,6 +16,7 @@
 /// Both solves are relaxed Jacobi (omega = 1/2) on per-particle kappa >= 0,
 /// each iteration two gathers:
 ///   a_i   = -sum_j m_j (kappa_i + kappa_j) grad W_ij - 2 kappa_i rho0_i sum_b V_b grad W_ib
+///           (the density solve: - rho0_i sum_b V_b (kappa_i + p_b / rho0_i^2) grad W_ib)
 ///   (A)_i = dt^k [sum_j m_j (a_i - a_j) . grad W_ij + rho0_i sum_b V_b a_i . grad W_ib]
 ///   kappa_i <- max(kappa_i - omega (s_i - (A)_i) / (dt^k alpha_i), 0)
 /// (k = 2 density, 1 divergence), stopped when the average compression
@@ -50,8 +51,13 @@
 ///
 /// Boundaries: domain walls by the core's mirror images (an image carries
 /// its source's kappa and its mirrored acceleration); collider solids by
-/// the core's boundary samples with the pressure mirrored (p_b = p_i: the
-/// factor 2 above), rigid (a_b = 0), moving with the body.
+/// the core's boundary samples, rigid (a_b = 0), moving with the body. In
+/// the density solve a sample's pressure is interpolated from the fluid's
+/// kappa each iteration plus the hydrostatic step to it (Adami et al. 2012,
+/// SphCore::interpolateBoundaryPressure, as WCSPH's); the divergence solve
+/// mirrors it (p_b = p_i: the factor 2 above). alpha keeps the mirrored
+/// form: its boundary term then overstates the diagonal a little, which
+/// only shortens the relaxed Jacobi steps.
 ///
 /// Kernel: the cubic spline for W and grad W (kernels.h); the viscosity is
 /// the seed's viscosity-kernel Laplacian, explicit, as in WCSPH.
@@ -59,11 +65,12 @@
 /// Status: NOT registered as a shot method yet. Deterministic across thread
 /// counts, resumable bitwise, momentum-conserving, and a water column holds
 /// 0.05 % average compression with its lower-half pressure within 1.9 % of
-/// rho0 g d (tests/sim/test_dfsph.cpp). Missing for a shot method (issue
-/// 11): rest in the issue's sense (15 mm/s largest speed after 1 s, the
-/// solve's tolerance sets that floor), and speed: ~50 Jacobi iterations per
-/// step at rest and ~10 in a dam break make it slower than WCSPH at equal
-/// compression on the scenes measured (README).
+/// rho0 g d (tests/sim/test_dfsph.cpp); in a collider tank 0.064 % with
+/// its layers 90-120 Pa above rho0 g d. Missing for a shot method (issue
+/// 11): rest in the issue's sense (15 mm/s largest speed after 1 s in the
+/// box, ~60 mm/s in the tank), the tank's layer pressure, and speed: ~50
+/// Jacobi iterations per step at rest and ~10 in a dam break make it slower
+/// than WCSPH at equal compression on the scenes measured (README).
 #pragma once
 
 #include "kernels.h"
@@ -123,7 +130,7 @@ private:
     /// under gravity before any (the step limit's wave speed).
     float pressureSpeed() const;
     /// Pressure accelerations from kappa into ax_ (images read it mirrored).
-    void accelPass(std::vector<float>& kappa);
+    void accelPass(std::vector<float>& kappa, bool densitySolve);
     /// One solve (density if k = 2, divergence if k = 1) from source_.
     void solve(std::vector<float>& kappa, double dt, int k, SolveStats& stats);
     /// After velocities changed: several ranks copy the halo's from their

@@ -6,6 +6,7 @@
 #include "solver.h"
 #include "sources.h"
 
+#include "box_field.h"
 #include "sim_test_util.h"
 
 #include <gtest/gtest.h>
@@ -122,6 +123,39 @@ TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
                 "%.2f%% (%d layers), largest speed at the end %.1f mm/s\n",
                 100 * r.averageCompression, 100 * r.largestCompression, 100 * r.pressureMaxError,
                 r.pressureLayers, 1000 * r.finalMaxSpeed);
+}
+
+TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
+    // The column of HydrostaticColumnHoldsItsPressureAndDensity (the domain
+    // box's floor: 0.051 % average compression, worst lower-half layer
+    // pressure 1.75 % off, 17 mm/s at the end) in a collider tank of the
+    // same inner size instead (18 mm walls: h + s/2 of solid samples). The
+    // tank's samples take the fluid's pressure plus the hydrostatic step in
+    // the density solve (dfsph.cpp, accelPass); with the mirror rule
+    // p_b = p_i the tank measured 0.23 % average compression, 90 % and
+    // 0.39 m/s; with the interpolation 0.064 %, 20.5 % and 63 mm/s.
+    // Asserted: the average compression (0.1 %). Not met and
+    // printed: its 2 % on the layer pressure - the tank's layers are 90-120 Pa
+    // above rho0 g d at every depth, an offset from the top (the solid beside
+    // the free surface gives the fluid there full density, so it keeps a
+    // pressure the box's surface never has).
+    HydrostaticSetup h;
+    h.base = dfsphWater(box(0, 0, 0, 1, 1, 1), 0.006f, 0.001f);
+    h.minViscosity = 0;
+    h.averageSeconds = 0.5;
+    h.create = make;
+    h.tank = [](const Box3& cavity) { return std::make_shared<test::TankField>(cavity, 0.018f); };
+    const HydrostaticResult r = runHydrostatic(h);
+    std::printf("dfsph tank: average compression %.4f%%, largest %.3f%%, worst lower-half layer pressure %.2f%% "
+                "(RMS %.2f%%, %d layers), largest speed at the end %.1f mm/s, collider contacts %.1f per substep, "
+                "%ld substeps in %.1f s\n",
+                100 * r.averageCompression, 100 * r.largestCompression, 100 * r.pressureMaxError,
+                100 * r.pressureRmsError, r.pressureLayers, 1000 * r.finalMaxSpeed, r.collisionsPerSubstep, r.substeps,
+                r.wallSeconds);
+    EXPECT_EQ(r.unconvergedSolves, 0);
+    EXPECT_LE(r.averageCompression, 0.001);
+    EXPECT_GE(r.pressureLayers, 8);
+    EXPECT_GT(r.collisionsPerSubstep, 0.0);  // the tank is a collider
 }
 
 TEST(Dfsph, MomentumConservedWithoutGravityAndWalls) {

@@ -4,12 +4,15 @@
 #include "dfsph.h"
 #include "solver.h"
 
+#include "box_field.h"
 #include "sim_test_util.h"
 #include "thread_comm.h"
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include <cmath>
+#include <memory>
 #include <mutex>
 
 using namespace sphfx;
@@ -103,6 +106,38 @@ TEST(Ranks, DfsphDamBreakOnTwoAndThreeRanksEqualsOneProcess) {
     double maxV = 0;
     for (float v : one.frames.back().vx) maxV = std::max(maxV, double(std::fabs(v)));
     EXPECT_GT(maxV, 0.2);
+}
+
+TEST(Ranks, DfsphAgainstAColliderOnTwoRanksAndOneThreadEqualsOneProcess) {
+    // A block on the floor in the middle of the column, where the two
+    // ranks' slabs meet (balanced by particle count): the density solve
+    // interpolates the block's sample pressures from kappa every iteration,
+    // each rank those of its own layers, and takes the samples of the
+    // layers next to its slab from its neighbour (without that exchange
+    // the ranks' frames differ: checked).
+    SimParams p = smallDamBreak();
+    ColliderParams c;
+    c.name = "block";
+    c.shape = std::make_shared<test::BoxField>(std::array<float, 3>{0.02f, 0.01f, 0.01f},
+                                               std::array<float, 3>{0.006f, 0.01f, 0.02f});
+    p.scene.colliders.push_back(c);
+    const RankRun one = run(p, 0, 3, true);
+    const RankRun two = run(p, 2, 3, true);
+    RankRun serial;  // one process on one thread
+    tbb::task_arena arena(1);
+    arena.execute([&] { serial = run(p, 0, 3, true); });
+    ASSERT_EQ(two.frames.size(), one.frames.size());
+    ASSERT_EQ(serial.frames.size(), one.frames.size());
+    for (std::size_t f = 0; f < one.frames.size(); ++f) {
+        SCOPED_TRACE(::testing::Message() << "frame " << f + 1);
+        test::expectBitwiseEqual(two.frames[f], one.frames[f]);
+        test::expectBitwiseEqual(serial.frames[f], one.frames[f]);
+        EXPECT_EQ(two.stats[f].densitySolve.iterations, one.stats[f].densitySolve.iterations);
+        EXPECT_EQ(two.stats[f].densitySolve.lastError, one.stats[f].densitySolve.lastError);
+    }
+    uint64_t hits = 0;
+    for (const FrameStats& st : one.stats) hits += st.scene.collisions;
+    EXPECT_GT(hits, 0u);  // the fluid pressed on the block
 }
 
 TEST(Ranks, TooManyRanksForTheDomainIsRefused) {
