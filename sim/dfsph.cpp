@@ -321,7 +321,7 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
     // fluid around them plus the hydrostatic step to each (Adami et al.
     // 2012, as WCSPH's), recomputed from this iteration's kappa: with the
     // mirror rule p_b = p_i a wall carries no pressure gradient, and a
-    // column in a collider tank moved at 0.6 m/s (README). The divergence
+    // column in a collider tank moved at 0.4 m/s (README). The divergence
     // solve keeps p_b = p_i: its kappa is a correction, not a pressure
     // field (interpolating it too changed nothing measurable).
     const bool interpolated = densitySolve && hasBoundary();
