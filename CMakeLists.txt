@@ -3,7 +3,8 @@ cmake_minimum_required(VERSION 3.25)
 # whenever a change alters what a shot simulates or surfaces, so frames made
 # by an older build are recomputed instead of mixed into a sequence.
 # 0.2.0: collider boundary samples carry interpolated pressures (Adami 2012).
-project(sphfx VERSION 0.2.0 LANGUAGES CXX)
+# 0.3.0: solver.method dfsph is a shot method; its keys are in the simulation hash.
+project(sphfx VERSION 0.3.0 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

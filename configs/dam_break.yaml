@@ -20,7 +20,7 @@ fluids:
     sources:
       - box: {min: [0, 0, 0], max: [0.099, 0.198, 0.021]}
 solver:
-  cfl: 0.4
+  # method: dfsph      # the incompressible solver (then no stiffness: README)
   max_substeps: 2000
 outputs:
   particles: cache/particles.$F4.vdb

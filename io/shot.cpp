@@ -21,6 +21,7 @@
 #include <cmath>
 #include <map>
 #include <set>
+#include <sstream>
 
 namespace sphfx {
 
@@ -63,6 +64,27 @@ public:
 private:
     SimParams& sim() { return shot_.sim; }
     float spacing() const { return shot_.sim.particleSpacing; }
+
+    /// A method's own keys (the table's `needs`, "solver.method=dfsph") given
+    /// under another method are errors naming the key, the method it
+    /// belongs to and the shot's; `needs` keys must have been read first.
+    void refuseOtherMethodsKeys(const YAML::Node& map, const std::string& path) {
+        const KeyTable& t = shotKeyTable();
+        const std::string pat = KeyTable::patternOf(path);
+        for (const auto& name : t.childrenOf(pat)) {
+            const KeySpec* k = t.find(YamlReader::join(pat, name));
+            if (!k || k->needs.empty()) continue;
+            const auto eq = k->needs.find('=');
+            const std::string key = k->needs.substr(0, eq), want = k->needs.substr(eq + 1);
+            std::string now;
+            for (const auto& v : r_.values())
+                if (v.path == key) now = v.value;
+            if (now.empty()) throw std::logic_error("shot reader: " + k->path + " checked before " + key + " was read");
+            if (now != want && r_.has(map, path, name.c_str()))
+                r_.fail(map[name], YamlReader::join(path, name),
+                        fmt::format("applies only to {}: {} (the shot's {} is {})", key, want, key, now));
+        }
+    }
 
     /// A list item that must be a map.
     YAML::Node item(const YAML::Node& list, std::size_t k, const std::string& path) const {
@@ -327,7 +349,10 @@ private:
         std::vector<std::string> methods;
         for (const auto& m : solverMethods()) methods.push_back(m.name);
         sp.method = r_.choice(s, "solver", "method", sp.method, methods, "solver");
-        sp.cfl = r_.number(s, "solver", "cfl", sp.cfl, 0.0, 1.0, true);
+        refuseOtherMethodsKeys(s, "solver");
+        // DFSPH's pressure wave-speed limit holds the lattice's odd-even mode
+        // only from about 0.2 down (dfsph.h)
+        sp.cfl = r_.number(s, "solver", "cfl", sp.method == "dfsph" ? 0.2 : sp.cfl, 0.0, 1.0, true);
         sp.forceFactor = r_.number(s, "solver", "force_factor", sp.forceFactor, 0.0, 1.0, true);
         sp.viscousFactor = r_.number(s, "solver", "viscous_factor", sp.viscousFactor, 0.0, 1.0, true);
         sp.maxSubsteps = r_.integer(s, "solver", "max_substeps", sp.maxSubsteps, 1, 100000000);
@@ -340,6 +365,21 @@ private:
         sp.negativePressure = r_.choice(s, "solver", "negative_pressure", "clamp", {"clamp", "allow"}, "mode") == "allow"
                                   ? NegativePressure::Allow
                                   : NegativePressure::Clamp;
+        // DFSPH (read under both methods, so both hashes see the same keys;
+        // given under wcsph they were refused above)
+        sp.maxDensityError = r_.number(s, "solver", "max_density_error", sp.maxDensityError, 0.0, 0.1, true);
+        sp.maxDivergenceError = r_.number(s, "solver", "max_divergence_error", sp.maxDivergenceError, 0.0, 0.1, true);
+        sp.maxDensityIterations = r_.integer(s, "solver", "max_density_iterations", sp.maxDensityIterations, 1, 100000);
+        sp.minDensityIterations = r_.integer(s, "solver", "min_density_iterations",
+                                             std::min(sp.minDensityIterations, sp.maxDensityIterations), 0,
+                                             sp.maxDensityIterations);
+        sp.maxDivergenceIterations =
+            r_.integer(s, "solver", "max_divergence_iterations", sp.maxDivergenceIterations, 1, 100000);
+        sp.minDivergenceIterations = r_.integer(s, "solver", "min_divergence_iterations",
+                                                std::min(sp.minDivergenceIterations, sp.maxDivergenceIterations), 0,
+                                                sp.maxDivergenceIterations);
+        sp.maxDt = r_.number(s, "solver", "max_dt", sp.maxDt, 0.0, 1.0, true);
+        sp.xsph = r_.number(s, "solver", "xsph", sp.xsph, 0.0, 1.0, false);
     }
 
     void checkPeriodicExtent() const {
@@ -372,7 +412,10 @@ private:
             if (!names.insert(fp.name).second) r_.fail(f["name"], p + ".name", fmt::format("duplicate fluid name (got '{}')", fp.name));
             fp.restDensity = float(r_.number(f, p, "rest_density", 0, 0.0, HUGE_VAL, true, true));
             fp.viscosity = float(r_.number(f, p, "viscosity", 0, 0.0, HUGE_VAL, false, true));
-            fp.stiffness = float(r_.number(f, p, "stiffness", 0, 0.0, HUGE_VAL, true, true));
+            refuseOtherMethodsKeys(f, p);
+            // WCSPH's equation of state; DFSPH has none (refused above)
+            if (sim().solver.method == "wcsph")
+                fp.stiffness = float(r_.number(f, p, "stiffness", 0, 0.0, HUGE_VAL, true, true));
             parseSources(f, p, fp);
             parseEmitters(f, p, uint8_t(i));
             sim().fluids.push_back(std::move(fp));
@@ -635,11 +678,7 @@ private:
         sf.velocity = r_.boolean(n, "surface", "velocity", false);
         sf.anisotropic = r_.choice(n, "surface", "method", "metaball", {"metaball", "anisotropic"}, "surfacing method") ==
                          "anisotropic";
-        // Keys of the anisotropic kernels are errors under the metaball.
-        for (const char* k : {"anisotropy_smoothing", "anisotropy_max_stretch", "anisotropy_min_neighbours"})
-            if (!sf.anisotropic && r_.has(n, "surface", k))
-                r_.fail(n[k], std::string("surface.") + k,
-                        "applies only to surface.method: anisotropic (the surface is metaball here)");
+        refuseOtherMethodsKeys(n, "surface");  // the anisotropic kernels' keys under the metaball
         sf.anisotropySmoothing = float(r_.number(n, "surface", "anisotropy_smoothing", 0.0, 0.0, 1.0, false));
         sf.anisotropyMaxStretch = float(r_.number(n, "surface", "anisotropy_max_stretch", 4.0, 1.0, 16.0, false));
         sf.anisotropyMinNeighbours = r_.integer(n, "surface", "anisotropy_min_neighbours", 6, 0, 10000);
@@ -749,11 +788,56 @@ private:
     int firstFrame_ = 1;
 };
 
+/// Removes the file's keys matching `pattern` ("fluids[].stiffness") below
+/// `node` that no --set gave; appends their concrete paths and lines.
+void dropKeys(YAML::Node node, const std::vector<std::string>& parts, std::size_t i, const std::string& at,
+              const std::map<std::string, std::string>& overridden, std::vector<std::string>& dropped) {
+    if (!node.IsMap()) return;
+    std::string key = parts[i];
+    const bool list = key.size() > 2 && key.compare(key.size() - 2, 2, "[]") == 0;
+    if (list) key.resize(key.size() - 2);
+    const YAML::Node child = static_cast<const YAML::Node&>(node)[key];  // const: no node created
+    if (!child.IsDefined() || child.IsNull()) return;
+    const std::string path = YamlReader::join(at, key);
+    if (i + 1 == parts.size()) {
+        if (overridden.count(path)) return;  // given on the command line: the reader decides
+        dropped.push_back(fmt::format("{} (line {})", path, child.Mark().line + 1));
+        node.remove(key);
+    } else if (list && child.IsSequence()) {
+        for (std::size_t k = 0; k < child.size(); ++k)
+            dropKeys(child[k], parts, i + 1, fmt::format("{}[{}]", path, k), overridden, dropped);
+    } else {
+        dropKeys(child, parts, i + 1, path, overridden, dropped);
+    }
+}
+
 Shot load(YAML::Node root, const std::string& name, const fs::path& baseDir, const std::vector<std::string>& overrides) {
     if (!root.IsDefined() || root.IsNull()) throw ShotError(name + ": the shot file is empty");
     std::map<std::string, std::string> paths;
     for (const auto& o : overrides) paths[applyOverride(root, o, name)] = o;
-    return ShotParser(root, name, baseDir, paths).parse();
+    // A --set that chooses a method (solver.method=dfsph on a WCSPH shot)
+    // drops the file's keys of the other method, each named in a warning;
+    // in the file itself, or given with --set, they stay errors.
+    std::vector<std::string> warnings;
+    for (const auto& [path, text] : paths) {
+        const std::string chosen = text.substr(text.find('=') + 1);
+        for (const auto& k : shotKeyTable().keys()) {
+            if (k.needs.empty() || k.needs.compare(0, path.size() + 1, path + "=") != 0 ||
+                k.needs.substr(path.size() + 1) == chosen)
+                continue;
+            std::vector<std::string> parts;
+            std::stringstream ss(k.path);
+            for (std::string part; std::getline(ss, part, '.');) parts.push_back(part);
+            std::vector<std::string> dropped;
+            dropKeys(root, parts, 0, "", paths, dropped);
+            for (const auto& d : dropped)
+                warnings.push_back(fmt::format("{}: {} is not used: it applies only to {} (--set {})", name, d, k.needs,
+                                               text));
+        }
+    }
+    Shot s = ShotParser(root, name, baseDir, paths).parse();
+    s.warnings.insert(s.warnings.begin(), warnings.begin(), warnings.end());
+    return s;
 }
 
 } // namespace

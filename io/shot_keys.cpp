@@ -54,9 +54,10 @@ std::vector<KeySpec> buildShotKeys() {
     {
         std::string lines;
         for (const auto& m : solverMethods()) lines += fmt::format("{}{}: {}", lines.empty() ? "" : "; ", m.name, m.summary);
-        add("solver.method", V, "name", solverMethodNames(), "wcsph", Sim, "", "the solver (" + lines + ")");
+        add("solver.method", V, "name", solverMethodNames(), "wcsph", Sim, "dfsph", "the solver (" + lines + ")");
     }
-    add("solver.cfl", V, "number", "(0, 1]", "0.4", Sim, "0.3", "dt <= cfl h / (c + |v|max)");
+    add("solver.cfl", V, "number", "(0, 1]", "0.4 (wcsph), 0.2 (dfsph)", Sim, "0.3",
+        "wcsph: dt <= cfl h / (c + |v|max); dfsph: dt <= cfl h / |v|max and <= cfl h / sqrt(max p/rho)");
     add("solver.max_substeps", V, "integer", "[1, 1e8]", "20000", Sim, "30000",
         "substeps per frame before the frame fails (or is stretched)");
     add("solver.max_substeps_policy", V, "name", "error, stretch", "error", Sim, "stretch",
@@ -65,10 +66,35 @@ std::vector<KeySpec> buildShotKeys() {
     add("solver.restitution", V, "number", "[0, 1]", "0", Sim, "0.5", "normal restitution at the domain walls");
     add("solver.wall_ghosts", V, "boolean", "", "true", Sim, "false", "mirror particles behind the walls");
     add("solver.negative_pressure", V, "name", "clamp, allow", "clamp", Sim, "allow",
-        "clamp: p >= 0 (no surface clumping); allow: the seed's p = k (rho - rho0)");
+        "wcsph: clamp: p >= 0 (no surface clumping); allow: the seed's p = k (rho - rho0)");
+    k.back().needs = "solver.method=wcsph";
     add("solver.force_factor", V, "number", "(0, 1]", "0.25", Sim, "0.1", "dt <= force_factor sqrt(h / |a|max)");
     add("solver.viscous_factor", V, "number", "(0, 1]", "0.5", Sim, "0.3", "dt <= viscous_factor h^2 / (15 nu)");
-    add("solver.artificial_viscosity", V, "number", "[0, 1]", "0.05", Sim, "0.1", "Monaghan's alpha");
+    add("solver.artificial_viscosity", V, "number", "[0, 1]", "0.05", Sim, "0.1", "wcsph: Monaghan's alpha");
+    k.back().needs = "solver.method=wcsph";
+    // DFSPH's own keys (sim/dfsph.h): errors under wcsph, as wcsph's under dfsph.
+    add("solver.max_density_error", V, "number", "(0, 0.1]", "0.0005", Sim, "0.001",
+        "dfsph: the density solve stops at this average compression, mean of max(rho/rho0 - 1, 0) (0.0005 = 0.05 %)");
+    k.back().needs = "solver.method=dfsph";
+    add("solver.max_divergence_error", V, "number", "(0, 0.1]", "0.001", Sim, "0.002",
+        "dfsph: the divergence solve stops when the average compression rate would compress this much in one step");
+    k.back().needs = "solver.method=dfsph";
+    add("solver.min_density_iterations", V, "integer", "[0, max_density_iterations]", "2", Sim, "1",
+        "dfsph: Jacobi iterations of the density solve at least");
+    k.back().needs = "solver.method=dfsph";
+    add("solver.max_density_iterations", V, "integer", "[1, 100000]", "100", Sim, "200",
+        "dfsph: at most (a solve stopped there is counted in the log as unconverged)");
+    k.back().needs = "solver.method=dfsph";
+    add("solver.min_divergence_iterations", V, "integer", "[0, max_divergence_iterations]", "1", Sim, "0",
+        "dfsph: Jacobi iterations of the divergence solve at least");
+    k.back().needs = "solver.method=dfsph";
+    add("solver.max_divergence_iterations", V, "integer", "[1, 100000]", "100", Sim, "50", "dfsph: at most");
+    k.back().needs = "solver.method=dfsph";
+    add("solver.max_dt", V, "number", "(0, 1]", "0.005", Sim, "0.002", "dfsph: longest substep [s]");
+    k.back().needs = "solver.method=dfsph";
+    add("solver.xsph", V, "number", "[0, 1]", "0.05", Sim, "0.1",
+        "dfsph: XSPH velocity smoothing per substep (damps the lattice mode neither solve sees; README)");
+    k.back().needs = "solver.method=dfsph";
     add("solver.collider_boundary", V, "boolean", "", "true", Sim, "false",
         "mesh colliders add their solid to density and pressure (false: they only push particles out)");
 
@@ -76,8 +102,9 @@ std::vector<KeySpec> buildShotKeys() {
     add("fluids[].name", V, "name", "unique", "fluid<i>", None, "sea", "for --set fluids.NAME.key and messages");
     add("fluids[].rest_density", V, "number", "> 0", "required", Sim, "998", "rho0 [kg/m^3]");
     add("fluids[].viscosity", V, "number", ">= 0", "required", Sim, "0.01", "dynamic viscosity mu [Pa s]");
-    add("fluids[].stiffness", V, "number", "> 0", "required", Sim, "2000",
-        "k of p = k (rho - rho0) [m^2/s^2] (sound speed sqrt(k))");
+    add("fluids[].stiffness", V, "number", "> 0", "required (wcsph)", Sim, "2000",
+        "wcsph: k of p = k (rho - rho0) [m^2/s^2] (sound speed sqrt(k))");
+    k.back().needs = "solver.method=wcsph";
     block("fluids[].sources", L, "fluid present at t = 0: each item one of box, sphere, mesh");
     block("fluids[].sources[].box", B, "a box filled on the lattice, centred");
     add("fluids[].sources[].box.min", V, "[x, y, z]", "inside the domain", "required", Sim, "[0.1, 0.1, 0.15]",

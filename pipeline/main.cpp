@@ -86,10 +86,11 @@ int runCheck(const Common& c) {
     fmt::print("particles       {}\n", s.particles);
     for (std::size_t i = 0; i < shot.sim.fluids.size(); ++i) {
         const auto& f = shot.sim.fluids[i];
-        fmt::print("  fluid '{}'    {} particles, mass {:.6g} kg, rest density {} kg/m^3, viscosity {} Pa s, "
-                   "stiffness {} m^2/s^2 (sound speed {:.4g} m/s)\n",
-                   f.name, s.particlesPerFluid[i], s.massPerFluid[i], f.restDensity, f.viscosity, f.stiffness,
-                   std::sqrt(f.stiffness));
+        fmt::print("  fluid '{}'    {} particles, mass {:.6g} kg, rest density {} kg/m^3, viscosity {} Pa s{}\n", f.name,
+                   s.particlesPerFluid[i], s.massPerFluid[i], f.restDensity, f.viscosity,
+                   shot.sim.solver.method == "wcsph"
+                       ? fmt::format(", stiffness {} m^2/s^2 (sound speed {:.4g} m/s)", f.stiffness, std::sqrt(f.stiffness))
+                       : "");
     }
     if (s.emittedMax)
         fmt::print("  emitters      {} emitter(s), up to {} particles alive at once\n", shot.sim.scene.emitters.size(),
@@ -111,6 +112,18 @@ int runCheck(const Common& c) {
                    c.motion.animated() ? " (animated)" : "", c.restitution, c.friction);
     if (!shot.sim.scene.forces.empty()) fmt::print("forces          {}\n", shot.sim.scene.forces.size());
     if (shot.sim.scene.openFaces) fmt::print("open faces      mask {:#04x}: fluid crossing them is removed\n", shot.sim.scene.openFaces);
+    {
+        const SolverParams& sp = shot.sim.solver;
+        if (sp.method == "dfsph")
+            fmt::print("solver          dfsph: density solve to {:g} % average compression ({}-{} iterations), "
+                       "divergence to {:g} % per step ({}-{}), steps <= {:g} s, xsph {:g}\n",
+                       100 * sp.maxDensityError, sp.minDensityIterations, sp.maxDensityIterations,
+                       100 * sp.maxDivergenceError, sp.minDivergenceIterations, sp.maxDivergenceIterations, sp.maxDt,
+                       sp.xsph);
+        else
+            fmt::print("solver          wcsph: cfl {:g}, artificial viscosity {:g}, negative pressure {}\n", sp.cfl,
+                       sp.artificialViscosity, sp.negativePressure == NegativePressure::Clamp ? "clamped" : "allowed");
+    }
     fmt::print("spacing         {} m\n", shot.sim.particleSpacing);
     fmt::print("kernel radius   {:.6g} m ({} x spacing)\n", s.kernelRadius, shot.sim.solver.kernelRatio);
     fmt::print("time step       ~{:.4g} s at rest (~{:.1f} substeps per frame)\n", s.estimatedDtSeconds,

@@ -39,7 +39,8 @@ const KeyTable& studyKeyTable() {
          "the reference scene"},
         {"base", KeyKind::Value, "path", "a shot file", "required", N, "", "shot whose fluid 0, solver and spacing are used"},
         {"set", KeyKind::Value, "list of key.path=value", "", "[]", N, "", "overrides for every run"},
-        {"vary", KeyKind::Value, "map key.path: [values]", "non-empty", "required", N, "", "the grid"},
+        {"vary", KeyKind::Value, "map key.path: [values], or a list of them", "non-empty", "required", N, "",
+         "the grid (a list: several grids, one after the other)"},
         {"output", KeyKind::Value, "path", "", "required", N, "", "folder for study.csv and study.png"},
         {"validation", KeyKind::Value, "path", "", "../../tests/data/validation", N, "",
          "Martin & Moyce CSVs (dam_break)"},
@@ -58,18 +59,30 @@ std::string errorMeasure(const std::string& scene) {
 } // namespace
 
 std::vector<std::vector<std::string>> StudySpec::points() const {
-    std::vector<std::vector<std::string>> out{{}};
-    for (const auto& [key, values] : vary) {
-        std::vector<std::vector<std::string>> next;
-        for (const auto& p : out)
-            for (const auto& v : values) {
-                auto q = p;
-                q.push_back(key + "=" + v);
-                next.push_back(q);
-            }
-        out = next;
+    std::vector<std::vector<std::string>> all;
+    for (const Grid& grid : grids) {
+        std::vector<std::vector<std::string>> out{{}};
+        for (const auto& [key, values] : grid) {
+            std::vector<std::vector<std::string>> next;
+            for (const auto& p : out)
+                for (const auto& v : values) {
+                    auto q = p;
+                    q.push_back(key + "=" + v);
+                    next.push_back(q);
+                }
+            out = next;
+        }
+        all.insert(all.end(), out.begin(), out.end());
     }
-    return out;
+    return all;
+}
+
+std::vector<std::string> StudySpec::variedKeys() const {
+    std::vector<std::string> keys;
+    for (const Grid& grid : grids)
+        for (const auto& kv : grid)
+            if (std::find(keys.begin(), keys.end(), kv.first) == keys.end()) keys.push_back(kv.first);
+    return keys;
 }
 
 StudySpec loadStudy(const fs::path& file) {
@@ -91,17 +104,26 @@ StudySpec loadStudy(const fs::path& file) {
         }
     }
     const YAML::Node vary = r.value(root, "", "vary", true);
-    if (!vary.IsMap() || vary.size() == 0)
-        r.fail(vary, "vary", fmt::format("wrong type (got {}, expected a map of key.path: [values, ...])", YamlReader::show(vary)));
-    for (auto it = vary.begin(); it != vary.end(); ++it) {
-        const std::string key = it->first.Scalar();
-        if (!it->second.IsSequence() || it->second.size() == 0)
-            r.fail(it->second, "vary." + key, fmt::format("wrong type (got {}, expected a non-empty list of values)", YamlReader::show(it->second)));
-        std::vector<std::string> values;
-        const YAML::Node seq = it->second;
-        for (std::size_t i = 0; i < seq.size(); ++i) values.push_back(flowText(seq[i]));
-        s.vary.emplace_back(key, values);
-    }
+    auto grid = [&](const YAML::Node& g, const std::string& at) {
+        if (!g.IsMap() || g.size() == 0)
+            r.fail(g, at, fmt::format("wrong type (got {}, expected a map of key.path: [values, ...]{})",
+                                      YamlReader::show(g), at == "vary" ? " or a list of such maps" : ""));
+        StudySpec::Grid out;
+        for (auto it = g.begin(); it != g.end(); ++it) {
+            const std::string key = it->first.Scalar();
+            if (!it->second.IsSequence() || it->second.size() == 0)
+                r.fail(it->second, at + "." + key, fmt::format("wrong type (got {}, expected a non-empty list of values)", YamlReader::show(it->second)));
+            std::vector<std::string> values;
+            const YAML::Node seq = it->second;
+            for (std::size_t i = 0; i < seq.size(); ++i) values.push_back(flowText(seq[i]));
+            out.emplace_back(key, values);
+        }
+        s.grids.push_back(std::move(out));
+    };
+    if (vary.IsSequence() && vary.size() > 0)
+        for (std::size_t i = 0; i < vary.size(); ++i) grid(vary[i], fmt::format("vary[{}]", i));
+    else
+        grid(vary, "vary");
     s.outputDir = (dir / r.string(root, "", "output", "", true)).lexically_normal();
     s.validationDir = (dir / r.string(root, "", "validation", "../../tests/data/validation")).lexically_normal();
     r.checkAllUsed(root);
@@ -297,7 +319,8 @@ int runStudy(const StudySpec& spec, const StudyOptions& opt) {
         csv += ',';
         csv += csvField(v);
     };
-    for (const auto& kv : spec.vary) cell(kv.first);
+    const std::vector<std::string> varied = spec.variedKeys();
+    for (const auto& key : varied) cell(key);
     csv += ",status,particles,substeps,wall_seconds,peak_rss_mib,error";
     for (const auto& e : extra) cell(e);
     csv += ",pareto,error_measure\n";
@@ -309,7 +332,12 @@ int runStudy(const StudySpec& spec, const StudyOptions& opt) {
         const json& r = rows[k];
         csv += csvField(spec.name);
         cell(spec.scene);
-        for (const auto& s : pts[k]) cell(s.substr(s.find('=') + 1));
+        for (const auto& key : varied) {  // empty where this point's grid does not vary the key
+            std::string v;
+            for (const auto& s : pts[k])
+                if (s.compare(0, key.size() + 1, key + "=") == 0) v = s.substr(key.size() + 1);
+            cell(v);
+        }
         cell(r["status"].get<std::string>());
         for (const char* key : {"particles", "substeps", "wall_seconds", "peak_rss_mib", "error"}) cell(num(r, key));
         for (const auto& e : extra) cell(num(r, e));

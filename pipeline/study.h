@@ -15,6 +15,8 @@
 ///   vary:                            # the grid: every combination, in order
 ///     particle_spacing: [0.004, 0.003]
 ///     solver.cfl: [0.2, 0.4]
+///   (or a list of such grids, run one after the other: a grid per solver
+///   method, each with the keys of its own method)
 ///   output: ../../out/studies/x      # study.csv, study.png
 ///   validation: ../../tests/data/validation   # Martin & Moyce CSVs (dam_break)
 #pragma once
@@ -32,10 +34,14 @@ struct StudySpec {
     std::string scene;
     std::filesystem::path baseShot;
     std::vector<std::string> sets;
-    std::vector<std::pair<std::string, std::vector<std::string>>> vary;
+    using Grid = std::vector<std::pair<std::string, std::vector<std::string>>>;
+    std::vector<Grid> grids;  ///< `vary`: one grid, or a list of them
+    /// The keys the grids vary, in first-seen order (the CSV's columns).
+    std::vector<std::string> variedKeys() const;
     std::filesystem::path outputDir;
     std::filesystem::path validationDir;
-    /// Every combination of `vary`, as --set strings (first key slowest).
+    /// Every combination of each grid, grid after grid, as --set strings
+    /// (first key slowest).
     std::vector<std::vector<std::string>> points() const;
 };
 

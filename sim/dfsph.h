@@ -62,15 +62,16 @@
 /// Kernel: the cubic spline for W and grad W (kernels.h); the viscosity is
 /// the seed's viscosity-kernel Laplacian, explicit, as in WCSPH.
 ///
-/// Status: NOT registered as a shot method yet. Deterministic across thread
-/// counts, resumable bitwise, momentum-conserving, and a water column holds
-/// 0.05 % average compression with its lower-half pressure within 1.9 % of
-/// rho0 g d (tests/sim/test_dfsph.cpp); in a collider tank 0.064 % with
-/// its layers 90-120 Pa above rho0 g d. Missing for a shot method (issue
-/// 11): rest in the issue's sense (15 mm/s largest speed after 1 s in the
-/// box, ~60 mm/s in the tank), the tank's layer pressure, and speed: ~50
-/// Jacobi iterations per step at rest and ~10 in a dam break make it slower
-/// than WCSPH at equal compression on the scenes measured (README).
+/// Status: a shot method (`solver.method: dfsph`, keys in io/shot_keys.cpp).
+/// Deterministic across thread counts, resumable bitwise, momentum-
+/// conserving, and a water column holds 0.05 % average compression with
+/// its lower-half pressure within 1.9 % of rho0 g d (tests/sim/test_dfsph.cpp);
+/// in a collider tank 0.064 % with its layers 90-120 Pa above rho0 g d.
+/// Short of issue 11 (README): rest in the issue's sense (15 mm/s largest
+/// speed after 1 s in the box, ~60 mm/s in the tank), the tank's layer
+/// pressure, and speed: ~50 Jacobi iterations per step at rest and ~10 in a
+/// dam break make it slower than WCSPH at equal compression on the scenes
+/// measured.
 #pragma once
 
 #include "kernels.h"

@@ -132,7 +132,7 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
         for (int a = 0; a < 3; ++a) p.domain.min[a] -= float(8 * s), p.domain.max[a] += float(8 * s);
     }
     uint32_t id = 0;
-    auto solver = d.create ? d.create(p, buildInitialParticles(p, id)) : makeSolver(p, buildInitialParticles(p, id));
+    auto solver = makeSolver(p, buildInitialParticles(p, id));
     const double rho0 = p.fluids[0].restDensity, g = g3(p.gravity);
     HydrostaticResult r;
     r.particles = solver->particles().size();

@@ -73,9 +73,6 @@ struct HydrostaticSetup {
     double settleSeconds = 0.5, averageSeconds = 1.2, sampleSeconds = 0.01;
     double minViscosity = 0.5;
     SimParams base;
-    /// How the solver is made; empty: makeSolver (the registry). Lets a
-    /// method that is not registered yet (DFSPH) run the same measure.
-    std::function<std::unique_ptr<FluidSolver>(const SimParams&, ParticleFrame)> create;
     /// Set: the column stands in a collider tank instead of the domain box:
     /// tank(cavity) is the solid whose open-topped cavity is the box the
     /// column otherwise fills (walls and floor of the domain then 8

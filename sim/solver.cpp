@@ -1,5 +1,6 @@
 #include "solver.h"
 
+#include "dfsph.h"
 #include "wcsph.h"
 
 namespace sphfx {
@@ -14,8 +15,10 @@ std::unique_ptr<FluidSolver> create(const SimParams& p, ParticleFrame initial, u
 const std::vector<SolverMethod>& solverMethods() {
     static const std::vector<SolverMethod> methods = {
         {"wcsph", "weakly compressible SPH (Mueller et al. 2003): p = k (rho - rho0), explicit", &create<WcsphSolver>},
-        // "dfsph" (DfsphSolver, dfsph.h) is not registered yet: a resting
-        // column does not settle (issue 11; tests/sim/test_dfsph.cpp).
+        {"dfsph",
+         "divergence-free SPH (Bender & Koschier 2015): pressure solved to max_density_error, steps from the flow "
+         "speed",
+         &create<DfsphSolver>},
     };
     return methods;
 }

@@ -77,6 +77,7 @@ fs::path shotDir() {
 
 Shot load(const std::vector<std::string>& sets = {}) { return loadShot(shotDir() / "shot.yaml", sets); }
 
+
 std::string shotError(const std::string& yaml) {
     std::ofstream(shotDir() / "bad.yaml") << yaml;
     try {
@@ -91,6 +92,7 @@ std::string shotError(const std::string& yaml) {
 std::string setPath(const std::string& concrete) {
     return std::regex_replace(concrete, std::regex(R"(\[([0-9]+)\])"), ".$1");
 }
+
 
 std::string valueOf(const Shot& s, const std::string& path) {
     for (const auto& k : s.keys)
@@ -197,8 +199,7 @@ TEST(ShotKeys, WalkingTheTableEveryKeyInvalidatesExactlyItsStages) {
         }
         ++walked;
     }
-    // Keys with only one valid value today (a second solver adds one).
-    EXPECT_EQ(noExample, std::vector<std::string>{"solver.method"});
+    EXPECT_EQ(noExample, std::vector<std::string>{});
     std::size_t values = 0;
     for (const auto& k : shotKeyTable().keys()) values += k.kind == KeyKind::Value;
     std::printf("key table: %zu keys (%zu values), %d walked, %zu without a second value\n",
@@ -271,6 +272,57 @@ TEST(ShotKeys, AKeyNobodyReadsIsAnErrorInEveryBlock) {
     for (const auto& u : unknown) {
         const std::string e = shotError(with(u.from, u.to));
         EXPECT_NE(e.find(u.key), std::string::npos) << u.key << " -> " << e;
+    }
+}
+
+// The issue's rule: keys of one solver method are errors under the other,
+// named by file, line and key; stiffness is not required under dfsph.
+TEST(ShotKeys, AMethodsOwnKeysAreErrorsUnderTheOtherMethod) {
+    auto in = [](std::string s, const std::string& from, const std::string& to) {
+        const auto at = s.find(from);
+        EXPECT_NE(at, std::string::npos) << from;
+        return s.replace(at, from.size(), to);
+    };
+    auto with = [&](const std::string& from, const std::string& to) { return in(kEverything, from, to); };
+    const std::string stiff = shotError(with("fps: 24\n", "fps: 24\nsolver: {method: dfsph}\n"));
+    EXPECT_NE(stiff.find("bad.yaml:14:16: fluids[0].stiffness: applies only to solver.method: wcsph (the shot's "
+                         "solver.method is dfsph)"),
+              std::string::npos)
+        << stiff;
+    const std::string maxErr = shotError(with("fps: 24\n", "fps: 24\nsolver: {max_density_error: 0.001}\n"));
+    EXPECT_NE(maxErr.find("bad.yaml:3:29: solver.max_density_error: applies only to solver.method: dfsph (the shot's "
+                          "solver.method is wcsph)"),
+              std::string::npos)
+        << maxErr;
+    const std::string av =
+        shotError(with("fps: 24\n", "fps: 24\nsolver: {method: dfsph, artificial_viscosity: 0.1}\n"));
+    EXPECT_NE(av.find("solver.artificial_viscosity: applies only to solver.method: wcsph"), std::string::npos) << av;
+    // without stiffness a dfsph shot loads, a wcsph one names the missing key
+    const std::string noStiffness = with("    stiffness: 1000\n", "");
+    EXPECT_EQ(shotError(in(noStiffness, "fps: 24\n", "fps: 24\nsolver: {method: dfsph, max_dt: 0.002}\n")), "");
+    EXPECT_NE(shotError(noStiffness).find("fluids[0].stiffness: missing required key"), std::string::npos);
+    const Shot d = load({"solver.method=dfsph", "solver.max_dt=0.002", "solver.max_density_iterations=1"});
+    EXPECT_EQ(d.sim.solver.method, "dfsph");
+    EXPECT_EQ(d.sim.solver.maxDt, 0.002);
+    EXPECT_EQ(d.sim.solver.cfl, 0.2);  // dfsph's default
+    EXPECT_EQ(d.sim.solver.maxDensityIterations, 1);
+    EXPECT_EQ(d.sim.solver.minDensityIterations, 1);  // the default 2 follows the maximum down
+    EXPECT_EQ(load().sim.solver.cfl, 0.4);
+    // --set solver.method=dfsph on this WCSPH shot drops its stiffness, saying so
+    EXPECT_EQ(d.warnings.size(), load().warnings.size() + 1);
+    EXPECT_NE(d.warnings.at(0).find("shot.yaml: fluids[0].stiffness (line 13) is not used: it applies only to "
+                                    "solver.method=wcsph (--set solver.method=dfsph)"),
+              std::string::npos)
+        << d.warnings.at(0);
+    // given with --set too, it stays an error
+    EXPECT_THROW(load({"solver.method=dfsph", "fluids.water.stiffness=500"}), ShotError);
+    try {
+        load({"solver.method=dfsph", "solver.max_density_iterations=3", "solver.min_density_iterations=4"});
+        ADD_FAILURE() << "a minimum above the maximum was accepted";
+    } catch (const ShotError& e) {
+        EXPECT_NE(std::string(e.what()).find("solver.min_density_iterations: out of range (got 4, expected in [0, 3])"),
+                  std::string::npos)
+            << e.what();
     }
 }
 

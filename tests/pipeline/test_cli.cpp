@@ -217,6 +217,35 @@ TEST(Cli, CheckPrintsResolvedParameters) {
     fs::remove_all(d);
 }
 
+// The incompressible solver chosen on the command line for a WCSPH shot:
+// check names it and its stopping rule, drops the stiffness with a warning,
+// estimates its step from the column's height (sqrt(g H), not the sound
+// speed); sim runs it; a stiffness given with --set under dfsph is exit 2.
+TEST(Cli, DfsphChosenWithSetOnAWcsphShot) {
+    const fs::path d = makeShot("dfsph");
+    const std::string shot = (d / "shot.yaml").string();
+    const CmdResult c = run("check " + shot + " --set solver.method=dfsph");
+    ASSERT_EQ(c.code, 0) << c.out;
+    EXPECT_NE(c.out.find("solver          dfsph: density solve to 0.05 % average compression"), std::string::npos)
+        << c.out;
+    EXPECT_NE(c.out.find("fluids[0].stiffness (line 10) is not used: it applies only to solver.method=wcsph"),
+              std::string::npos)
+        << c.out;
+    EXPECT_EQ(c.out.find("sound speed"), std::string::npos) << c.out;
+    // h = 0.01, column 0.06 m: cfl 0.2 h / sqrt(9.81 x 0.06) = 2.6 ms
+    EXPECT_NE(c.out.find("time step       ~0.002607 s"), std::string::npos) << c.out;
+    const CmdResult r = run("sim " + shot + " --set solver.method=dfsph -q");
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_TRUE(fs::exists(d / "out/cache/particles.0003.vdb"));
+    const CmdResult bad = run("check " + shot + " --set solver.method=dfsph --set fluids.water.stiffness=300");
+    EXPECT_EQ(bad.code, 2) << bad.out;
+    EXPECT_NE(bad.out.find("fluids[0].stiffness: applies only to solver.method: wcsph (the shot's solver.method is "
+                           "dfsph)"),
+              std::string::npos)
+        << bad.out;
+    fs::remove_all(d);
+}
+
 TEST(Cli, FailedFrameExitsThreeAndKeepsEarlierFrames) {
     const fs::path d = makeShot("fail", "solver: {max_substeps: 3}\n");
     const CmdResult r = run("sim " + (d / "shot.yaml").string());

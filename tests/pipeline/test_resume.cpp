@@ -9,6 +9,7 @@
 #include "surface_stage.h"
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include <signal.h>
 #include <sys/wait.h>
@@ -81,6 +82,36 @@ TEST(Resume, FromACheckpointIsBitwiseTheUninterruptedRun) {
     const SimStageResult again = runSimStage(shot, quiet());
     EXPECT_EQ(again.framesWritten, 0);
     EXPECT_EQ(again.framesUpToDate, 8);
+    fs::remove_all(d);
+}
+
+// The same for DFSPH, whose warm-start pressures are checkpointed state
+// (ParticleFrame::state): frames resumed at frame 4 are the uninterrupted
+// run's bit for bit, and one thread's run is two threads' (the whole stage:
+// the density solve's stopping rule sums exactly, sph_core.h).
+TEST(Resume, DfsphFromACheckpointIsBitwiseTheUninterruptedRunOnAnyThreadCount) {
+    const fs::path d = makeShot("dfsph");
+    const Shot shot = loadShot(d / "shot.yaml", {"solver.method=dfsph"});
+    tbb::task_arena(2).execute([&] { runSimStage(shot, quiet()); });
+    const auto reference = cacheHashes(shot);
+    fs::remove_all(d / "out");
+    tbb::task_arena(1).execute([&] { runSimStage(shot, quiet()); });
+    EXPECT_EQ(cacheHashes(shot), reference) << "1 thread differs from 2";
+    fs::remove_all(d / "out");
+    SimStageOptions part = quiet();
+    part.frames = std::vector<int>{1, 2, 3, 4};
+    tbb::task_arena two(2);
+    two.execute([&] { runSimStage(shot, part); });
+    SimStageResult r;
+    two.execute([&] { r = runSimStage(shot, quiet()); });
+    EXPECT_EQ(r.resumedFromFrame, 4);
+    EXPECT_EQ(r.framesWritten, 4);
+    EXPECT_EQ(cacheHashes(shot), reference) << "resumed at frame 4 differs";
+    // the log carries both solves' iterations and residuals per frame
+    std::ifstream log(shot.logPath());
+    const std::string all((std::istreambuf_iterator<char>(log)), {});
+    for (const char* key : {"\"density_solve\"", "\"divergence_solve\"", "\"iterations_mean\"", "\"error_last\""})
+        EXPECT_NE(all.find(key), std::string::npos) << key;
     fs::remove_all(d);
 }
 

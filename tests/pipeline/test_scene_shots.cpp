@@ -34,11 +34,12 @@ std::map<int, uint64_t> cacheHashes(const Shot& s) {
 
 // configs/torus_box.yaml at 3 cm spacing: no cached particle is ever inside
 // the torus (analytic distance, tilted and moved as in the shot), none is lost.
-TEST(SceneShots, TorusBoxKeepsTheWaterOutOfTheTorus) {
-    const fs::path out = fs::temp_directory_path() / ("sphfx_torus_" + std::to_string(::getpid()));
+static void torusKeepsTheWaterOut(const std::string& method, std::vector<std::string> sets) {
+    const fs::path out = fs::temp_directory_path() / ("sphfx_torus_" + method + std::to_string(::getpid()));
     const float s = 0.03f;
-    const Shot shot = loadShot(fs::path(SPHFX_CONFIGS_DIR) / "torus_box.yaml",
-                               {"particle_spacing=0.03", "frames=1-19", "output=" + out.string(), "fluids.water.stiffness=600"});
+    for (const char* k : {"particle_spacing=0.03", "frames=1-19"}) sets.push_back(k);
+    sets.push_back("output=" + out.string());
+    const Shot shot = loadShot(fs::path(SPHFX_CONFIGS_DIR) / "torus_box.yaml", sets);
     runSimStage(shot, quiet());
     float R[3][3];
     const float rot[3] = {15, 0, 0};
@@ -60,8 +61,8 @@ TEST(SceneShots, TorusBoxKeepsTheWaterOutOfTheTorus) {
             contacts += dist < 0.6 * s;
         }
     }
-    std::printf("torus_box at 3 cm: %zu particles, min distance to the torus %.3f spacings, %llu particle-frames in contact\n",
-                n0, worst / s, (unsigned long long)contacts);
+    std::printf("%s torus_box at 3 cm: %zu particles, min distance to the torus %.3f spacings, %llu particle-frames in contact\n",
+                method.c_str(), n0, worst / s, (unsigned long long)contacts);
     EXPECT_GT(contacts, 100u);       // the water did reach the torus
     EXPECT_GE(worst, -0.1 * s);      // and never went in (facets: < 0.03 s off the analytic torus)
     // the log records collisions
@@ -69,6 +70,12 @@ TEST(SceneShots, TorusBoxKeepsTheWaterOutOfTheTorus) {
     std::string all((std::istreambuf_iterator<char>(log)), {});
     EXPECT_NE(all.find("\"collisions\":"), std::string::npos);
     fs::remove_all(out);
+}
+
+TEST(SceneShots, TorusBoxKeepsTheWaterOutOfTheTorus) { torusKeepsTheWaterOut("wcsph", {"fluids.water.stiffness=600"}); }
+
+TEST(SceneShots, DfsphTorusBoxKeepsTheWaterOutOfTheTorus) {
+    torusKeepsTheWaterOut("dfsph", {"solver.method=dfsph"});
 }
 
 namespace {

@@ -120,3 +120,43 @@ TEST(Study, DamBreakPointComparesAgainstAllThreeDigitisations) {
     EXPECT_LT(err, 0.15);  // coarse (10 particles across the column), still within 15 %
     fs::remove_all(d);
 }
+
+// `vary` as a list of grids: one per solver method, each with its own keys
+// (fluids.water.stiffness is WCSPH's, max_density_error DFSPH's), in one
+// study and one CSV; a DFSPH point runs the dam break through the registry.
+TEST(Study, AListOfGridsRunsBothSolversInOneStudy) {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_study_grids_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    std::ofstream(d / "study.yaml") << "scene: dam_break\nbase: " << SPHFX_CONFIGS_DIR << R"(/dam_break.yaml
+set: [solver.max_substeps=100000, particle_spacing=0.005]
+vary:
+  - {solver.method: [wcsph], fluids.water.stiffness: [100, 400]}
+  - {solver.method: [dfsph], solver.max_density_error: [0.001]}
+output: out
+validation: )" << SPHFX_VALIDATION_DIR << "\n";
+    const StudySpec spec = loadStudy(d / "study.yaml");
+    ASSERT_EQ(spec.points().size(), 3u);
+    EXPECT_EQ(spec.points()[2], (std::vector<std::string>{"solver.method=dfsph", "solver.max_density_error=0.001"}));
+    EXPECT_EQ(spec.variedKeys(),
+              (std::vector<std::string>{"solver.method", "fluids.water.stiffness", "solver.max_density_error"}));
+    const std::string json = runStudyPoint(spec, 2);
+    const auto at = json.find("\"error\":");
+    ASSERT_NE(at, std::string::npos) << json;
+    const double err = std::stod(json.substr(at + 8));
+    std::printf("dfsph dam break at 5 mm (800 particles): mean RMS %.4f\n", err);
+    EXPECT_GT(err, 0.0);
+    EXPECT_LT(err, 0.15);  // the WCSPH point's bound above
+    // a grid that gives stiffness under dfsph is refused before anything runs
+    std::ofstream(d / "bad.yaml") << "scene: dam_break\nbase: " << SPHFX_CONFIGS_DIR
+                                  << "/dam_break.yaml\nvary:\n  - {solver.method: [dfsph], fluids.water.stiffness: [100]}\n"
+                                  << "output: out\n";
+    try {
+        loadStudy(d / "bad.yaml");
+        ADD_FAILURE() << "stiffness under dfsph was accepted";
+    } catch (const ShotError& e) {
+        EXPECT_NE(std::string(e.what()).find("fluids[0].stiffness: applies only to solver.method: wcsph"),
+                  std::string::npos)
+            << e.what();
+    }
+    fs::remove_all(d);
+}

@@ -1,6 +1,7 @@
-// DFSPH (not yet a shot method: dfsph.h says why): determinism across
-// thread counts, the stopping rule in a short dam break, momentum, a lone
-// particle. The hydrostatic and Martin & Moyce tests come with the fix.
+// DFSPH (solver.method: dfsph): determinism across thread counts, the
+// stopping rule in a short dam break, momentum, a lone particle, the
+// hydrostatic column in the domain box and in a collider tank. Martin &
+// Moyce: test_dam_break; the torus and resume: tests/pipeline.
 #include "dfsph.h"
 #include "reference_scenes.h"
 #include "solver.h"
@@ -112,7 +113,6 @@ TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
     h.base = dfsphWater(box(0, 0, 0, 1, 1, 1), 0.006f, 0.001f);
     h.minViscosity = 0;
     h.averageSeconds = 0.5;
-    h.create = make;
     const HydrostaticResult r = runHydrostatic(h);
     EXPECT_EQ(r.unconvergedSolves, 0);
     EXPECT_LE(r.averageCompression, 0.001);
@@ -143,7 +143,6 @@ TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
     h.base = dfsphWater(box(0, 0, 0, 1, 1, 1), 0.006f, 0.001f);
     h.minViscosity = 0;
     h.averageSeconds = 0.5;
-    h.create = make;
     h.tank = [](const Box3& cavity) { return std::make_shared<test::TankField>(cavity, 0.018f); };
     const HydrostaticResult r = runHydrostatic(h);
     std::printf("dfsph tank: average compression %.4f%%, largest %.3f%%, worst lower-half layer pressure %.2f%% "
