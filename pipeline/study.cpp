@@ -179,6 +179,9 @@ std::string runStudyPoint(const StudySpec& spec, std::size_t k) {
                                       spec.validationDir.string()));
         r["error"] = sumShift / n;
         r["rms_unshifted"] = sumRaw / n;
+        r["average_compression"] = res.averageCompression;
+        r["largest_compression"] = res.largestCompression;
+        r["simulated_seconds"] = res.simulatedSeconds;
         counts(res);
     } else if (spec.scene == "hydrostatic") {
         HydrostaticSetup h;
@@ -188,6 +191,9 @@ std::string runStudyPoint(const StudySpec& spec, std::size_t k) {
         r["pressure_max"] = res.pressureMaxError;
         r["density_mean"] = res.meanDensityError;
         r["density_max"] = res.maxDensityError;
+        r["average_compression"] = res.averageCompression;
+        r["largest_compression"] = res.largestCompression;
+        r["final_max_speed"] = res.finalMaxSpeed;
         counts(res);
     } else {
         CouetteSetup c;

@@ -75,10 +75,14 @@ DamBreakResult runDamBreak(const DamBreakSetup& d) {
     for (double T = 0; T <= d.maxT + 1e-9; T += d.sampleT) {
         const FrameStats st = solver->advanceTo(T / tScale, 0);
         r.substeps += st.substeps;
+        r.averageCompression += st.averageCompression;
+        r.largestCompression = std::max(r.largestCompression, st.maxDensityError);
+        r.simulatedSeconds = T / tScale;
         r.front.T.push_back(T);
         r.front.Z.push_back(surgeFrontX(solver->particles(), float(s), 0.0, d.depthLayers) / a);
     }
     r.wallSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!r.front.T.empty()) r.averageCompression /= double(r.front.T.size());
     return r;
 }
 

@@ -42,6 +42,9 @@ struct DamBreakSetup {
 
 struct DamBreakResult {
     SeriesTZ front;
+    double averageCompression = 0;  ///< mean over the samples of FrameStats::averageCompression
+    double largestCompression = 0;  ///< max over the samples of FrameStats::maxDensityError
+    double simulatedSeconds = 0;
     std::size_t particles = 0;
     long substeps = 0;
     double wallSeconds = 0;

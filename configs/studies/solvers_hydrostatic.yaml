@@ -1,6 +1,6 @@
 # Hydrostatic column (12 cm deep) at rest with both solvers: pressure
 # against rho0 g d by layer (lower half) and density error; WCSPH over
-# stiffness, DFSPH over its stopping rule, at two resolutions.
+# stiffness, DFSPH over its time step, at two resolutions.
 name: solvers_hydrostatic
 scene: hydrostatic
 base: ../dam_break.yaml
@@ -11,5 +11,5 @@ vary:
     fluids.water.stiffness: [400, 1600]
   - particle_spacing: [0.008, 0.006]
     solver.method: [dfsph]
-    solver.max_density_error: [0.001, 0.0005]
+    solver.cfl: [0.1, 0.2]
 output: ../../out/studies/solvers_hydrostatic

@@ -220,6 +220,51 @@ TEST(Extremes, ParticlesStartingInsideAColliderAreRemoved) {
     EXPECT_EQ(all - kept, std::size_t(6 * 8 * 3));
 }
 
+// The rows of the matrix that apply to DFSPH (no stiffness: its step
+// follows the flow and the pressure's wave speed; one particle and none:
+// Dfsph.EmptyAndSingleParticleRun), each held to the same
+// rule as WCSPH's: finite, inside the box, speed below 3 x free fall from
+// the column's top, rho/rho0 - 1 below 0.5.
+namespace {
+SimParams dfsph(SimParams p) {
+    p.solver.method = "dfsph";
+    p.solver.cfl = 0.2;  // the shot default under dfsph
+    return p;
+}
+} // namespace
+
+TEST(Extremes, DfsphLargestAllowedCflStaysStable) {
+    const double a = 0.04, s = a / across();
+    SimParams p = dfsph(column(a, s, 0.f, 0.001f));
+    p.solver.cfl = 1.0;  // the shot file refuses more
+    expectStable(runFor(p, 0.1), a, "dfsph cfl 1.0");
+}
+
+TEST(Extremes, DfsphZeroAndHugeViscosity) {
+    const double a = 0.04, s = a / across();
+    expectStable(runFor(dfsph(column(a, s, 0.f, 0.f)), 0.1), a, "dfsph viscosity 0");
+    const Outcome o = runFor(dfsph(column(a, s, 0.f, 100.f)), 0.02);
+    expectStable(o, a, "dfsph viscosity 100 Pa s");
+    const double h = 2 * s, dtVisc = 0.5 * h * h / (15 * 0.1);
+    EXPECT_GE(o.substeps, long(0.02 / dtVisc));  // the viscous limit applies to both solvers
+}
+
+TEST(Extremes, DfsphSameShotInMillimetresAndMetresScales) {
+    // Froude similarity needs every time scale to follow sqrt(L / g):
+    // max_dt (seconds) scaled with it too.
+    const double aSmall = 0.004, aLarge = 4.0;
+    auto run = [&](double a) {
+        SimParams p = dfsph(column(a, a / across(), 0.f, 0.f));
+        p.solver.maxDt = 0.005 * std::sqrt(a / 0.04);
+        return runFor(p, 0.3 * std::sqrt(a / 0.04));
+    };
+    const Outcome small = run(aSmall), large = run(aLarge);
+    expectStable(small, aSmall, "dfsph 4 mm column");
+    expectStable(large, aLarge, "dfsph 4 m column");
+    EXPECT_NEAR(small.frontZ, large.frontZ, 0.05 * large.frontZ);
+    EXPECT_GT(large.frontZ, 1.5);  // it did flow
+}
+
 // Refused up front by the shot reader (and so by `sphfx check`), with the
 // reason: a fluid block larger than the domain, a CFL number above 1.
 TEST(Extremes, ImpossibleShotsAreRefusedBeforeRunning) {

@@ -79,9 +79,14 @@ TEST(Track, InterpolatesLinearlyAndHoldsOutside) {
 // A paddle spinning in a tank for a few hundred substeps: no particle gets
 // closer than -0.1 spacing to it (inside), none is lost after the start,
 // and the fluid is dragged round in the paddle's sense.
-TEST(Collider, SpinningPaddleNeverPenetratedAndVolumeKept) {
+namespace {
+void spinningPaddle(const std::string& method) {
     const float s = 0.005f;
     SimParams p = water(box(0, 0, 0, 0.16f, 0.12f, 0.16f), s);
+    if (method == "dfsph") {
+        p.solver.method = "dfsph";
+        p.solver.cfl = 0.2;
+    }
     p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.16f, 0.07f, 0.16f));
     ColliderParams c;
     c.shape = std::make_shared<BoxField>(std::array<float, 3>{0.08f, 0.05f, 0.08f},
@@ -103,11 +108,11 @@ TEST(Collider, SpinningPaddleNeverPenetratedAndVolumeKept) {
         worst = std::min(worst, minDistance(solver->particles(), c, k * 1e-3));
     }
     const ParticleFrame& f = solver->particles();
-    std::printf("paddle: %zu particles (%llu removed inside at t=0), %d substeps, %llu collisions, min distance %.3f s\n",
-                f.size(), (unsigned long long)removedAtStart, substeps, (unsigned long long)hits, worst / s);
+    std::printf("%s paddle: %zu particles (%llu removed inside at t=0), %d substeps, %llu collisions, min distance %.3f s\n",
+                method.c_str(), f.size(), (unsigned long long)removedAtStart, substeps, (unsigned long long)hits, worst / s);
     EXPECT_GT(removedAtStart, 0u);  // the fill box overlapped the paddle
     EXPECT_EQ(f.size(), n0);
-    EXPECT_GE(substeps, 300);
+    EXPECT_GE(substeps, method == "dfsph" ? 150 : 300);  // dfsph: at least one step per frame
     EXPECT_GT(hits, 1000u);
     EXPECT_GE(worst, -0.1f * s);
     // angular momentum about the axis: the paddle turns +y (x -> -z)
@@ -118,6 +123,13 @@ TEST(Collider, SpinningPaddleNeverPenetratedAndVolumeKept) {
     }
     EXPECT_GT(L, 0.0);
 }
+} // namespace
+
+TEST(Collider, SpinningPaddleNeverPenetratedAndVolumeKept) { spinningPaddle("wcsph"); }
+
+// The moving-collider row of the extremes for DFSPH: its step follows the
+// flow speed, not the sound speed, so the paddle moves farther per substep.
+TEST(Collider, DfsphSpinningPaddleNeverPenetratedAndVolumeKept) { spinningPaddle("dfsph"); }
 
 namespace {
 /// Fast water onto a slanted plate thinner than the distance a particle
