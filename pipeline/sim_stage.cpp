@@ -305,10 +305,27 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             nextId = c.nextId;
         }
     }
+    std::vector<std::string> overlapWarnings;
     if (res.resumedFromFrame < 0) {
-        init = buildInitialParticles(shot.sim, nextId);
+        std::vector<SourceOverlap> overlaps;
+        init = buildInitialParticles(shot.sim, nextId, &overlaps);
         init.frame = shot.firstFrame();
         init.timeSeconds = 0;
+        for (const auto& o : overlaps) {
+            const FluidParams& fp = shot.sim.fluids[o.fluid];
+            std::string what = fmt::format("fill source {} (sphere or mesh)", o.index + 1);
+            if (o.box) {
+                const Box3& b = fp.boxSources[std::size_t(o.index)];
+                what = fmt::format("box source {} ([{}, {}, {}] to [{}, {}, {}])", o.index + 1, b.min[0], b.min[1],
+                                   b.min[2], b.max[0], b.max[1], b.max[2]);
+            }
+            overlapWarnings.push_back(fmt::format(
+                "{}: fluid '{}', {}: {} of its {} particles left out, within half a spacing of fluid an earlier "
+                "source placed (sources are a union: the overlap is filled once)",
+                shot.file.string(), fp.name, what, o.dropped, o.filled));
+        }
+        for (const auto& w : overlapWarnings)
+            if (!opt.quiet && root) fmt::print(stderr, "warning: {}\n", w);
     }
     std::unique_ptr<FluidSolver> solver;
     try {
@@ -328,6 +345,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"shot", fs::absolute(shot.file).string()},
                     {"version", kSphfxVersion},
                     {"particles", solver->particles().size()},
+                    {"source_overlaps", overlapWarnings},
                     {"frames_written", formatFrameList(want)},
                     {"first_stale", *firstStale},
                     {"resumed_from_frame", res.resumedFromFrame},

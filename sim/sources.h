@@ -5,6 +5,7 @@
 #include "particles.h"
 
 #include <cstdint>
+#include <vector>
 
 namespace sphfx {
 
@@ -20,9 +21,20 @@ std::size_t fillBox(const Box3& box, float spacing, uint8_t fluid, bool multiFlu
 
 struct SimParams;
 
+/// A source that overlapped fluid placed before it (buildInitialParticles).
+struct SourceOverlap {
+    std::size_t fluid = 0;
+    int index = 0;     ///< among the fluid's boxes, or among its fills
+    bool box = true;   ///< a box source; else a fill (sphere or mesh)
+    std::size_t dropped = 0, filled = 0;  ///< left out, of the particles it filled
+};
+
 /// The particles a shot starts with: every fluid's sources (boxes, then
 /// filled shapes), in fluid order, ids 0..N-1 in that order (the `fluid`
-/// array only when there are several).
-ParticleFrame buildInitialParticles(const SimParams& params, uint32_t& nextId);
+/// array only when there are several). Sources form a union: a particle
+/// within half a spacing of one an earlier source placed (any fluid) is
+/// left out, and reported in `overlaps`.
+ParticleFrame buildInitialParticles(const SimParams& params, uint32_t& nextId,
+                                    std::vector<SourceOverlap>* overlaps = nullptr);
 
 } // namespace sphfx

@@ -380,3 +380,49 @@ TEST(Solver, TwoFluidsOfDifferentDensitySeparateHeavyBelow) {
     std::printf("two fluids after 1.5 s: mean height heavy %.4f m, light %.4f m\n", heavy, light2);
     EXPECT_LT(heavy, light2 - 0.01);
 }
+
+// Overlapping sources are a union (sources.h): two boxes of one fluid on
+// the same lattice fill their overlap once, a box of a second fluid over
+// them keeps the first fluid's particles there, and a box whose lattice is
+// offset leaves no particle within half a spacing of another. Before, the
+// overlap got two particles per site (twice the mass, never pushed apart).
+TEST(Sources, OverlappingSourcesAreAUnionWithEarlierSourcesFirst) {
+    SimParams p;
+    p.domain = box(0, 0, 0, 0.1f, 0.1f, 0.02f);
+    p.particleSpacing = 0.005f;
+    p.fluids.resize(2);
+    p.fluids[0].boxSources = {box(0, 0, 0, 0.04f, 0.06f, 0.02f), box(0.02f, 0, 0, 0.06f, 0.06f, 0.02f)};
+    // 8 x 12 x 4 each, sharing 4 x 12 x 4 sites
+    p.fluids[1].boxSources = {box(0.05f, 0, 0, 0.0825f, 0.06f, 0.02f)};  // 6 layers, offset by s/4 from fluid 0's
+    uint32_t id = 0;
+    std::vector<SourceOverlap> ov;
+    const ParticleFrame f = buildInitialParticles(p, id, &ov);
+    ASSERT_EQ(ov.size(), 2u);
+    EXPECT_EQ(ov[0].fluid, 0u);
+    EXPECT_EQ(ov[0].index, 1);
+    EXPECT_EQ(ov[0].dropped, std::size_t(4 * 12 * 4));
+    EXPECT_EQ(ov[0].filled, std::size_t(8 * 12 * 4));
+    EXPECT_EQ(ov[1].fluid, 1u);
+    EXPECT_GT(ov[1].dropped, 0u);
+    EXPECT_EQ(f.size(), std::size_t(384 + 192 + 6 * 12 * 4) - ov[1].dropped);
+    EXPECT_EQ(id, uint32_t(f.size()));
+    for (std::size_t i = 0; i < f.size(); ++i) EXPECT_EQ(f.id[i], uint32_t(i));  // ids 0..N-1 again
+    double closest = 1e9;
+    for (std::size_t i = 0; i < f.size(); ++i)
+        for (std::size_t j = i + 1; j < f.size(); ++j) {
+            const double dx = f.px[i] - f.px[j], dy = f.py[i] - f.py[j], dz = f.pz[i] - f.pz[j];
+            closest = std::min(closest, std::sqrt(dx * dx + dy * dy + dz * dz));
+        }
+    EXPECT_GE(closest, 0.5 * p.particleSpacing - 1e-7);
+    // fluid 0 kept its sites in the overlap with fluid 1
+    std::size_t fluid0 = 0;
+    for (uint8_t k : f.fluid) fluid0 += k == 0;
+    EXPECT_EQ(fluid0, std::size_t(384 + 192));
+    // one source alone: nothing left out, nothing reported
+    p.fluids.resize(1);
+    p.fluids[0].boxSources.resize(1);
+    ov.clear();
+    id = 0;
+    EXPECT_EQ(buildInitialParticles(p, id, &ov).size(), 384u);
+    EXPECT_TRUE(ov.empty());
+}
