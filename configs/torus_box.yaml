@@ -27,8 +27,7 @@ colliders:
       translate: [0.5, 0.3, 0.5]
     restitution: 0.0        # the paper's collision strength: normal velocity kept on impact
     friction: 0.1
-solver:
-  cfl: 0.4
+solver:                     # cfl: the method's default (0.4 wcsph, 0.1 dfsph)
   max_substeps: 5000
 surface:
   voxel_size: 0.00675       # half the spacing

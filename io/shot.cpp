@@ -350,9 +350,10 @@ private:
         for (const auto& m : solverMethods()) methods.push_back(m.name);
         sp.method = r_.choice(s, "solver", "method", sp.method, methods, "solver");
         refuseOtherMethodsKeys(s, "solver");
-        // DFSPH's pressure wave-speed limit holds the lattice's odd-even mode
-        // only from about 0.2 down (dfsph.h)
-        sp.cfl = r_.number(s, "solver", "cfl", sp.method == "dfsph" ? 0.2 : sp.cfl, 0.0, 1.0, true);
+        // DFSPH: 0.1, measured against 0.2 in configs/studies/solvers_*.yaml
+        // (README): faster in 7 of 8 pairs (fewer Jacobi iterations per
+        // step), its largest compression 1.5-5x lower in all 8
+        sp.cfl = r_.number(s, "solver", "cfl", sp.method == "dfsph" ? 0.1 : sp.cfl, 0.0, 1.0, true);
         sp.forceFactor = r_.number(s, "solver", "force_factor", sp.forceFactor, 0.0, 1.0, true);
         sp.viscousFactor = r_.number(s, "solver", "viscous_factor", sp.viscousFactor, 0.0, 1.0, true);
         sp.maxSubsteps = r_.integer(s, "solver", "max_substeps", sp.maxSubsteps, 1, 100000000);

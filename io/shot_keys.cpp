@@ -56,7 +56,7 @@ std::vector<KeySpec> buildShotKeys() {
         for (const auto& m : solverMethods()) lines += fmt::format("{}{}: {}", lines.empty() ? "" : "; ", m.name, m.summary);
         add("solver.method", V, "name", solverMethodNames(), "wcsph", Sim, "dfsph", "the solver (" + lines + ")");
     }
-    add("solver.cfl", V, "number", "(0, 1]", "0.4 (wcsph), 0.2 (dfsph)", Sim, "0.3",
+    add("solver.cfl", V, "number", "(0, 1]", "0.4 (wcsph), 0.1 (dfsph)", Sim, "0.3",
         "wcsph: dt <= cfl h / (c + |v|max); dfsph: dt <= cfl h / |v|max and <= cfl h / sqrt(max p/rho)");
     add("solver.max_substeps", V, "integer", "[1, 1e8]", "20000", Sim, "30000",
         "substeps per frame before the frame fails (or is stretched)");

@@ -51,7 +51,7 @@ ax.set_ylabel("error [%]")
 ax.set_title(f"{rows[0]['study']}: {rows[0]['error_measure']}", fontsize=9)
 ax.grid(True, which="both", alpha=0.3)
 ax.legend(fontsize=8, loc="best")
-names = ", ".join(f"{SHORT.get(k.split('.')[-1], k)} = {k}" for k in settings)
+names = ", ".join(f"{SHORT.get(k.split('.')[-1], k)} = {k}" for k in settings if SHORT.get(k.split('.')[-1]) != "")
 fig.text(0.01, 0.005, f"{names}; s, h in m", fontsize=7, color="#555555")
 failed = [r for r in rows if r["status"] != "ok"]
 if failed:

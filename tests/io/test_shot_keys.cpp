@@ -304,7 +304,7 @@ TEST(ShotKeys, AMethodsOwnKeysAreErrorsUnderTheOtherMethod) {
     const Shot d = load({"solver.method=dfsph", "solver.max_dt=0.002", "solver.max_density_iterations=1"});
     EXPECT_EQ(d.sim.solver.method, "dfsph");
     EXPECT_EQ(d.sim.solver.maxDt, 0.002);
-    EXPECT_EQ(d.sim.solver.cfl, 0.2);  // dfsph's default
+    EXPECT_EQ(d.sim.solver.cfl, 0.1);  // dfsph's default
     EXPECT_EQ(d.sim.solver.maxDensityIterations, 1);
     EXPECT_EQ(d.sim.solver.minDensityIterations, 1);  // the default 2 follows the maximum down
     EXPECT_EQ(load().sim.solver.cfl, 0.4);

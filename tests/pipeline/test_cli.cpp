@@ -232,8 +232,8 @@ TEST(Cli, DfsphChosenWithSetOnAWcsphShot) {
               std::string::npos)
         << c.out;
     EXPECT_EQ(c.out.find("sound speed"), std::string::npos) << c.out;
-    // h = 0.01, column 0.06 m: cfl 0.2 h / sqrt(9.81 x 0.06) = 2.6 ms
-    EXPECT_NE(c.out.find("time step       ~0.002607 s"), std::string::npos) << c.out;
+    // h = 0.01, column 0.06 m: cfl 0.1 h / sqrt(9.81 x 0.06) = 1.3 ms
+    EXPECT_NE(c.out.find("time step       ~0.001303 s"), std::string::npos) << c.out;
     const CmdResult r = run("sim " + shot + " --set solver.method=dfsph -q");
     ASSERT_EQ(r.code, 0) << r.out;
     EXPECT_TRUE(fs::exists(d / "out/cache/particles.0003.vdb"));

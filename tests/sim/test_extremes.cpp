@@ -228,7 +228,7 @@ TEST(Extremes, ParticlesStartingInsideAColliderAreRemoved) {
 namespace {
 SimParams dfsph(SimParams p) {
     p.solver.method = "dfsph";
-    p.solver.cfl = 0.2;  // the shot default under dfsph
+    p.solver.cfl = 0.2;  // dfsph.h's measurements (the shot default is 0.1)
     return p;
 }
 } // namespace
