@@ -130,14 +130,21 @@ TEST(Extremes, LargestAllowedCflStaysStable) {
 }
 
 TEST(Extremes, OverlappingParticlesStartStable) {
-    // The same block filled twice: density 2 rho0 at t = 0.
+    // The same block twice: density 2 rho0 at t = 0. Built by hand: a shot's
+    // overlapping sources are a union (sources.h), so only code can start so.
     const double a = 0.04, s = a / across();
     SimParams p = column(a, s, 400.f, 0.001f);
-    p.fluids[0].boxSources.push_back(p.fluids[0].boxSources[0]);
     uint32_t id = 0;
     ParticleFrame init = buildInitialParticles(p, id);
-    // not exactly coincident (no direction to push apart): offset the copy
-    for (std::size_t i = init.size() / 2; i < init.size(); ++i) init.px[i] += 0.01f * float(s);
+    const std::size_t n = init.size();
+    init.resize(2 * n);
+    for (std::size_t i = n; i < 2 * n; ++i) {
+        // not exactly coincident (no direction to push apart): offset the copy
+        init.px[i] = init.px[i - n] + 0.01f * float(s);
+        init.py[i] = init.py[i - n], init.pz[i] = init.pz[i - n];
+        init.vx[i] = init.vy[i] = init.vz[i] = 0.f;
+        init.id[i] = id++;
+    }
     const Outcome o = runFor(p, 0.1, init);
     std::printf("overlapping start: max speed %.2f m/s, finite %d\n", o.maxSpeed, o.finite);
     EXPECT_TRUE(o.finite);
