@@ -77,6 +77,7 @@
 #include <cmath>
 
 #include <chrono>
+#include <limits>
 #include <optional>
 #include <vector>
 
@@ -194,7 +195,12 @@ protected:
     int64_t globalCount() const;
     /// Sum over particles (the halo skipped) and ranks of f(i) >= 0, in fixed
     /// point (2^-40 per unit, each term rounded): exact, so the same for any
-    /// thread or rank count, where a float sum is not.
+    /// thread or rank count, where a float sum is not. Saturating: each term
+    /// is clamped to [0, 2^22] (NaN counts as 2^22) and each rank's sum to
+    /// 2^63 / ranks, so a blown-up state reads as a huge sum, never as a
+    /// wrapped (negative) one — with nonnegative terms, min(sum, cap) is the
+    /// same in any order. (A DFSPH solve started at 2 rho0 summed to -6414
+    /// and stopped as "converged".)
     template <class F>
     double exactSum(F&& f) const;
     /// Particle i is a copy of a neighbouring rank's (sorted order).
@@ -338,15 +344,25 @@ void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withI
 template <class F>
 double SphCore::exactSum(F&& f) const {
     constexpr double kScale = 1099511627776.0;  // 2^40
+    constexpr double kTermMax = 4194304.0;       // 2^22: a term is at most 2^62
+    const int64_t cap = std::numeric_limits<int64_t>::max() / (comm_ ? comm_->size() : 1);
+    auto add = [cap](int64_t a, int64_t b) {
+        int64_t r;
+        return __builtin_add_overflow(a, b, &r) || r > cap ? cap : r;
+    };
     const std::size_t n = p_.size();
     std::vector<int64_t> s(1, tbb::parallel_reduce(
                                   tbb::blocked_range<std::size_t>(0, n, 4096), int64_t(0),
                                   [&](const tbb::blocked_range<std::size_t>& r, int64_t a) {
                                       for (std::size_t i = r.begin(); i != r.end(); ++i)
-                                          if (halo_.empty() || !halo_[i]) a += int64_t(std::llround(double(f(i)) * kScale));
+                                          if (halo_.empty() || !halo_[i]) {
+                                              const double v = double(f(i));
+                                              const double t = v >= 0 ? std::min(v, kTermMax) : v < 0 ? 0.0 : kTermMax;
+                                              a = add(a, int64_t(std::llround(t * kScale)));
+                                          }
                                       return a;
                                   },
-                                  [](int64_t a, int64_t b) { return a + b; }));
+                                  add));
     if (comm_) comm_->sumAll(s);
     return double(s[0]) / kScale;
 }

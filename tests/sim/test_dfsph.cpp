@@ -205,3 +205,31 @@ TEST(Dfsph, EmptyAndSingleParticleRun) {
     EXPECT_GE(single->particles().py[0], exact - 9.81 * 0.1 * p.solver.maxDt);
     EXPECT_EQ(single->particles().pressure[0], 0.f);
 }
+
+// The stopping rule's exact sum saturates: a block doubled on itself (2 rho0,
+// the copies offset by 1 % of a spacing, built by hand) blows the first
+// density solve up, and its error must read as huge and unconverged. The
+// fixed-point sum used to wrap: -6414, "converged" after 50 iterations.
+// (The run itself still fails a few substeps later, naming the frame:
+// README, extremes.)
+TEST(Dfsph, ABlownUpSolveReadsAsUnconvergedNeverAsAWrappedNegativeError) {
+    SimParams p = dfsphWater(box(0, 0, 0, 0.16f, 0.12f, 0.012f), 0.004f, 0.001f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.04f, 0.08f, 0.012f));
+    ParticleFrame init = initial(p);
+    const std::size_t n = init.size();
+    init.resize(2 * n);
+    for (std::size_t i = n; i < 2 * n; ++i) {
+        init.px[i] = init.px[i - n] + 0.00004f;
+        init.py[i] = init.py[i - n], init.pz[i] = init.pz[i - n];
+        init.vx[i] = init.vy[i] = init.vz[i] = 0.f;
+        init.id[i] = uint32_t(i);
+    }
+    auto s = make(p, init);
+    const FrameStats st = s->advanceTo(0.0005, 1);  // one substep
+    std::printf("doubled block: %d density iterations, last error %.4g, %d unconverged\n",
+                st.densitySolve.maxIterations, st.densitySolve.lastError, st.densitySolve.unconverged);
+    EXPECT_EQ(st.substeps, 1);
+    EXPECT_GT(st.densitySolve.lastError, 1.0);  // far from the 0.05 % it stops at
+    EXPECT_EQ(st.densitySolve.unconverged, 1);
+    EXPECT_EQ(st.densitySolve.maxIterations, p.solver.maxDensityIterations);
+}
