@@ -352,7 +352,7 @@ private:
         refuseOtherMethodsKeys(s, "solver");
         // DFSPH: 0.1, measured against 0.2 in configs/studies/solvers_*.yaml
         // (README): faster in 7 of 8 pairs (fewer Jacobi iterations per
-        // step), its largest compression 1.5-5x lower in all 8
+        // step), its largest compression 1.4-5.7x lower in all 8
         sp.cfl = r_.number(s, "solver", "cfl", sp.method == "dfsph" ? 0.1 : sp.cfl, 0.0, 1.0, true);
         sp.forceFactor = r_.number(s, "solver", "force_factor", sp.forceFactor, 0.0, 1.0, true);
         sp.viscousFactor = r_.number(s, "solver", "viscous_factor", sp.viscousFactor, 0.0, 1.0, true);
