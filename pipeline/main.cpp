@@ -78,7 +78,20 @@ int runCheck(const Common& c) {
     refuseIfTooBig(shot, summarizeShot(shot));
     for (const auto& m : shot.meshes)
         if (m.field) m.field->get();
-    const ShotSummary s = summarizeShot(shot);
+    ShotSummary s = summarizeShot(shot);
+    // Several sources may overlap (they are a union, sources.h): count the
+    // particles the run will start with and name the overlaps. One source
+    // (a 10M-particle flood) keeps the summary's count.
+    std::size_t sources = 0;
+    for (const auto& f : shot.sim.fluids) sources += f.boxSources.size() + f.fills.size();
+    std::vector<std::string> overlapWarnings;
+    if (sources > 1) {
+        uint32_t nextId = 0;
+        const ParticleFrame init = initialParticles(shot, nextId, overlapWarnings);
+        s.particles = init.size();
+        std::fill(s.particlesPerFluid.begin(), s.particlesPerFluid.end(), 0);
+        for (std::size_t i = 0; i < init.size(); ++i) ++s.particlesPerFluid[init.fluid.empty() ? 0 : init.fluid[i]];
+    }
     fmt::print("shot            {}\n", c.shot);
     fmt::print("frames          {} ({} frames at {} fps, {:.4g} s)\n", shot.framesText, shot.frames.size(),
                shot.sim.fps, shot.frameTime(shot.lastFrame()));
@@ -147,6 +160,7 @@ int runCheck(const Common& c) {
     fmt::print("log             {}\n", shot.logPath().string());
     if (s.particles == 0 && s.emittedMax == 0) fmt::print("warning: the shot has no particles\n");
     for (const auto& w : shot.warnings) fmt::print("warning: {}\n", w);
+    for (const auto& w : overlapWarnings) fmt::print("warning: {}\n", w);
     // The keys the shot gives (all of them with --keys), from the key table:
     // what each decides is what `status` and the stages invalidate on.
     fmt::print("keys            {} read, {} given; params hash sim {} surface {}\n", shot.keys.size(),

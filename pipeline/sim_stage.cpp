@@ -167,6 +167,25 @@ fs::path checkpointPath(const Shot& shot, int f) {
 
 } // namespace
 
+ParticleFrame initialParticles(const Shot& shot, uint32_t& nextId, std::vector<std::string>& overlapWarnings) {
+    std::vector<SourceOverlap> overlaps;
+    ParticleFrame init = buildInitialParticles(shot.sim, nextId, &overlaps);
+    for (const auto& o : overlaps) {
+        const FluidParams& fp = shot.sim.fluids[o.fluid];
+        std::string what = fmt::format("fill source {} (sphere or mesh)", o.index + 1);
+        if (o.box) {
+            const Box3& b = fp.boxSources[std::size_t(o.index)];
+            what = fmt::format("box source {} ([{}, {}, {}] to [{}, {}, {}])", o.index + 1, b.min[0], b.min[1],
+                               b.min[2], b.max[0], b.max[1], b.max[2]);
+        }
+        overlapWarnings.push_back(fmt::format(
+            "{}: fluid '{}', {}: {} of its {} particles left out, within half a spacing of fluid an earlier "
+            "source placed (sources are a union: the overlap is filled once)",
+            shot.file.string(), fp.name, what, o.dropped, o.filled));
+    }
+    return init;
+}
+
 uint64_t simParamsHash(const Shot& shot) {
     return hashString(shot.keysText(Affects::Simulation) + "|" + kSphfxVersion);
 }
@@ -307,23 +326,9 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     }
     std::vector<std::string> overlapWarnings;
     if (res.resumedFromFrame < 0) {
-        std::vector<SourceOverlap> overlaps;
-        init = buildInitialParticles(shot.sim, nextId, &overlaps);
+        init = initialParticles(shot, nextId, overlapWarnings);
         init.frame = shot.firstFrame();
         init.timeSeconds = 0;
-        for (const auto& o : overlaps) {
-            const FluidParams& fp = shot.sim.fluids[o.fluid];
-            std::string what = fmt::format("fill source {} (sphere or mesh)", o.index + 1);
-            if (o.box) {
-                const Box3& b = fp.boxSources[std::size_t(o.index)];
-                what = fmt::format("box source {} ([{}, {}, {}] to [{}, {}, {}])", o.index + 1, b.min[0], b.min[1],
-                                   b.min[2], b.max[0], b.max[1], b.max[2]);
-            }
-            overlapWarnings.push_back(fmt::format(
-                "{}: fluid '{}', {}: {} of its {} particles left out, within half a spacing of fluid an earlier "
-                "source placed (sources are a union: the overlap is filled once)",
-                shot.file.string(), fp.name, what, o.dropped, o.filled));
-        }
         for (const auto& w : overlapWarnings)
             if (!opt.quiet && root) fmt::print(stderr, "warning: {}\n", w);
     }

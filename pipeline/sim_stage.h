@@ -67,6 +67,11 @@ struct ShotSummary {
 };
 ShotSummary summarizeShot(const Shot& shot);
 
+/// The initial particles (buildInitialParticles) and one warning per source
+/// that overlapped fluid an earlier source placed (naming the shot file,
+/// the fluid and the source); `check` prints them, `sim` prints and logs them.
+ParticleFrame initialParticles(const Shot& shot, uint32_t& nextId, std::vector<std::string>& overlapWarnings);
+
 /// Memory a run may use: 80 % of this machine's RAM (or `SPHFX_MEMORY_LIMIT`
 /// bytes from the environment, for farm nodes shared with other jobs).
 double memoryLimitBytes();

@@ -246,6 +246,29 @@ TEST(Cli, DfsphChosenWithSetOnAWcsphShot) {
     fs::remove_all(d);
 }
 
+// Two boxes sharing half their sites: check and sim count their union
+// (sources.h) and name the overlapping source; before 0.3.0 check said 768
+// and the run put two particles on each of the 192 shared sites.
+TEST(Cli, OverlappingSourcesAreCountedOnceByCheckAndSim) {
+    const fs::path d = makeShot("overlap", "      - box: {min: [0.02, 0, 0], max: [0.06, 0.06, 0.02]}\n");
+    const std::string shot = (d / "shot.yaml").string();
+    const CmdResult c = run("check " + shot);
+    ASSERT_EQ(c.code, 0) << c.out;
+    EXPECT_NE(c.out.find("particles       576\n"), std::string::npos) << c.out;
+    EXPECT_NE(c.out.find("box source 2 ([0.02, 0, 0] to [0.06, 0.06, 0.02]): 192 of its 384 particles left out"),
+              std::string::npos)
+        << c.out;
+    const CmdResult r = run("sim " + shot + " -q");
+    ASSERT_EQ(r.code, 0) << r.out;
+    std::ifstream log(d / "out/logs/sim.jsonl");
+    std::string first;
+    std::getline(log, first);
+    const auto j = nlohmann::json::parse(first);
+    EXPECT_EQ(j["particles"], 576);
+    EXPECT_EQ(j["source_overlaps"].size(), 1u);
+    fs::remove_all(d);
+}
+
 TEST(Cli, FailedFrameExitsThreeAndKeepsEarlierFrames) {
     const fs::path d = makeShot("fail", "solver: {max_substeps: 3}\n");
     const CmdResult r = run("sim " + (d / "shot.yaml").string());
