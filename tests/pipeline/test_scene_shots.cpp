@@ -109,9 +109,9 @@ fs::path emitterShot(const std::string& name) {
 }
 } // namespace
 
-TEST(SceneShots, EmitterAndMovingColliderResumeBitwise) {
-    const fs::path d = emitterShot("resume");
-    const Shot shot = loadShot(d / "shot.yaml");
+static void emitterAndMovingColliderResumeBitwise(const std::string& name, const std::vector<std::string>& sets) {
+    const fs::path d = emitterShot(name);
+    const Shot shot = loadShot(d / "shot.yaml", sets);
     runSimStage(shot, quiet());
     const auto reference = cacheHashes(shot);
     const ParticleFrame last = readParticleCache(shot.particlePath(10));
@@ -132,6 +132,14 @@ TEST(SceneShots, EmitterAndMovingColliderResumeBitwise) {
     EXPECT_NE(all.find("\"emitted\":"), std::string::npos);
     EXPECT_NE(all.find("\"removed_expired\":"), std::string::npos);
     fs::remove_all(d);
+}
+
+TEST(SceneShots, EmitterAndMovingColliderResumeBitwise) { emitterAndMovingColliderResumeBitwise("resume", {}); }
+
+// DFSPH with every scene feature: emitted particles start with zero warm
+// starts, the paddle's samples move, and a resume at frame 6 is bitwise.
+TEST(SceneShots, DfsphEmitterAndMovingColliderResumeBitwise) {
+    emitterAndMovingColliderResumeBitwise("resume_dfsph", {"solver.method=dfsph"});
 }
 
 TEST(SceneShots, EditingAMeshFileInvalidatesTheFrames) {
