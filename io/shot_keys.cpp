@@ -73,28 +73,29 @@ std::vector<KeySpec> buildShotKeys() {
     add("solver.artificial_viscosity", V, "number", "[0, 1]", "0.05", Sim, "0.1", "wcsph: Monaghan's alpha");
     k.back().needs = "solver.method=wcsph";
     // DFSPH's own keys (sim/dfsph.h): errors under wcsph, as wcsph's under dfsph.
-    add("solver.max_density_error", V, "number", "(0, 0.1]", "0.0005", Sim, "0.001",
-        "dfsph: the density solve stops at this average compression, mean of max(rho/rho0 - 1, 0) (0.0005 = 0.05 %)");
-    k.back().needs = "solver.method=dfsph";
-    add("solver.max_divergence_error", V, "number", "(0, 0.1]", "0.001", Sim, "0.002",
-        "dfsph: the divergence solve stops when the average compression rate would compress this much in one step");
-    k.back().needs = "solver.method=dfsph";
-    add("solver.min_density_iterations", V, "integer", "[0, max_density_iterations]", "2", Sim, "1",
-        "dfsph: Jacobi iterations of the density solve at least");
-    k.back().needs = "solver.method=dfsph";
-    add("solver.max_density_iterations", V, "integer", "[1, 100000]", "100", Sim, "200",
-        "dfsph: at most (a solve stopped there is counted in the log as unconverged)");
-    k.back().needs = "solver.method=dfsph";
-    add("solver.min_divergence_iterations", V, "integer", "[0, max_divergence_iterations]", "1", Sim, "0",
-        "dfsph: Jacobi iterations of the divergence solve at least");
-    k.back().needs = "solver.method=dfsph";
-    add("solver.max_divergence_iterations", V, "integer", "[1, 100000]", "100", Sim, "50", "dfsph: at most");
-    k.back().needs = "solver.method=dfsph";
-    add("solver.max_dt", V, "number", "(0, 1]", "0.005", Sim, "0.002", "dfsph: longest substep [s]");
-    k.back().needs = "solver.method=dfsph";
-    add("solver.xsph", V, "number", "[0, 1]", "0.05", Sim, "0.1",
-        "dfsph: XSPH velocity smoothing per substep (damps the lattice mode neither solve sees; README)");
-    k.back().needs = "solver.method=dfsph";
+    struct MethodKey {
+        const char *name, *type, *range, *dflt, *example, *meaning;
+    };
+    for (const MethodKey& m : std::initializer_list<MethodKey>{
+             {"max_density_error", "number", "(0, 0.1]", "0.0005", "0.001",
+              "the density solve stops at this average compression, mean of max(rho/rho0 - 1, 0) (0.0005 = 0.05 %)"},
+             {"max_divergence_error", "number", "(0, 0.1]", "0.001", "0.002",
+              "the divergence solve stops when the average compression rate would compress this much in one step"},
+             {"min_density_iterations", "integer", "[0, max_density_iterations]", "2", "1",
+              "Jacobi iterations of the density solve at least"},
+             {"max_density_iterations", "integer", "[1, 100000]", "100", "200",
+              "at most (a solve stopped there is counted in the log as unconverged)"},
+             {"min_divergence_iterations", "integer", "[0, max_divergence_iterations]", "1", "0",
+              "Jacobi iterations of the divergence solve at least"},
+             {"max_divergence_iterations", "integer", "[1, 100000]", "100", "50", "at most"},
+             {"max_dt", "number", "(0, 1]", "0.005", "0.002", "longest substep [s]"},
+             {"xsph", "number", "[0, 1]", "0.05", "0.1",
+              "XSPH velocity smoothing per substep (damps the lattice mode neither solve sees; README)"},
+         }) {
+        add(std::string("solver.") + m.name, V, m.type, m.range, m.dflt, Sim, m.example,
+            std::string("dfsph: ") + m.meaning);
+        k.back().needs = "solver.method=dfsph";
+    }
     add("solver.collider_boundary", V, "boolean", "", "true", Sim, "false",
         "mesh colliders add their solid to density and pressure (false: they only push particles out)");
 
