@@ -65,7 +65,7 @@
 /// Status: a shot method (`solver.method: dfsph`, keys in io/shot_keys.cpp).
 /// Deterministic across thread counts, resumable bitwise, momentum-
 /// conserving, and a water column holds 0.05 % average compression with
-/// its lower-half pressure within 1.9 % of rho0 g d (tests/sim/test_dfsph.cpp);
+/// its lower-half pressure within 1.75 % of rho0 g d (tests/sim/test_dfsph.cpp);
 /// in a collider tank 0.064 % with its layers 90-120 Pa above rho0 g d.
 /// Short of issue 11 (README): rest in the issue's sense (15 mm/s largest
 /// speed after 1 s in the box, ~60 mm/s in the tank), the tank's layer
