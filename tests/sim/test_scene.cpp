@@ -112,7 +112,9 @@ void spinningPaddle(const std::string& method) {
                 method.c_str(), f.size(), (unsigned long long)removedAtStart, substeps, (unsigned long long)hits, worst / s);
     EXPECT_GT(removedAtStart, 0u);  // the fill box overlapped the paddle
     EXPECT_EQ(f.size(), n0);
-    if (method == "wcsph") EXPECT_GE(substeps, 300);  // (dfsph: one step per 1 ms frame is all it needs)
+    if (method == "wcsph") {  // (dfsph: one step per 1 ms frame is all it needs)
+        EXPECT_GE(substeps, 300);
+    }
     EXPECT_GT(hits, 1000u);
     EXPECT_GE(worst, -0.1f * s);
     // angular momentum about the axis: the paddle turns +y (x -> -z)
