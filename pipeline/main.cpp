@@ -133,7 +133,7 @@ int runCheck(const Common& c) {
                        100 * sp.maxDensityError, sp.minDensityIterations, sp.maxDensityIterations,
                        100 * sp.maxDivergenceError, sp.minDivergenceIterations, sp.maxDivergenceIterations, sp.maxDt,
                        sp.xsph);
-        else
+        else if (sp.method == "wcsph")
             fmt::print("solver          wcsph: cfl {:g}, artificial viscosity {:g}, negative pressure {}\n", sp.cfl,
                        sp.artificialViscosity, sp.negativePressure == NegativePressure::Clamp ? "clamped" : "allowed");
     }

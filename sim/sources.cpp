@@ -97,7 +97,6 @@ ParticleFrame buildInitialParticles(const SimParams& params, uint32_t& nextId, s
             source(f, k++, false, begin);
         }
     }
-    if (out.size() != keep.size()) keep.resize(out.size(), 1);
     std::size_t n = 0;
     for (uint8_t k : keep) n += k;
     if (n != out.size()) {
