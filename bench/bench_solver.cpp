@@ -1,12 +1,16 @@
 // Solver throughput on a dam break from rest (not a test: prints figures).
 //   bench_solver [particles ...] [--substeps N] [--threads T] [--domain-scale K] [--warmup S]
+//                [--method wcsph|dfsph]
 // --warmup S: seconds of flow before measuring (0.02: the front has formed;
 // 0 measures from the lattice at rest: the only choice at 10M particles,
 // whose 0.02 s take ~600 substeps of ~2.5 s here).
 // --domain-scale K: the same fluid in a domain K times larger along each
 // axis (K^3 the volume; the walls at x, y, z = 0 stay where they are).
+// --method: the solver (default wcsph; DFSPH at the shot defaults: cfl 0.1,
+// max_density_error 0.05 %; WCSPH's stiffness is (10 v_max)^2).
 // For each size: particle-steps per second, the share of time per phase,
-// and bytes of solver state per particle.
+// and bytes of solver state per particle; DFSPH also its Jacobi iterations
+// per substep (density + divergence) and particle-iterations per second.
 #include "solver.h"
 #include "sources.h"
 
@@ -58,20 +62,25 @@ int main(int argc, char** argv) {
     int substeps = 40, threads = 0;
     float domainScale = 1;
     double warmup = 0.02;
+    std::string method = "wcsph";
     for (int i = 1; i < argc; ++i) {
         if (!std::strcmp(argv[i], "--substeps") && i + 1 < argc) substeps = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--domain-scale") && i + 1 < argc) domainScale = float(std::atof(argv[++i]));
         else if (!std::strcmp(argv[i], "--warmup") && i + 1 < argc) warmup = std::atof(argv[++i]);
+        else if (!std::strcmp(argv[i], "--method") && i + 1 < argc) method = argv[++i];
         else sizes.push_back(std::strtoull(argv[i], nullptr, 10));
     }
     if (sizes.empty()) sizes = {10000, 60000, 1000000};
     std::unique_ptr<tbb::global_control> gc;
     if (threads > 0) gc = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
-    std::printf("%10s %10s %12s %8s %8s %8s %8s %10s\n", "particles", "substeps", "Mpsteps/s", "sort%", "dens%",
-                "force%", "integ%", "B/particle");
+    const bool dfsph = method == "dfsph";
+    std::printf("%10s %10s %12s %8s %8s %8s %8s %10s%s\n", "particles", "substeps", "Mpsteps/s", "sort%", "dens%",
+                "force%", "integ%", "B/particle", dfsph ? "   it/step   Mpit/s" : "");
     for (std::size_t target : sizes) {
         SimParams p = damBreak(target, domainScale);
+        p.solver.method = method;
+        if (dfsph) p.solver.cfl = 0.1;  // the shot reader's default under DFSPH
         uint32_t id = 0;
         ParticleFrame init = buildInitialParticles(p, id);
         const std::size_t n = init.size();
@@ -79,6 +88,7 @@ int main(int argc, char** argv) {
         // Warm up (0.02 s of flow by default: the front has formed), then measure.
         if (warmup > 0) solver->advanceTo(warmup, 0);
         PhaseSeconds ph;
+        long iterations = 0;
         int done = 0;
         double t = warmup;
         const auto t0 = std::chrono::steady_clock::now();
@@ -90,12 +100,15 @@ int main(int argc, char** argv) {
             ph.density += st.phases.density;
             ph.forces += st.phases.forces;
             ph.integrate += st.phases.integrate;
+            iterations += st.densitySolve.iterations + st.divergenceSolve.iterations;
         }
         const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         const double tot = ph.total();
-        std::printf("%10zu %10d %12.2f %8.1f %8.1f %8.1f %8.1f %10.1f\n", n, done, double(n) * done / wall / 1e6,
+        std::printf("%10zu %10d %12.2f %8.1f %8.1f %8.1f %8.1f %10.1f", n, done, double(n) * done / wall / 1e6,
                     100 * ph.sort / tot, 100 * ph.density / tot, 100 * ph.forces / tot, 100 * ph.integrate / tot,
                     solver->bytesPerParticle());
+        if (dfsph) std::printf(" %9.1f %8.2f", double(iterations) / done, double(n) * iterations / wall / 1e6);
+        std::printf("\n");
         std::fflush(stdout);
     }
 }

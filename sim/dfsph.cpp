@@ -9,6 +9,10 @@
 namespace sphfx {
 
 using dfsph_internal::Cand;
+using dfsph_internal::kImage;
+using dfsph_internal::Near;
+using dfsph_internal::NearArena;
+using dfsph_internal::NearRange;
 
 namespace {
 constexpr float kWarmStart = 0.5f;  // share of the previous step's kappa a solve starts from (1 overshoots)
@@ -88,15 +92,17 @@ DfsphSolver::DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_
 double DfsphSolver::solverBytes() const {
     std::size_t f = 0;
     for (const auto* a : {&alpha_, &rate_, &source_, &change_, &kappa_, &kappaV_, &anx_, &any_, &anz_}) f += a->capacity();
-    return f * 4.0 + neighbors_.capacity() * 2.0;
+    std::size_t entries = 0;  // the recorded neighbours
+    for (const NearArena& a : arenas_) entries += a.fluid.capacity() + a.solid.capacity();
+    return f * 4.0 + neighbors_.capacity() * 2.0 + near_.capacity() * double(sizeof(NearRange)) +
+           entries * double(sizeof(Near));
 }
 
-template <DfsphSolver::Payload P, class Body>
-void DfsphSolver::forEach(Body&& body, const float* kappa) {
+template <class Body>
+void DfsphSolver::forEach(Body&& body) {
     const float h2 = kern_.h2;
     const float vol = latticeVolume_;
     const float* mass = mass_.data();
-    const float* mu = viscosity_.data();
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const uint8_t* gfl = g_.fluid.empty() ? nullptr : g_.fluid.data();
     forEachCell(
@@ -110,12 +116,10 @@ void DfsphSolver::forEach(Body&& body, const float* kappa) {
                     c.by[k] = b_.y[j];
                     c.bz[k] = b_.z[j];
                     c.bv[k] = b_.frac[j] * vol;
-                    if constexpr (P == Payload::Kappa) c.bq0[k] = b_.p.empty() ? 0.f : b_.p[j];
-                    if constexpr (P == Payload::Velocity || P == Payload::Viscous) {
-                        c.bq0[k] = b_.vx[j];
-                        c.bq1[k] = b_.vy[j];
-                        c.bq2[k] = b_.vz[j];
-                    }
+                    c.bid[k] = j;
+                    c.bq0[k] = b_.vx[j];
+                    c.bq1[k] = b_.vy[j];
+                    c.bq2[k] = b_.vz[j];
                     k += box.dist2(b_.x[j], b_.y[j], b_.z[j]) < h2 ? 1 : 0;
                 }
                 c.nb = k;
@@ -129,27 +133,14 @@ void DfsphSolver::forEach(Body&& body, const float* kappa) {
             for (uint32_t j = b; j < e; ++j) {
                 const float px = f.px[j], py = f.py[j], pz = f.pz[j];
                 const int fj = ff ? ff[j] : 0;
-                const uint32_t s = img ? g_.id[j] : j;  // the source particle
                 c.x[k] = px;
                 c.y[k] = py;
                 c.z[k] = pz;
                 c.m[k] = mass[fj];
-                if constexpr (P == Payload::Velocity || P == Payload::Viscous) {
-                    c.q0[k] = f.vx[j];
-                    c.q1[k] = f.vy[j];
-                    c.q2[k] = f.vz[j];
-                }
-                if constexpr (P == Payload::Viscous) {
-                    c.q3[k] = mass[fj] / p_.density[s];
-                    c.q4[k] = mu[fj];
-                }
-                if constexpr (P == Payload::Kappa) c.q0[k] = kappa[s];
-                if constexpr (P == Payload::Accel) {
-                    const uint8_t fx = img ? mirroredAxes(imageFaces_[j]) : 0;
-                    c.q0[k] = fx & 1 ? -ax_[s] : ax_[s];
-                    c.q1[k] = fx & 2 ? -ay_[s] : ay_[s];
-                    c.q2[k] = fx & 4 ? -az_[s] : az_[s];
-                }
+                c.id[k] = img ? kImage | j : j;
+                c.q0[k] = f.vx[j];
+                c.q1[k] = f.vy[j];
+                c.q2[k] = f.vz[j];
                 k += box.dist2(px, py, pz) < h2 ? 1 : 0;
             }
             c.n = k;
@@ -157,13 +148,70 @@ void DfsphSolver::forEach(Body&& body, const float* kappa) {
         body);
 }
 
+/// What a recorded neighbour carries: a particle's values, or an image's
+/// (its own position and velocity, its source's density, kappa and
+/// acceleration, mirrored as the image is).
+struct DfsphSolver::Neighbour {
+    struct At {
+        const ParticleFrame* f;  // the particles or the images
+        uint32_t q;              // index in f
+        uint32_t s;              // the source particle
+        bool image;
+    };
+    const DfsphSolver& d;
+    const uint8_t* fl;
+    const uint8_t* gfl;
+    explicit Neighbour(const DfsphSolver& solver)
+        : d(solver),
+          fl(solver.p_.fluid.empty() ? nullptr : solver.p_.fluid.data()),
+          gfl(solver.g_.fluid.empty() ? nullptr : solver.g_.fluid.data()) {}
+    At at(uint32_t j) const {
+        if (j & kImage) {
+            const uint32_t q = j & ~kImage;
+            return {&d.g_, q, d.g_.id[q], true};
+        }
+        return {&d.p_, j, j, false};
+    }
+    int fluid(const At& a) const {
+        const uint8_t* ff = a.image ? gfl : fl;
+        return ff ? ff[a.q] : 0;
+    }
+    float mass(const At& a) const { return d.mass_[fluid(a)]; }
+    float volume(uint32_t b) const { return d.b_.frac[b] * d.latticeVolume_; }
+};
+
+template <class Body>
+void DfsphSolver::forEachNear(Body&& body) {
+    const std::size_t n = p_.size();
+    if (near_.size() != n) throw std::logic_error("DfsphSolver: neighbours used before a density pass");
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            const NearRange& q = near_[i];
+            if (q.arena == UINT32_MAX) continue;  // another rank's (halo)
+            const NearArena& a = *arenaOf_[q.arena];
+            body(uint32_t(i), a.fluid.data() + q.fluidBegin, q.fluidCount, a.solid.data() + q.solidBegin,
+                 q.solidCount);
+        }
+    });
+}
+
 void DfsphSolver::densityPass() {
     const std::size_t n = p_.size();
     for (auto* a : {&alpha_, &rate_}) a->resize(n);
     neighbors_.resize(n);
+    // Record every neighbour (the later passes of the substep and every
+    // Jacobi iteration read these instead of gathering again).
+    for (NearArena& a : arenas_) a.fluid.clear(), a.solid.clear();
+    near_.assign(n, NearRange{});
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const CubicKernel k = kern_;
-    forEach<Payload::Velocity>([&](uint32_t i, const Cand& c) {
+    forEach([&](uint32_t i, const Cand& c) {
+        NearArena& arena = arenas_.local();
+        if (arena.id == UINT32_MAX) arena.id = arenaCount_++;
+        NearRange& range = near_[i];
+        range.arena = arena.id;
+        range.fluidBegin = uint32_t(arena.fluid.size());
+        range.solidBegin = uint32_t(arena.solid.size());
         const int fi = fl ? fl[i] : 0;
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
@@ -173,6 +221,7 @@ void DfsphSolver::densityPass() {
             const float m = c.m[j];
             rho += m * k.W(r);
             const float d = k.dWdrOverR(r);
+            arena.fluid.push_back({c.id[j], dx, dy, dz, d});
             const float wx = d * dx, wy = d * dy, wz = d * dz;
             gx += m * wx;
             gy += m * wy;
@@ -187,6 +236,7 @@ void DfsphSolver::densityPass() {
             const float V = rho0 * c.bv[j];
             rho += V * k.W(r);
             const float d = k.dWdrOverR(r);
+            arena.solid.push_back({c.bid[j], dx, dy, dz, d});
             const float wx = d * dx, wy = d * dy, wz = d * dz;
             bx += V * wx;
             by += V * wy;
@@ -200,7 +250,16 @@ void DfsphSolver::densityPass() {
         alpha_[i] = Gx * (Gx + bx) + Gy * (Gy + by) + Gz * (Gz + bz) + mass_[fi] * g2;
         rate_[i] = div;
         neighbors_[i] = uint16_t(std::min(count, 65535));
+        range.fluidCount = uint32_t(arena.fluid.size() - range.fluidBegin);
+        range.solidCount = uint32_t(arena.solid.size() - range.solidBegin);
     });
+    arenaOf_.assign(arenaCount_, nullptr);
+    for (NearArena& a : arenas_) {
+        if (a.id == UINT32_MAX) continue;
+        if (a.fluid.size() > UINT32_MAX || a.solid.size() > UINT32_MAX)
+            throw std::length_error("DfsphSolver: more than 2^32 neighbour entries in one thread");
+        arenaOf_[a.id] = &a;
+    }
     exchangeHalo({&p_.density});  // several ranks: neighbours read it (viscosity, XSPH)
 }
 
@@ -219,19 +278,21 @@ void DfsphSolver::computeDensity() {
 
 void DfsphSolver::ratePass() {
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
-    const CubicKernel k = kern_;
-    forEach<Payload::Velocity>([&](uint32_t i, const Cand& c) {
-        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+    const Neighbour nb(*this);
+    forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
         float div = 0, bdiv = 0;
-        fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-            const float d = c.m[j] * k.dWdrOverR(r);
-            div += d * ((vxi - c.q0[j]) * dx + (vyi - c.q1[j]) * dy + (vzi - c.q2[j]) * dz);
-        });
-        solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-            const float d = c.bv[j] * k.dWdrOverR(r);
-            bdiv += d * ((vxi - c.bq0[j]) * dx + (vyi - c.bq1[j]) * dy + (vzi - c.bq2[j]) * dz);
-        });
+        for (uint32_t u = 0; u < nf; ++u) {
+            const Near& e = f[u];
+            const Neighbour::At j = nb.at(e.j);
+            const float d = nb.mass(j) * e.g;
+            div += d * ((vxi - j.f->vx[j.q]) * e.dx + (vyi - j.f->vy[j.q]) * e.dy + (vzi - j.f->vz[j.q]) * e.dz);
+        }
+        for (uint32_t u = 0; u < ns; ++u) {
+            const Near& e = b[u];
+            const float d = nb.volume(e.j) * e.g;
+            bdiv += d * ((vxi - b_.vx[e.j]) * e.dx + (vyi - b_.vy[e.j]) * e.dy + (vzi - b_.vz[e.j]) * e.dz);
+        }
         rate_[i] = div + restDensity_[fl ? fl[i] : 0] * bdiv;
     });
 }
@@ -249,26 +310,33 @@ void DfsphSolver::nonPressurePass() {
         // (mu_ij the mean of the two fluids'); a solid moves with the body.
         const bool multi = !p_.fluid.empty();
         const uint8_t* fl = multi ? p_.fluid.data() : nullptr;
-        const float h = visc_.h, h2 = visc_.h2, cV = visc_.viscLapCoef;
-        forEach<Payload::Viscous>([&](uint32_t i, const Cand& c) {
+        // (The same kernel radius as the cubic spline's: the recorded neighbours.)
+        const float h = visc_.h, cV = visc_.viscLapCoef;
+        const Neighbour nb(*this);
+        forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
             const int fi = fl ? fl[i] : 0;
-            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
             const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
             const float mui = viscosity_[fi];
             float sx = 0, sy = 0, sz = 0;
-            fluidNear(c, xi, yi, zi, h2, [&](std::size_t j, float, float, float, float r) {
-                const float muij = multi ? 0.5f * (mui + c.q4[j]) : mui;
-                const float fv = muij * c.q3[j] * cV * (h - r);
-                sx += fv * (c.q0[j] - vxi);
-                sy += fv * (c.q1[j] - vyi);
-                sz += fv * (c.q2[j] - vzi);
-            });
-            solidNear(c, xi, yi, zi, h2, [&](std::size_t j, float, float, float, float r) {
-                const float fv = mui * c.bv[j] * cV * (h - r);
-                sx += fv * (c.bq0[j] - vxi);
-                sy += fv * (c.bq1[j] - vyi);
-                sz += fv * (c.bq2[j] - vzi);
-            });
+            for (uint32_t u = 0; u < nf; ++u) {
+                const Near& e = f[u];
+                const Neighbour::At j = nb.at(e.j);
+                const int fj = nb.fluid(j);
+                const float r = std::sqrt(e.dx * e.dx + e.dy * e.dy + e.dz * e.dz);
+                const float muij = multi ? 0.5f * (mui + viscosity_[fj]) : mui;
+                const float fv = muij * (mass_[fj] / p_.density[j.s]) * cV * (h - r);
+                sx += fv * (j.f->vx[j.q] - vxi);
+                sy += fv * (j.f->vy[j.q] - vyi);
+                sz += fv * (j.f->vz[j.q] - vzi);
+            }
+            for (uint32_t u = 0; u < ns; ++u) {
+                const Near& e = b[u];
+                const float r = std::sqrt(e.dx * e.dx + e.dy * e.dy + e.dz * e.dz);
+                const float fv = mui * nb.volume(e.j) * cV * (h - r);
+                sx += fv * (b_.vx[e.j] - vxi);
+                sy += fv * (b_.vy[e.j] - vyi);
+                sz += fv * (b_.vz[e.j] - vzi);
+            }
             const float inv = 1.f / p_.density[i];
             anx_[i] = sx * inv + gt[0];
             any_[i] = sy * inv + gt[1];
@@ -287,18 +355,22 @@ void DfsphSolver::xsphPass(float eps) {
     // flow); the pair weight 2 m_j / (rho_i + rho_j) is symmetric, so the sum
     // of m v holds. Increments into anx_ (consumed) first: a Jacobi update.
     const CubicKernel k = kern_;
-    forEach<Payload::Viscous>([&](uint32_t i, const Cand& c) {
-        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+    const Neighbour nb(*this);
+    forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near*, uint32_t) {
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
         const float rhoi = p_.density[i];
         float sx = 0, sy = 0, sz = 0;
-        fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float, float, float, float r) {
-            const float rhoj = c.m[j] / c.q3[j];
-            const float w = 2.f * c.m[j] / (rhoi + rhoj) * k.W(r);
-            sx += w * (c.q0[j] - vxi);
-            sy += w * (c.q1[j] - vyi);
-            sz += w * (c.q2[j] - vzi);
-        });
+        for (uint32_t u = 0; u < nf; ++u) {
+            const Near& e = f[u];
+            const Neighbour::At j = nb.at(e.j);
+            const float m = nb.mass(j);
+            const float r = std::sqrt(e.dx * e.dx + e.dy * e.dy + e.dz * e.dz);
+            const float rhoj = m / (m / p_.density[j.s]);  // (as m_j / (m_j / rho_j) was gathered)
+            const float w = 2.f * m / (rhoi + rhoj) * k.W(r);
+            sx += w * (j.f->vx[j.q] - vxi);
+            sy += w * (j.f->vy[j.q] - vyi);
+            sz += w * (j.f->vz[j.q] - vzi);
+        }
         anx_[i] = eps * sx;
         any_[i] = eps * sy;
         anz_[i] = eps * sz;
@@ -316,7 +388,6 @@ void DfsphSolver::xsphPass(float eps) {
 void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
     exchangeHalo({&kappa});
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
-    const CubicKernel k = kern_;
     // The density solve: a collider's samples carry the pressure of the
     // fluid around them plus the hydrostatic step to each (Adami et al.
     // 2012, as WCSPH's), recomputed from this iteration's kappa: with the
@@ -340,43 +411,46 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
         const float g[3] = {gt[0], gt[1], gt[2]};
         interpolateBoundaryPressure(g, true);
     }
-    forEach<Payload::Kappa>(
-        [&](uint32_t i, const Cand& c) {
-            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
-            const float ki = kappa[i];
-            float sx = 0, sy = 0, sz = 0, bx = 0, by = 0, bz = 0;
-            fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-                const float d = c.m[j] * (ki + c.q0[j]) * k.dWdrOverR(r);
-                sx += d * dx;
-                sy += d * dy;
-                sz += d * dz;
-            });
-            const float rho0 = restDensity_[fl ? fl[i] : 0];
-            float f;  // a_i = -(fluid + f * sum_b V_b (...) grad W)
-            if (interpolated) {  // rho0 V_b (kappa_i + p_b / rho0^2)
-                const float inv = 1.f / (rho0 * rho0);
-                solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-                    const float d = c.bv[j] * (ki + c.bq0[j] * inv) * k.dWdrOverR(r);
-                    bx += d * dx;
-                    by += d * dy;
-                    bz += d * dz;
-                });
-                f = rho0;
-            } else {  // mirrored: p_b = p_i
-                if (ki > 0.f)
-                    solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-                        const float d = c.bv[j] * k.dWdrOverR(r);
-                        bx += d * dx;
-                        by += d * dy;
-                        bz += d * dz;
-                    });
-                f = 2.f * ki * rho0;
+    const Neighbour nb(*this);
+    const float* bp = b_.p.empty() ? nullptr : b_.p.data();
+    forEachNear([&](uint32_t i, const Near* fn, uint32_t nf, const Near* b, uint32_t ns) {
+        const float ki = kappa[i];
+        float sx = 0, sy = 0, sz = 0, bx = 0, by = 0, bz = 0;
+        for (uint32_t u = 0; u < nf; ++u) {
+            const Near& e = fn[u];
+            const Neighbour::At j = nb.at(e.j);
+            const float d = nb.mass(j) * (ki + kappa[j.s]) * e.g;
+            sx += d * e.dx;
+            sy += d * e.dy;
+            sz += d * e.dz;
+        }
+        const float rho0 = restDensity_[fl ? fl[i] : 0];
+        float f;  // a_i = -(fluid + f * sum_b V_b (...) grad W)
+        if (interpolated) {  // rho0 V_b (kappa_i + p_b / rho0^2)
+            const float inv = 1.f / (rho0 * rho0);
+            for (uint32_t u = 0; u < ns; ++u) {
+                const Near& e = b[u];
+                const float d = nb.volume(e.j) * (ki + (bp ? bp[e.j] : 0.f) * inv) * e.g;
+                bx += d * e.dx;
+                by += d * e.dy;
+                bz += d * e.dz;
             }
-            ax_[i] = -(sx + f * bx);
-            ay_[i] = -(sy + f * by);
-            az_[i] = -(sz + f * bz);
-        },
-        kappa.data());
+            f = rho0;
+        } else {  // mirrored: p_b = p_i
+            if (ki > 0.f)
+                for (uint32_t u = 0; u < ns; ++u) {
+                    const Near& e = b[u];
+                    const float d = nb.volume(e.j) * e.g;
+                    bx += d * e.dx;
+                    by += d * e.dy;
+                    bz += d * e.dz;
+                }
+            f = 2.f * ki * rho0;
+        }
+        ax_[i] = -(sx + f * bx);
+        ay_[i] = -(sy + f * by);
+        az_[i] = -(sz + f * bz);
+    });
     exchangeHalo({&ax_, &ay_, &az_});  // the next pass reads its neighbours'
 }
 
@@ -391,23 +465,32 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     change_.resize(n);
     const int64_t count = globalCount();
-    const CubicKernel kk = kern_;
+    const Neighbour nb(*this);
     int it = 0;
     double err = 0;
     bool converged = false;
     while (true) {
         accelPass(kappa, densitySolve);
-        forEach<Payload::Accel>([&](uint32_t i, const Cand& c) {
-            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+        forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
             const float axi = ax_[i], ayi = ay_[i], azi = az_[i];
             float s = 0, sb = 0;
-            fluidNear(c, xi, yi, zi, kk.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-                const float d = c.m[j] * kk.dWdrOverR(r);
-                s += d * ((axi - c.q0[j]) * dx + (ayi - c.q1[j]) * dy + (azi - c.q2[j]) * dz);
-            });
-            solidNear(c, xi, yi, zi, kk.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-                sb += c.bv[j] * kk.dWdrOverR(r) * (axi * dx + ayi * dy + azi * dz);
-            });
+            for (uint32_t u = 0; u < nf; ++u) {
+                const Near& e = f[u];
+                const Neighbour::At j = nb.at(e.j);
+                float axj = ax_[j.s], ayj = ay_[j.s], azj = az_[j.s];
+                if (j.image) {  // the source's acceleration, mirrored as the image is
+                    const uint8_t fx = mirroredAxes(imageFaces_[j.q]);
+                    axj = fx & 1 ? -axj : axj;
+                    ayj = fx & 2 ? -ayj : ayj;
+                    azj = fx & 4 ? -azj : azj;
+                }
+                const float d = nb.mass(j) * e.g;
+                s += d * ((axi - axj) * e.dx + (ayi - ayj) * e.dy + (azi - azj) * e.dz);
+            }
+            for (uint32_t u = 0; u < ns; ++u) {
+                const Near& e = b[u];
+                sb += nb.volume(e.j) * e.g * (axi * e.dx + ayi * e.dy + azi * e.dz);
+            }
             change_[i] = fdtk * (s + restDensity_[fl ? fl[i] : 0] * sb);
         });
         ++it;

@@ -62,6 +62,16 @@
 /// Kernel: the cubic spline for W and grad W (kernels.h); the viscosity is
 /// the seed's viscosity-kernel Laplacian, explicit, as in WCSPH.
 ///
+/// Neighbour lists. Positions do not move between the sort and the end of
+/// the density solve, so the density pass records each particle's
+/// neighbours within h (who, x_i - x_j, dW/dr / r; 20 bytes each, ~35 per
+/// particle: ~0.7 KB) and every later pass of the substep and every Jacobi
+/// iteration reads them instead of gathering the ~27 cells again. The
+/// sums run over the same neighbours in the same order with the same
+/// operations as the gathers did, so results are bitwise those of the
+/// gathers (checked on caches: configs/dam_break.yaml, torus_box.yaml and
+/// the emitter/paddle scene under DFSPH, frame by frame).
+///
 /// Status: a shot method (`solver.method: dfsph`, keys in io/shot_keys.cpp).
 /// Deterministic across thread counts, resumable bitwise, momentum-
 /// conserving, and a water column holds 0.05 % average compression with
@@ -77,26 +87,51 @@
 #include "kernels.h"
 #include "sph_core.h"
 
+#include <atomic>
+#include <cstdint>
+
 namespace sphfx {
 
 namespace dfsph_internal {
-/// Candidates of one cell (see wcsph.h): positions, masses and up to five
-/// per-pass values (velocity, kappa, acceleration, ...); boundary samples
-/// in their own arrays.
+/// Candidates of one cell for the density pass (see wcsph.h): positions,
+/// masses and velocities; boundary samples in their own arrays.
 struct Cand {
-    std::vector<float> x, y, z, m, q0, q1, q2, q3, q4;
+    std::vector<float> x, y, z, m, q0, q1, q2;
+    std::vector<uint32_t> id;  // the candidate: a particle's index, or kImage | an image's
     std::size_t n = 0;
     std::vector<float> bx, by, bz, bv, bq0, bq1, bq2;
+    std::vector<uint32_t> bid;  // the sample's index
     std::size_t nb = 0;
     void clear() { n = nb = 0; }
     void reserve(std::size_t c) {
-        if (x.size() < c)
-            for (auto* a : {&x, &y, &z, &m, &q0, &q1, &q2, &q3, &q4}) a->resize(2 * c);
+        if (x.size() < c) {
+            for (auto* a : {&x, &y, &z, &m, &q0, &q1, &q2}) a->resize(2 * c);
+            id.resize(2 * c);
+        }
     }
     void reserveBoundary(std::size_t c) {
-        if (bx.size() < c)
+        if (bx.size() < c) {
             for (auto* a : {&bx, &by, &bz, &bv, &bq0, &bq1, &bq2}) a->resize(2 * c);
+            bid.resize(2 * c);
+        }
     }
+};
+constexpr uint32_t kImage = 0x80000000u;
+/// A neighbour within h as the density pass found it: who (as Cand::id or
+/// Cand::bid), d = x_i - x_j, and dW/dr / r at |d|.
+struct Near {
+    uint32_t j;
+    float dx, dy, dz, g;
+};
+/// The neighbours one thread recorded in a density pass, particle after particle.
+struct NearArena {
+    std::vector<Near> fluid, solid;
+    uint32_t id = UINT32_MAX;  // index into DfsphSolver::arenaOf_
+};
+/// Where a particle's neighbours are: arena, first entries and counts
+/// (arena UINT32_MAX: not visited, the halo of another rank).
+struct NearRange {
+    uint32_t arena = UINT32_MAX, fluidBegin = 0, solidBegin = 0, fluidCount = 0, solidCount = 0;
 };
 } // namespace dfsph_internal
 
@@ -110,7 +145,7 @@ public:
     static constexpr int kWarmDensity = 0, kWarmDivergence = 1, kStateArrays = 2;
 
 private:
-    enum class Payload { None, Velocity, Kappa, Accel, Viscous };
+    struct Neighbour;
     void prepare() override;
     double stableDt() const override;
     void finish(double dt) override;
@@ -118,9 +153,13 @@ private:
     void frameStats(FrameStats& s) override;
     double solverBytes() const override;
 
-    /// forEachCell with the payload P gathered; `kappa` (Payload::Kappa)
-    /// is the per-particle kappa the candidates carry.
-    template <Payload P, class Body> void forEach(Body&& body, const float* kappa = nullptr);
+    /// forEachCell with positions, masses and velocities gathered (the
+    /// density pass, which records the neighbours).
+    template <class Body> void forEach(Body&& body);
+    /// body(i, fluid, nf, solid, ns) for each particle the last density pass
+    /// visited, over the neighbours it recorded (in its summation order):
+    /// the passes after it in a substep read positions that have not moved.
+    template <class Body> void forEachNear(Body&& body);
     void densityPass();
     /// Drho/Dt at the current velocities into rate_.
     void ratePass();
@@ -141,6 +180,10 @@ private:
     CubicKernel kern_;
     SphKernels visc_;  // viscosity-kernel Laplacian
     tbb::enumerable_thread_specific<dfsph_internal::Cand> candidates_;
+    tbb::enumerable_thread_specific<dfsph_internal::NearArena> arenas_;
+    std::vector<dfsph_internal::NearArena*> arenaOf_;
+    std::atomic<uint32_t> arenaCount_{0};
+    std::vector<dfsph_internal::NearRange> near_;  // per particle, from the last density pass
     std::vector<float> viscosity_;
     std::vector<float> alpha_;       // Jacobi diagonal / dt^k
     std::vector<float> rate_;        // Drho/Dt [kg/m^3/s]
