@@ -40,14 +40,14 @@ using json = nlohmann::json;
 
 namespace {
 
-/// Bytes per particle while simulating: the solver's state as bench_solver
-/// measures it (67-81 bytes: arrays, sort buffers, wall images, cells), plus
-/// what writing a points cache holds at once (the OpenVDB point grid's
-/// attribute copies, its point index and the compression buffers). Both
-/// from measurements: configs/flood_10m.yaml peaked at 1751 MiB resident for
-/// 10,029,663 particles (183 bytes each) by its third frame, the same shot
-/// at 1.02M particles at 217 MiB (~50 MiB of it the program itself).
-constexpr double kSolverBytesPerParticle = 70.0;
+/// Bytes per particle while simulating: the method's solver state as
+/// bench_solver measures it (SolverMethod::bytesPerParticle: WCSPH 85,
+/// DFSPH 900), plus what writing a points cache holds at once (the OpenVDB
+/// point grid's attribute copies, its point index and the compression
+/// buffers). From measurements: configs/flood_10m.yaml (WCSPH) peaked at
+/// 1751 MiB resident for 10,029,663 particles (183 bytes each) by its third
+/// frame, the same shot at 1.02M particles at 217 MiB (~50 MiB of it the
+/// program itself).
 constexpr double kCacheWriteBytesPerParticle = 110.0;
 
 /// Every key the shot read, resolved (defaults included): the log's record
@@ -145,7 +145,8 @@ ShotSummary summarizeShot(const Shot& shot) {
     sp.iso = shot.surface.iso;
     sp.particleSpacing = p.particleSpacing;
     s.loneParticleRadius = loneParticleRadius(sp);
-    s.estimatedBytes = double(s.particles + s.emittedMax) * (kSolverBytesPerParticle + kCacheWriteBytesPerParticle);
+    s.estimatedBytes = double(s.particles + s.emittedMax) *
+                       (solverMethod(p.solver.method).bytesPerParticle + kCacheWriteBytesPerParticle);
     // Level sets: what they hold once built, or the estimate of their build
     // (collider and fill meshes; a fill is built only from the initial state).
     for (const auto& m : shot.meshes)

@@ -208,6 +208,13 @@ void DfsphSolver::densityPass() {
     forEach([&](uint32_t i, const Cand& c) {
         NearArena& arena = arenas_.local();
         if (arena.id == UINT32_MAX) arena.id = arenaCount_++;
+        // Room for every candidate, grown by an eighth (not doubled: the
+        // lists are most of DFSPH's memory, and capacity is kept).
+        auto room = [](std::vector<Near>& v, std::size_t more) {
+            if (v.capacity() - v.size() < more) v.reserve(v.size() + std::max(more, v.size() / 8));
+        };
+        room(arena.fluid, c.n);
+        room(arena.solid, c.nb);
         NearRange& range = near_[i];
         range.arena = arena.id;
         range.fluidBegin = uint32_t(arena.fluid.size());

@@ -115,14 +115,20 @@ protected:
 inline constexpr uint32_t kNextIdFromParticles = ~0u;
 
 /// One solver method: its shot name, a line for `sphfx keys` and errors,
-/// and how to create it. The registry (solverMethods) is the one list of
+/// how to create it, and its state per particle (what `check` and the
+/// memory limit count). The registry (solverMethods) is the one list of
 /// methods: the shot reader takes its choices from it.
 struct SolverMethod {
     std::string name;
     std::string summary;
     std::unique_ptr<FluidSolver> (*create)(const SimParams&, ParticleFrame, uint32_t nextId, Comm* comm);
+    /// Bytes of solver state per particle, as bench_solver measures it at
+    /// 1M particles (`--method`), rounded up.
+    double bytesPerParticle;
 };
 const std::vector<SolverMethod>& solverMethods();
+/// The registered method of that name; std::invalid_argument if none.
+const SolverMethod& solverMethod(const std::string& name);
 /// Names of the registered methods, comma-separated (messages).
 std::string solverMethodNames();
 

@@ -515,6 +515,35 @@ TEST(Cli, AFluidInAHugeTankCostsWhatItCostsInATightOne) {
     fs::remove_all(d);
 }
 
+TEST(Cli, MemoryCheckCountsTheChosenMethodsState) {
+    // DFSPH keeps each particle's neighbours (~0.8 KB): check's estimate and
+    // the memory limit count the method's state, so a limit that a WCSPH
+    // run fits in refuses the same shot under DFSPH.
+    const fs::path d = makeShot("memmethod");
+    const std::string shot = (d / "shot.yaml").string();
+    auto mib = [](const std::string& out) {
+        const auto at = out.find("memory          ~");
+        return at == std::string::npos ? -1.0 : std::stod(out.substr(at + 17));
+    };
+    const CmdResult w = run("check " + shot + " --set particle_spacing=0.002");
+    const CmdResult f = run("check " + shot + " --set particle_spacing=0.002 --set solver.method=dfsph 2>&1");
+    ASSERT_EQ(w.code, 0) << w.out;
+    ASSERT_EQ(f.code, 0) << f.out;
+    const double mw = mib(w.out), mf = mib(f.out);
+    std::printf("estimates: wcsph %.1f MiB, dfsph %.1f MiB\n", mw, mf);
+    EXPECT_GT(mw, 0.0) << w.out;
+    EXPECT_GT(mf, 4 * mw) << f.out;
+    const std::string limit = "SPHFX_MEMORY_LIMIT=" + std::to_string(long(0.5 * (mw + mf) * 1048576.0)) + " ";
+    const CmdResult wl = run("check " + shot + " --set particle_spacing=0.002 2>&1; " + limit + SPHFX_BINARY +
+                             " check " + shot + " --set particle_spacing=0.002");
+    EXPECT_EQ(wl.code, 0) << wl.out;
+    const CmdResult fl = run("check " + shot + " 2>&1; " + limit + SPHFX_BINARY + " check " + shot +
+                             " --set particle_spacing=0.002 --set solver.method=dfsph 2>&1");
+    EXPECT_EQ(fl.code, 2) << fl.out;
+    EXPECT_NE(fl.out.find("particles: the shot needs ~"), std::string::npos) << fl.out;
+    fs::remove_all(d);
+}
+
 // Geometry that cannot be built is refused up front, fast, with its line.
 namespace {
 /// The torus_box scene; `scale` goes into the collider's transform,

@@ -59,6 +59,25 @@ TEST(Solver, BitwiseIdenticalForSameInputAndAcrossThreadCounts) {
     EXPECT_GT(maxV, 0.1);
 }
 
+TEST(Solver, EveryMethodsStateFitsWhatTheMemoryCheckCounts) {
+    // `check` and the memory limit count SolverMethod::bytesPerParticle per
+    // particle (sim_stage.cpp): every method's real state after a few
+    // substeps of flow (a 3D dam break of ~27k particles with wall images)
+    // must fit in it. DFSPH's recorded neighbours are most of its state.
+    for (const SolverMethod& m : solverMethods()) {
+        SimParams p = waterIn(box(0, 0, 0, 0.24f, 0.15f, 0.06f), 0.003f, 3000.f);
+        p.solver.method = m.name;
+        p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.06f, 0.12f, 0.06f));
+        auto s = makeSolver(p, initial(p));
+        s->advanceTo(0.01, 1);
+        const double b = s->bytesPerParticle();
+        std::printf("%s: %zu particles, %.1f bytes each (counted: %.0f)\n", m.name.c_str(), s->particles().size(), b,
+                    m.bytesPerParticle);
+        EXPECT_LE(b, m.bytesPerParticle) << m.name;
+        EXPECT_GT(b, 0.0) << m.name;
+    }
+}
+
 TEST(Solver, IdsStayAPermutationOfTheInitialIds) {
     const ParticleFrame a = runSmallDamBreak(2);
     std::vector<uint32_t> ids = a.id;
