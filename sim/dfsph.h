@@ -76,10 +76,10 @@
 /// Deterministic across thread counts, resumable bitwise, momentum-
 /// conserving, and a water column holds 0.05 % average compression with
 /// its lower-half pressure within 1.75 % of rho0 g d (tests/sim/test_dfsph.cpp);
-/// in a collider tank 0.064 % with its layers 90-120 Pa above rho0 g d.
-/// Short of issue 11 (README): rest in the issue's sense (15 mm/s largest
-/// speed after 1 s in the box, ~60 mm/s in the tank), the tank's layer
-/// pressure, and speed: ~50 Jacobi iterations per step at rest and ~10 in a
+/// in a collider tank 0.050 % with its lower-half layers within 2.8 %.
+/// Short of issue 11 (README): rest in the issue's sense (15-19 mm/s
+/// largest speed after 1 s in the box and in the tank), the 2 % layer
+/// pressure in the tank, and speed: ~50 Jacobi iterations per step at rest and ~10 in a
 /// dam break make it slower than WCSPH at equal compression on the scenes
 /// measured.
 #pragma once

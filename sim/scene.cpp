@@ -191,7 +191,13 @@ SceneDynamics::SceneDynamics(const SimParams& params)
     : gravity_{params.gravity[0], params.gravity[1], params.gravity[2]},
       domain_(params.domain),
       open_(params.scene.openFaces),
-      margin_(0.5f * params.particleSpacing),
+      // s/4, below where the collider's boundary samples hold a particle at
+      // rest (s/2, the lattice's distance): with s/2 the projection caught
+      // the particles resting against a wall every substep (316 of 1,200
+      // per substep in Dfsph.ColliderTankKeepsTheColumnIncompressible's
+      // tank), and its kicks put the DFSPH column's layer pressures ~120 Pa
+      // over rho0 g d (README, Colliders).
+      margin_(0.25f * params.particleSpacing),
       multiFluid_(params.fluids.size() > 1) {
     for (const auto& c : params.scene.colliders) {
         if (!c.shape) continue;

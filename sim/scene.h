@@ -271,7 +271,7 @@ private:
     std::vector<uint8_t> emitterFluid_;
     Box3 domain_;
     uint8_t open_ = 0;
-    float margin_ = 0;  ///< closest a particle is kept to a collider [m] (s / 2)
+    float margin_ = 0;  ///< closest a particle is kept to a collider [m] (s / 4)
     bool multiFluid_ = false;
     bool deathTimes_ = false;
 };

@@ -133,12 +133,15 @@ TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
     // tank's samples take the fluid's pressure plus the hydrostatic step in
     // the density solve (dfsph.cpp, accelPass); with the mirror rule
     // p_b = p_i the tank measured 0.23 % average compression, 90 % and
-    // 0.39 m/s; with the interpolation 0.064 %, 20.5 % and 63 mm/s.
-    // Asserted: the average compression (0.1 %). Not met and
-    // printed: its 2 % on the layer pressure - the tank's layers are 90-120 Pa
-    // above rho0 g d at every depth, an offset from the top (the solid beside
-    // the free surface gives the fluid there full density, so it keeps a
-    // pressure the box's surface never has).
+    // 0.39 m/s; with the interpolation 0.064 %, 20.5 % and 63 mm/s while
+    // the colliders' projection kept particles s/2 off the surface: the
+    // samples hold a resting particle there, so the projection caught ~285
+    // of the 1,200 every substep and its kicks put every layer 90-120 Pa
+    // over rho0 g d. With the margin at s/4 (0.3.1): 0.050 %, 2.8 %, 19 mm/s
+    // and < 1 contact per substep. Asserted: the average compression
+    // (0.1 %) and the 5 % the WCSPH tank and box tests hold their layers to
+    // (Collider.TankHoldsAColumnLikeTheDomainBox); the 2 % is not
+    // met (printed).
     HydrostaticSetup h;
     h.base = dfsphWater(box(0, 0, 0, 1, 1, 1), 0.006f, 0.001f);
     h.minViscosity = 0;
@@ -153,8 +156,8 @@ TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
                 r.wallSeconds);
     EXPECT_EQ(r.unconvergedSolves, 0);
     EXPECT_LE(r.averageCompression, 0.001);
+    EXPECT_LE(r.pressureMaxError, 0.05);
     EXPECT_GE(r.pressureLayers, 8);
-    EXPECT_GT(r.collisionsPerSubstep, 0.0);  // the tank is a collider
 }
 
 TEST(Dfsph, MomentumConservedWithoutGravityAndWalls) {

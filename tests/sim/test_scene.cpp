@@ -181,8 +181,8 @@ int thinPlateLeaks(std::shared_ptr<const ShapeField> plate, std::array<float, 3>
                 what, (unsigned long long)emitted, (unsigned long long)hits, maxStep / s, 2 * half[1] / s, checks);
     EXPECT_EQ(emitted, 400u);
     EXPECT_GT(hits, 100u);
-    // the test does exercise steps longer than the plate and the margin on both sides
-    EXPECT_GT(maxStep, 2 * half[1] + 2 * 0.5 * s);
+    // the test does exercise steps longer than the plate and the margin (s/4) on both sides
+    EXPECT_GT(maxStep, 2 * half[1] + 2 * 0.25 * s);
     return int(below.size());
 }
 } // namespace
