@@ -50,6 +50,7 @@ public:
         parseSolver();
         checkPeriodicExtent();
         parseFluids();
+        warnEmittersInsideFluid();
         parseColliders();
         parseForces();
         parseSurface();
@@ -521,6 +522,38 @@ private:
             e.seed = uint64_t(r_.integer(en, q, "seed", 1, 0, std::numeric_limits<int>::max()));
             if (e.shape == EmitterParams::Shape::Disc && e.rate > 0) warnDiscPacking(e, en, q);
             sim().scene.emitters.push_back(e);
+            emitterWhere_.push_back({r_.where(en, q), q});
+        }
+    }
+
+    /// An emitter whose centre (a disc's, a box's) starts inside a fluid's box
+    /// source emits onto lattice sites that fluid already fills: twice the
+    /// mass there, and the pressure flings the pairs apart (README,
+    /// Emitters: a 1 m/s jet in a pool reached 11 m/s under WCSPH and 38 m/s
+    /// under DFSPH, with DFSPH steps down to 3 us). A warning, not an error:
+    /// the pool may be meant to drain first. Fill meshes are not tested.
+    void warnEmittersInsideFluid() {
+        const auto& ems = sim().scene.emitters;
+        for (std::size_t k = 0; k < ems.size(); ++k) {
+            const EmitterParams& e = ems[k];
+            if (e.shape == EmitterParams::Shape::Mesh || e.rate <= 0) continue;
+            float c[3];
+            for (int a = 0; a < 3; ++a)
+                c[a] = e.shape == EmitterParams::Shape::Disc ? e.center[a] : 0.5f * (e.box.min[a] + e.box.max[a]);
+            for (const FluidParams& f : sim().fluids)
+                for (std::size_t b = 0; b < f.boxSources.size(); ++b) {
+                    const Box3& x = f.boxSources[b];
+                    bool inside = true;
+                    for (int a = 0; a < 3; ++a) inside = inside && c[a] > x.min[a] && c[a] < x.max[a];
+                    if (!inside) continue;
+                    shot_.warnings.push_back(fmt::format(
+                        "{}: {}: the emitter's centre [{}, {}, {}] is inside box source {} of fluid '{}' ([{}, {}, {}] to "
+                        "[{}, {}, {}]): particles emitted into fluid land where fluid already is (up to twice the "
+                        "density) and are flung apart at many times the emitter's speed, with tiny steps; emit "
+                        "from above the surface or outside the fluid",
+                        emitterWhere_[k].first, emitterWhere_[k].second, c[0], c[1], c[2], b + 1, f.name, x.min[0],
+                        x.min[1], x.min[2], x.max[0], x.max[1], x.max[2]));
+                }
         }
     }
 
@@ -566,7 +599,7 @@ private:
                 c.motion.translate = track<3>(mo, mq, "translate", false, c.motion.translate);
                 c.motion.rotateDegrees = track<3>(mo, mq, "rotate", false, c.motion.rotateDegrees);
             }
-            // exact distances over a substep's reach: margin (s/2) + h + a voxel
+            // exact distances over a substep's reach: margin (s/4, room for s/2) + h + a voxel
             c.shape = levelSet(std::move(m.mesh), voxel, 0.5f * spacing() + sim().kernelRadius() + voxel,
                                m.report.closed, cn["mesh"], domainInRestFrame(c.motion));
             if (!c.shape) {
@@ -783,6 +816,7 @@ private:
     }
 
     YamlReader r_;
+    std::vector<std::pair<std::string, std::string>> emitterWhere_;  // per emitter: file:line:col and key
     const YAML::Node& root_;
     fs::path baseDir_;
     Shot shot_;

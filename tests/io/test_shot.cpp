@@ -329,6 +329,27 @@ TEST(ShotScene, OverpackedDiscEmitterIsAWarning) {
     EXPECT_NE(over.warnings[0].find("5.1x too densely packed"), std::string::npos) << over.warnings[0];
 }
 
+TEST(ShotScene, AnEmitterInsideTheFluidIsAWarningNamingItsLine) {
+    // An emitter in the pool emits where water already is: a 1 m/s jet
+    // reached 11 m/s (WCSPH) and 38 m/s (DFSPH) in a probe (README). The
+    // box source is [0, 0, 0] to [0.2, 0.4, 0.5].
+    auto shot = [&](const std::string& center) {
+        return loadShotFromString(sceneShot("", "    emitters:\n      - {shape: disc, center: " + center +
+                                                    ", normal: [1, 0, 0], radius: 0.02, velocity: [1, 0, 0], "
+                                                    "rate: 100}\n"),
+                                  "shot.yaml", sceneDir());
+    };
+    EXPECT_TRUE(shot("[0.1, 0.6, 0.25]").warnings.empty());  // above the pool
+    const Shot in = shot("[0.1, 0.2, 0.25]");
+    ASSERT_EQ(in.warnings.size(), 1u);
+    const std::string& w = in.warnings[0];
+    EXPECT_NE(w.find("fluids[0].emitters[0]: the emitter's centre [0.1, 0.2, 0.25] is inside box source 1 of fluid "
+                     "'water'"),
+              std::string::npos)
+        << w;
+    EXPECT_NE(w.find("shot.yaml:"), std::string::npos) << w;
+}
+
 // A collider out of the domain's reach costs nothing: a warning, no level
 // set, no collider in the scene. A fill mesh out of reach fills nothing: an
 // error. A fill whose box contains the whole domain is cut, not refused.
