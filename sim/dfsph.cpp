@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
+#include <stdexcept>
 
 namespace sphfx {
 
@@ -183,7 +184,9 @@ struct DfsphSolver::Neighbour {
 template <class Body>
 void DfsphSolver::forEachNear(Body&& body) {
     const std::size_t n = p_.size();
-    if (near_.size() != n) throw std::logic_error("DfsphSolver: neighbours used before a density pass");
+    // The lists hold while the density does: until the next sort or move.
+    if (!densityValid_ || near_.size() != n)
+        throw std::logic_error("DfsphSolver: neighbour lists used after the particles moved, before a density pass");
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
             const NearRange& q = near_[i];
