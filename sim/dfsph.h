@@ -79,9 +79,9 @@
 /// in a collider tank 0.050 % with its lower-half layers within 2.8 %.
 /// Short of issue 11 (README): rest in the issue's sense (15-19 mm/s
 /// largest speed after 1 s in the box and in the tank), the 2 % layer
-/// pressure in the tank, and speed: ~50 Jacobi iterations per step at rest and ~10 in a
-/// dam break make it slower than WCSPH at equal compression on the scenes
-/// measured.
+/// pressure in the tank, and speed: ~50 Jacobi iterations per step at rest
+/// and ~10 in a dam break keep it 1.2-1.4x slower than WCSPH at equal
+/// compression on the dam break (about even on the resting column).
 #pragma once
 
 #include "kernels.h"
