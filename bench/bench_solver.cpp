@@ -1,6 +1,6 @@
 // Solver throughput on a dam break from rest (not a test: prints figures).
 //   bench_solver [particles ...] [--substeps N] [--threads T] [--domain-scale K] [--warmup S]
-//                [--method wcsph|dfsph]
+//                [--method wcsph|dfsph] [--stiffness K] [--flow T]
 // --warmup S: seconds of flow before measuring (0.02: the front has formed;
 // 0 measures from the lattice at rest: the only choice at 10M particles,
 // whose 0.02 s take ~600 substeps of ~2.5 s here).
@@ -8,6 +8,11 @@
 // axis (K^3 the volume; the walls at x, y, z = 0 stay where they are).
 // --method: the solver (default wcsph; DFSPH at the shot defaults: cfl 0.1,
 // max_density_error 0.05 %; WCSPH's stiffness is (10 v_max)^2).
+// --stiffness K: WCSPH's k [m^2/s^2] instead of (10 v_max)^2.
+// --flow T: instead, T seconds of flow from rest in frames of 1/60 s:
+// wall seconds per simulated second and the run's average compression (the
+// mean over frames of mean max(rho/rho0 - 1, 0)) and largest (issue 11's
+// measure: DFSPH against WCSPH at the stiffness of the same compression).
 // For each size: particle-steps per second, the share of time per phase,
 // and bytes of solver state per particle; DFSPH also its Jacobi iterations
 // per substep (density + divergence) and particle-iterations per second.
@@ -16,6 +21,7 @@
 
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -63,28 +69,53 @@ int main(int argc, char** argv) {
     float domainScale = 1;
     double warmup = 0.02;
     std::string method = "wcsph";
+    double stiffness = 0, flow = 0;
     for (int i = 1; i < argc; ++i) {
         if (!std::strcmp(argv[i], "--substeps") && i + 1 < argc) substeps = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--domain-scale") && i + 1 < argc) domainScale = float(std::atof(argv[++i]));
         else if (!std::strcmp(argv[i], "--warmup") && i + 1 < argc) warmup = std::atof(argv[++i]);
         else if (!std::strcmp(argv[i], "--method") && i + 1 < argc) method = argv[++i];
+        else if (!std::strcmp(argv[i], "--stiffness") && i + 1 < argc) stiffness = std::atof(argv[++i]);
+        else if (!std::strcmp(argv[i], "--flow") && i + 1 < argc) flow = std::atof(argv[++i]);
         else sizes.push_back(std::strtoull(argv[i], nullptr, 10));
     }
     if (sizes.empty()) sizes = {10000, 60000, 1000000};
     std::unique_ptr<tbb::global_control> gc;
     if (threads > 0) gc = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
     const bool dfsph = method == "dfsph";
-    std::printf("%10s %10s %12s %8s %8s %8s %8s %10s%s\n", "particles", "substeps", "Mpsteps/s", "sort%", "dens%",
-                "force%", "integ%", "B/particle", dfsph ? "   it/step   Mpit/s" : "");
+    if (flow == 0)
+        std::printf("%10s %10s %12s %8s %8s %8s %8s %10s%s\n", "particles", "substeps", "Mpsteps/s", "sort%", "dens%",
+                    "force%", "integ%", "B/particle", dfsph ? "   it/step   Mpit/s" : "");
     for (std::size_t target : sizes) {
         SimParams p = damBreak(target, domainScale);
         p.solver.method = method;
         if (dfsph) p.solver.cfl = 0.1;  // the shot reader's default under DFSPH
+        if (stiffness > 0) p.fluids[0].stiffness = float(stiffness);
         uint32_t id = 0;
         ParticleFrame init = buildInitialParticles(p, id);
         const std::size_t n = init.size();
         auto solver = makeSolver(p, std::move(init));
+        if (flow > 0) {
+            const int frames = std::max(1, int(std::lround(flow * 60)));
+            double avg = 0, largest = 0;
+            long steps = 0, iterations = 0;
+            const auto t0 = std::chrono::steady_clock::now();
+            for (int f = 1; f <= frames; ++f) {
+                const FrameStats st = solver->advanceTo(double(f) / 60, f);
+                avg += st.averageCompression / frames;
+                largest = std::max(largest, st.maxDensityError);
+                steps += st.substeps;
+                iterations += st.densitySolve.iterations + st.divergenceSolve.iterations;
+            }
+            const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            std::printf("%s %zu particles, k %.0f: %.3f s of flow in %.2f s wall (%.1f s per simulated s), %ld "
+                        "substeps, %.1f iterations each, average compression %.4f %%, largest %.3f %%\n",
+                        method.c_str(), n, dfsph ? 0.0 : double(p.fluids[0].stiffness), double(frames) / 60, wall,
+                        wall * 60 / frames, steps, steps ? double(iterations) / steps : 0.0, 100 * avg, 100 * largest);
+            std::fflush(stdout);
+            continue;
+        }
         // Warm up (0.02 s of flow by default: the front has formed), then measure.
         if (warmup > 0) solver->advanceTo(warmup, 0);
         PhaseSeconds ph;
