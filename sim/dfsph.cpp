@@ -95,7 +95,7 @@ double DfsphSolver::solverBytes() const {
     for (const auto* a : {&alpha_, &rate_, &source_, &change_, &kappa_, &kappaV_, &anx_, &any_, &anz_}) f += a->capacity();
     std::size_t entries = 0;  // the recorded neighbours
     for (const NearArena& a : arenas_) entries += a.fluid.capacity() + a.solid.capacity();
-    return f * 4.0 + neighbors_.capacity() * 2.0 + near_.capacity() * double(sizeof(NearRange)) +
+    return f * 4.0 + near_.capacity() * double(sizeof(NearRange)) +
            entries * double(sizeof(Near));
 }
 
@@ -201,7 +201,6 @@ void DfsphSolver::forEachNear(Body&& body) {
 void DfsphSolver::densityPass() {
     const std::size_t n = p_.size();
     for (auto* a : {&alpha_, &rate_}) a->resize(n);
-    neighbors_.resize(n);
     // Record every neighbour (the later passes of the substep and every
     // Jacobi iteration read these instead of gathering again).
     for (NearArena& a : arenas_) a.fluid.clear(), a.solid.clear();
@@ -226,7 +225,6 @@ void DfsphSolver::densityPass() {
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
         float rho = 0, gx = 0, gy = 0, gz = 0, g2 = 0, div = 0;
-        int count = 0;
         fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
             const float m = c.m[j];
             rho += m * k.W(r);
@@ -238,7 +236,6 @@ void DfsphSolver::densityPass() {
             gz += m * wz;
             g2 += m * (wx * wx + wy * wy + wz * wz);
             div += m * ((vxi - c.q0[j]) * wx + (vyi - c.q1[j]) * wy + (vzi - c.q2[j]) * wz);
-            ++count;
         });
         const float rho0 = restDensity_[fi];
         float bx = 0, by = 0, bz = 0;
@@ -252,14 +249,12 @@ void DfsphSolver::densityPass() {
             by += V * wy;
             bz += V * wz;
             div += V * ((vxi - c.bq0[j]) * wx + (vyi - c.bq1[j]) * wy + (vzi - c.bq2[j]) * wz);
-            ++count;
         });
         p_.density[i] = rho;
         // alpha = (G_f + G_b) . (G_f + 2 G_b) + m_i sum_j m_j |grad W_ij|^2
         const float Gx = gx + bx, Gy = gy + by, Gz = gz + bz;
         alpha_[i] = Gx * (Gx + bx) + Gy * (Gy + by) + Gz * (Gz + bz) + mass_[fi] * g2;
         rate_[i] = div;
-        neighbors_[i] = uint16_t(std::min(count, 65535));
         range.fluidCount = uint32_t(arena.fluid.size() - range.fluidBegin);
         range.solidCount = uint32_t(arena.solid.size() - range.solidBegin);
     });
@@ -554,7 +549,8 @@ void DfsphSolver::prepare() {
     const float fdt = float(divergenceDt_);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            source_[i] = neighbors_[i] >= minNeighbours ? -std::max(rate_[i], 0.f) : 0.f;
+            const NearRange& q = near_[i];
+            source_[i] = int64_t(q.fluidCount) + q.solidCount >= minNeighbours ? -std::max(rate_[i], 0.f) : 0.f;
             kappaV_[i] = kWarmStart * warmV[i] / fdt;
         }
     });

@@ -191,7 +191,6 @@ private:
     std::vector<float> change_;      // (A kappa)_i of the current solve
     std::vector<float> kappa_, kappaV_;
     std::vector<float> anx_, any_, anz_;  // non-pressure accelerations
-    std::vector<uint16_t> neighbors_;
     float alphaMin_ = 0;                // no pressure below this diagonal (isolated particles)
     int fullNeighbours_ = 0;            // neighbours of an interior lattice particle
     float boundaryMaxSpeed_ = 0;        // fastest collider sample [m/s] (CFL)
