@@ -526,19 +526,17 @@ TEST(Cli, MemoryCheckCountsTheChosenMethodsState) {
         return at == std::string::npos ? -1.0 : std::stod(out.substr(at + 17));
     };
     const CmdResult w = run("check " + shot + " --set particle_spacing=0.002");
-    const CmdResult f = run("check " + shot + " --set particle_spacing=0.002 --set solver.method=dfsph 2>&1");
+    const CmdResult f = run("check " + shot + " --set particle_spacing=0.002 --set solver.method=dfsph");
     ASSERT_EQ(w.code, 0) << w.out;
     ASSERT_EQ(f.code, 0) << f.out;
     const double mw = mib(w.out), mf = mib(f.out);
     std::printf("estimates: wcsph %.1f MiB, dfsph %.1f MiB\n", mw, mf);
     EXPECT_GT(mw, 0.0) << w.out;
     EXPECT_GT(mf, 4 * mw) << f.out;
-    const std::string limit = "SPHFX_MEMORY_LIMIT=" + std::to_string(long(0.5 * (mw + mf) * 1048576.0)) + " ";
-    const CmdResult wl = run("check " + shot + " --set particle_spacing=0.002 2>&1; " + limit + SPHFX_BINARY +
-                             " check " + shot + " --set particle_spacing=0.002");
+    const std::string limit = "SPHFX_MEMORY_LIMIT=" + std::to_string(long(0.5 * (mw + mf) * 1048576.0));
+    const CmdResult wl = timedRun(limit, "check " + shot + " --set particle_spacing=0.002").r;
     EXPECT_EQ(wl.code, 0) << wl.out;
-    const CmdResult fl = run("check " + shot + " 2>&1; " + limit + SPHFX_BINARY + " check " + shot +
-                             " --set particle_spacing=0.002 --set solver.method=dfsph 2>&1");
+    const CmdResult fl = timedRun(limit, "check " + shot + " --set particle_spacing=0.002 --set solver.method=dfsph").r;
     EXPECT_EQ(fl.code, 2) << fl.out;
     EXPECT_NE(fl.out.find("particles: the shot needs ~"), std::string::npos) << fl.out;
     fs::remove_all(d);
