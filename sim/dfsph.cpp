@@ -229,7 +229,7 @@ void DfsphSolver::densityPass() {
             const float m = c.m[j];
             rho += m * k.W(r);
             const float d = k.dWdrOverR(r);
-            arena.fluid.push_back({c.id[j], dx, dy, dz, d});
+            arena.fluid.push_back({c.id[j], d});
             const float wx = d * dx, wy = d * dy, wz = d * dz;
             gx += m * wx;
             gy += m * wy;
@@ -243,7 +243,7 @@ void DfsphSolver::densityPass() {
             const float V = rho0 * c.bv[j];
             rho += V * k.W(r);
             const float d = k.dWdrOverR(r);
-            arena.solid.push_back({c.bid[j], dx, dy, dz, d});
+            arena.solid.push_back({c.bid[j], d});
             const float wx = d * dx, wy = d * dy, wz = d * dz;
             bx += V * wx;
             by += V * wy;
@@ -286,17 +286,20 @@ void DfsphSolver::ratePass() {
     const Neighbour nb(*this);
     forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
+        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         float div = 0, bdiv = 0;
         for (uint32_t u = 0; u < nf; ++u) {
             const Near& e = f[u];
             const Neighbour::At j = nb.at(e.j);
+            const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
             const float d = nb.mass(j) * e.g;
-            div += d * ((vxi - j.f->vx[j.q]) * e.dx + (vyi - j.f->vy[j.q]) * e.dy + (vzi - j.f->vz[j.q]) * e.dz);
+            div += d * ((vxi - j.f->vx[j.q]) * dx + (vyi - j.f->vy[j.q]) * dy + (vzi - j.f->vz[j.q]) * dz);
         }
         for (uint32_t u = 0; u < ns; ++u) {
             const Near& e = b[u];
+            const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
             const float d = nb.volume(e.j) * e.g;
-            bdiv += d * ((vxi - b_.vx[e.j]) * e.dx + (vyi - b_.vy[e.j]) * e.dy + (vzi - b_.vz[e.j]) * e.dz);
+            bdiv += d * ((vxi - b_.vx[e.j]) * dx + (vyi - b_.vy[e.j]) * dy + (vzi - b_.vz[e.j]) * dz);
         }
         rate_[i] = div + restDensity_[fl ? fl[i] : 0] * bdiv;
     });
@@ -321,13 +324,15 @@ void DfsphSolver::nonPressurePass() {
         forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
             const int fi = fl ? fl[i] : 0;
             const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
+            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
             const float mui = viscosity_[fi];
             float sx = 0, sy = 0, sz = 0;
             for (uint32_t u = 0; u < nf; ++u) {
                 const Near& e = f[u];
                 const Neighbour::At j = nb.at(e.j);
+                const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
                 const int fj = nb.fluid(j);
-                const float r = std::sqrt(e.dx * e.dx + e.dy * e.dy + e.dz * e.dz);
+                const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
                 const float muij = multi ? 0.5f * (mui + viscosity_[fj]) : mui;
                 const float fv = muij * (mass_[fj] / p_.density[j.s]) * cV * (h - r);
                 sx += fv * (j.f->vx[j.q] - vxi);
@@ -336,7 +341,8 @@ void DfsphSolver::nonPressurePass() {
             }
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
-                const float r = std::sqrt(e.dx * e.dx + e.dy * e.dy + e.dz * e.dz);
+                const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
+                const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
                 const float fv = mui * nb.volume(e.j) * cV * (h - r);
                 sx += fv * (b_.vx[e.j] - vxi);
                 sy += fv * (b_.vy[e.j] - vyi);
@@ -363,13 +369,15 @@ void DfsphSolver::xsphPass(float eps) {
     const Neighbour nb(*this);
     forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near*, uint32_t) {
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
+        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         const float rhoi = p_.density[i];
         float sx = 0, sy = 0, sz = 0;
         for (uint32_t u = 0; u < nf; ++u) {
             const Near& e = f[u];
             const Neighbour::At j = nb.at(e.j);
+            const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
             const float m = nb.mass(j);
-            const float r = std::sqrt(e.dx * e.dx + e.dy * e.dy + e.dz * e.dz);
+            const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
             const float rhoj = m / (m / p_.density[j.s]);  // (as m_j / (m_j / rho_j) was gathered)
             const float w = 2.f * m / (rhoi + rhoj) * k.W(r);
             sx += w * (j.f->vx[j.q] - vxi);
@@ -420,14 +428,16 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
     const float* bp = b_.p.empty() ? nullptr : b_.p.data();
     forEachNear([&](uint32_t i, const Near* fn, uint32_t nf, const Near* b, uint32_t ns) {
         const float ki = kappa[i];
+        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         float sx = 0, sy = 0, sz = 0, bx = 0, by = 0, bz = 0;
         for (uint32_t u = 0; u < nf; ++u) {
             const Near& e = fn[u];
             const Neighbour::At j = nb.at(e.j);
+            const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
             const float d = nb.mass(j) * (ki + kappa[j.s]) * e.g;
-            sx += d * e.dx;
-            sy += d * e.dy;
-            sz += d * e.dz;
+            sx += d * dx;
+            sy += d * dy;
+            sz += d * dz;
         }
         const float rho0 = restDensity_[fl ? fl[i] : 0];
         float f;  // a_i = -(fluid + f * sum_b V_b (...) grad W)
@@ -435,20 +445,22 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
             const float inv = 1.f / (rho0 * rho0);
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
+                const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
                 const float d = nb.volume(e.j) * (ki + (bp ? bp[e.j] : 0.f) * inv) * e.g;
-                bx += d * e.dx;
-                by += d * e.dy;
-                bz += d * e.dz;
+                bx += d * dx;
+                by += d * dy;
+                bz += d * dz;
             }
             f = rho0;
         } else {  // mirrored: p_b = p_i
             if (ki > 0.f)
                 for (uint32_t u = 0; u < ns; ++u) {
                     const Near& e = b[u];
+                    const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
                     const float d = nb.volume(e.j) * e.g;
-                    bx += d * e.dx;
-                    by += d * e.dy;
-                    bz += d * e.dz;
+                    bx += d * dx;
+                    by += d * dy;
+                    bz += d * dz;
                 }
             f = 2.f * ki * rho0;
         }
@@ -478,10 +490,12 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
         accelPass(kappa, densitySolve);
         forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
             const float axi = ax_[i], ayi = ay_[i], azi = az_[i];
+            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
             float s = 0, sb = 0;
             for (uint32_t u = 0; u < nf; ++u) {
                 const Near& e = f[u];
                 const Neighbour::At j = nb.at(e.j);
+                const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
                 float axj = ax_[j.s], ayj = ay_[j.s], azj = az_[j.s];
                 if (j.image) {  // the source's acceleration, mirrored as the image is
                     const uint8_t fx = mirroredAxes(imageFaces_[j.q]);
@@ -490,11 +504,12 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
                     azj = fx & 4 ? -azj : azj;
                 }
                 const float d = nb.mass(j) * e.g;
-                s += d * ((axi - axj) * e.dx + (ayi - ayj) * e.dy + (azi - azj) * e.dz);
+                s += d * ((axi - axj) * dx + (ayi - ayj) * dy + (azi - azj) * dz);
             }
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
-                sb += nb.volume(e.j) * e.g * (axi * e.dx + ayi * e.dy + azi * e.dz);
+                const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
+                sb += nb.volume(e.j) * e.g * (axi * dx + ayi * dy + azi * dz);
             }
             change_[i] = fdtk * (s + restDensity_[fl ? fl[i] : 0] * sb);
         });

@@ -64,8 +64,8 @@
 ///
 /// Neighbour lists. Positions do not move between the sort and the end of
 /// the density solve, so the density pass records each particle's
-/// neighbours within h (who, x_i - x_j, dW/dr / r; 20 bytes each, ~35 per
-/// particle: ~0.7 KB) and every later pass of the substep and every Jacobi
+/// neighbours within h (who and dW/dr / r; 8 bytes each, ~35 per
+/// particle: ~0.3 KB) and every later pass of the substep and every Jacobi
 /// iteration reads them instead of gathering the ~27 cells again. The
 /// sums run over the same neighbours in the same order with the same
 /// operations as the gathers did, so results are bitwise those of the
@@ -118,10 +118,13 @@ struct Cand {
 };
 constexpr uint32_t kImage = 0x80000000u;
 /// A neighbour within h as the density pass found it: who (as Cand::id or
-/// Cand::bid), d = x_i - x_j, and dW/dr / r at |d|.
+/// Cand::bid) and dW/dr / r at |x_i - x_j|. The passes recompute x_i - x_j
+/// from the positions, which have not moved: the same floats as the pass's,
+/// and 8 bytes an entry instead of 20 (60k particles' lists fit in the L3
+/// cache: README, Speed).
 struct Near {
     uint32_t j;
-    float dx, dy, dz, g;
+    float g;
 };
 /// The neighbours one thread recorded in a density pass, particle after particle.
 struct NearArena {

@@ -20,12 +20,13 @@ const std::vector<SolverMethod>& solverMethods() {
         // 16k particles: 75.6; the benches 67-81).
         {"wcsph", "weakly compressible SPH (Mueller et al. 2003): p = k (rho - rho0), explicit", &create<WcsphSolver>,
          85},
-        // ... --method dfsph (10k, 60k, 1M particles): 784-863 bytes, most of
-        // it the recorded neighbours (~40 of 20 bytes each, dfsph.h).
+        // ... --method dfsph (10k, 60k, 1M particles): 408-421 bytes, most of
+        // it the recorded neighbours (~40 of 8 bytes each, dfsph.h); the
+        // test's 16k-particle dam break 402.
         {"dfsph",
          "divergence-free SPH (Bender & Koschier 2015): pressure solved to max_density_error, steps from the flow "
          "speed",
-         &create<DfsphSolver>, 900},
+         &create<DfsphSolver>, 460},
     };
     return methods;
 }

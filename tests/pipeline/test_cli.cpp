@@ -3,6 +3,7 @@
 #include "preview_stage.h"
 #include "render.h"
 #include "shot.h"
+#include "solver.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -516,7 +517,7 @@ TEST(Cli, AFluidInAHugeTankCostsWhatItCostsInATightOne) {
 }
 
 TEST(Cli, MemoryCheckCountsTheChosenMethodsState) {
-    // DFSPH keeps each particle's neighbours (~0.8 KB): check's estimate and
+    // DFSPH keeps each particle's neighbours (~0.3 KB): check's estimate and
     // the memory limit count the method's state, so a limit that a WCSPH
     // run fits in refuses the same shot under DFSPH.
     const fs::path d = makeShot("memmethod");
@@ -530,9 +531,18 @@ TEST(Cli, MemoryCheckCountsTheChosenMethodsState) {
     ASSERT_EQ(w.code, 0) << w.out;
     ASSERT_EQ(f.code, 0) << f.out;
     const double mw = mib(w.out), mf = mib(f.out);
-    std::printf("estimates: wcsph %.1f MiB, dfsph %.1f MiB\n", mw, mf);
+    // The two estimates differ by the particles times the difference of the
+    // methods' figures (both printed to 0.1 MiB).
+    const auto at = f.out.find("\nparticles ");
+    ASSERT_NE(at, std::string::npos) << f.out;
+    const double n = std::stod(f.out.substr(at + 11));
+    const double extra =
+        n * (sphfx::solverMethod("dfsph").bytesPerParticle - sphfx::solverMethod("wcsph").bytesPerParticle) / 1048576.0;
+    std::printf("estimates: wcsph %.1f MiB, dfsph %.1f MiB (%.0f particles: %.2f MiB more state)\n", mw, mf, n,
+                extra);
     EXPECT_GT(mw, 0.0) << w.out;
-    EXPECT_GT(mf, 4 * mw) << f.out;
+    EXPECT_GT(extra, 1.0);
+    EXPECT_NEAR(mf - mw, extra, 0.1) << f.out;
     const std::string limit = "SPHFX_MEMORY_LIMIT=" + std::to_string(long(0.5 * (mw + mf) * 1048576.0));
     const CmdResult wl = timedRun(limit, "check " + shot + " --set particle_spacing=0.002").r;
     EXPECT_EQ(wl.code, 0) << wl.out;
