@@ -351,10 +351,7 @@ private:
         for (const auto& m : solverMethods()) methods.push_back(m.name);
         sp.method = r_.choice(s, "solver", "method", sp.method, methods, "solver");
         refuseOtherMethodsKeys(s, "solver");
-        // DFSPH: 0.1, measured against 0.2 in configs/studies/solvers_*.yaml
-        // (README): faster in 7 of 8 pairs (fewer Jacobi iterations per
-        // step), its largest compression 1.4-5.7x lower in all 8
-        sp.cfl = r_.number(s, "solver", "cfl", sp.method == "dfsph" ? 0.1 : sp.cfl, 0.0, 1.0, true);
+        sp.cfl = r_.number(s, "solver", "cfl", solverMethod(sp.method).defaultCfl, 0.0, 1.0, true);
         sp.forceFactor = r_.number(s, "solver", "force_factor", sp.forceFactor, 0.0, 1.0, true);
         sp.viscousFactor = r_.number(s, "solver", "viscous_factor", sp.viscousFactor, 0.0, 1.0, true);
         sp.maxSubsteps = r_.integer(s, "solver", "max_substeps", sp.maxSubsteps, 1, 100000000);
@@ -416,7 +413,7 @@ private:
             fp.viscosity = float(r_.number(f, p, "viscosity", 0, 0.0, HUGE_VAL, false, true));
             refuseOtherMethodsKeys(f, p);
             // WCSPH's equation of state; DFSPH has none (refused above)
-            if (sim().solver.method == "wcsph")
+            if (solverMethod(sim().solver.method).usesStiffness)
                 fp.stiffness = float(r_.number(f, p, "stiffness", 0, 0.0, HUGE_VAL, true, true));
             parseSources(f, p, fp);
             parseEmitters(f, p, uint8_t(i));

@@ -101,7 +101,7 @@ int runCheck(const Common& c) {
         const auto& f = shot.sim.fluids[i];
         fmt::print("  fluid '{}'    {} particles, mass {:.6g} kg, rest density {} kg/m^3, viscosity {} Pa s{}\n", f.name,
                    s.particlesPerFluid[i], s.massPerFluid[i], f.restDensity, f.viscosity,
-                   shot.sim.solver.method == "wcsph"
+                   solverMethod(shot.sim.solver.method).usesStiffness
                        ? fmt::format(", stiffness {} m^2/s^2 (sound speed {:.4g} m/s)", f.stiffness, std::sqrt(f.stiffness))
                        : "");
     }
@@ -127,15 +127,7 @@ int runCheck(const Common& c) {
     if (shot.sim.scene.openFaces) fmt::print("open faces      mask {:#04x}: fluid crossing them is removed\n", shot.sim.scene.openFaces);
     {
         const SolverParams& sp = shot.sim.solver;
-        if (sp.method == "dfsph")
-            fmt::print("solver          dfsph: density solve to {:g} % average compression ({}-{} iterations), "
-                       "divergence to {:g} % per step ({}-{}), steps <= {:g} s, xsph {:g}\n",
-                       100 * sp.maxDensityError, sp.minDensityIterations, sp.maxDensityIterations,
-                       100 * sp.maxDivergenceError, sp.minDivergenceIterations, sp.maxDivergenceIterations, sp.maxDt,
-                       sp.xsph);
-        else if (sp.method == "wcsph")
-            fmt::print("solver          wcsph: cfl {:g}, artificial viscosity {:g}, negative pressure {}\n", sp.cfl,
-                       sp.artificialViscosity, sp.negativePressure == NegativePressure::Clamp ? "clamped" : "allowed");
+        fmt::print("solver          {}\n", solverMethod(sp.method).describe(sp));
     }
     fmt::print("spacing         {} m\n", shot.sim.particleSpacing);
     fmt::print("kernel radius   {:.6g} m ({} x spacing)\n", s.kernelRadius, shot.sim.solver.kernelRatio);

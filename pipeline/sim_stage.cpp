@@ -81,7 +81,7 @@ json meshesJson(const Shot& shot) {
 ShotSummary summarizeShot(const Shot& shot) {
     ShotSummary s;
     const SimParams& p = shot.sim;
-    const bool dfsph = p.solver.method == "dfsph";
+    const SolverMethod& method = solverMethod(p.solver.method);
     s.kernelRadius = p.kernelRadius();
     for (const auto& f : p.fluids) {
         std::size_t n = 0;
@@ -95,36 +95,8 @@ ShotSummary summarizeShot(const Shot& shot) {
         s.particlesPerFluid.push_back(n);
         s.particles += n;
         s.massPerFluid.push_back(latticeParticleMass(f.restDensity, p.particleSpacing, s.kernelRadius));
-        if (!dfsph) s.soundSpeed = std::max(s.soundSpeed, std::sqrt(f.stiffness));
     }
-    double dt;
-    if (dfsph) {
-        // At rest DFSPH's step follows the pressure's wave speed sqrt(|g| H)
-        // (dfsph.h), H the fluid's height along gravity: the boxes' if the
-        // fluid is only boxes, else the domain's (an upper bound).
-        const double gm = std::hypot(p.gravity[0], p.gravity[1], p.gravity[2]);
-        double depth = 0;
-        if (gm > 0) {
-            auto extent = [&](const Box3& b) {
-                double e = 0;
-                for (int a = 0; a < 3; ++a) e += std::abs(p.gravity[a] / gm) * (double(b.max[a]) - b.min[a]);
-                return e;
-            };
-            bool onlyBoxes = p.scene.emitters.empty();
-            for (const auto& f : p.fluids) {
-                onlyBoxes = onlyBoxes && f.fills.empty();
-                for (const auto& b : f.boxSources) depth = std::max(depth, extent(b));
-            }
-            if (!onlyBoxes || depth == 0) depth = extent(p.domain);
-        }
-        dt = p.solver.maxDt;
-        if (gm > 0) {
-            dt = std::min(dt, p.solver.cfl * s.kernelRadius / std::sqrt(gm * depth));
-            dt = std::min(dt, p.solver.forceFactor * std::sqrt(s.kernelRadius / gm));
-        }
-    } else {
-        dt = p.solver.cfl * s.kernelRadius / s.soundSpeed;
-    }
+    double dt = method.restStep(p);
     for (const auto& f : p.fluids)
         if (f.viscosity > 0)
             dt = std::min(dt, p.solver.viscousFactor * double(s.kernelRadius) * s.kernelRadius /
@@ -146,7 +118,7 @@ ShotSummary summarizeShot(const Shot& shot) {
     sp.particleSpacing = p.particleSpacing;
     s.loneParticleRadius = loneParticleRadius(sp);
     s.estimatedBytes = double(s.particles + s.emittedMax) *
-                       (solverMethod(p.solver.method).bytesPerParticle + kCacheWriteBytesPerParticle);
+                       (method.bytesPerParticle + kCacheWriteBytesPerParticle);
     // Level sets: what they hold once built, or the estimate of their build
     // (collider and fill meshes; a fill is built only from the initial state).
     for (const auto& m : shot.meshes)

@@ -58,7 +58,7 @@ struct ShotSummary {
     std::size_t emittedMax = 0;   ///< most emitted particles alive at once (bound)
     std::vector<std::size_t> particlesPerFluid;
     std::vector<float> massPerFluid;
-    float kernelRadius = 0, soundSpeed = 0;
+    float kernelRadius = 0;
     double estimatedDtSeconds = 0, substepsPerFrame = 0;
     double gridCellsPerAxis = 0;  ///< neighbour-grid cells along the longest axis (stored sparsely)
     double estimatedBytes = 0;

@@ -125,6 +125,16 @@ struct SolverMethod {
     /// Bytes of solver state per particle, as bench_solver measures it at
     /// 1M particles (`--method`), rounded up.
     double bytesPerParticle;
+    /// solver.cfl when a shot leaves it out.
+    double defaultCfl;
+    /// The method has an equation of state: fluids[].stiffness is required
+    /// and read (the shot reader, `check`'s fluid lines).
+    bool usesStiffness;
+    /// The method's step for the fluid at rest [s], before the viscous limit
+    /// (`check`'s estimate): its own step rule (wcsph.h, dfsph.h).
+    double (*restStep)(const SimParams&);
+    /// `check`'s solver line: the method's settings.
+    std::string (*describe)(const SolverParams&);
 };
 const std::vector<SolverMethod>& solverMethods();
 /// The registered method of that name; std::invalid_argument if none.

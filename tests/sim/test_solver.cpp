@@ -78,6 +78,31 @@ TEST(Solver, EveryMethodsStateFitsWhatTheMemoryCheckCounts) {
     }
 }
 
+TEST(Solver, EveryMethodsRestStepIsTheStepItTakesAtRest) {
+    // `check` estimates the substeps per frame from the registry's restStep
+    // (sim_stage.cpp): on a column at rest (after 0.5 s) the solver's own
+    // steps must be that step (WCSPH: cfl h / c; DFSPH: cfl h / sqrt(g H)), and each
+    // method describes itself under its own name.
+    for (const SolverMethod& m : solverMethods()) {
+        SimParams p = waterIn(box(0, 0, 0, 0.1f, 0.2f, 0.02f), 0.004f, 3000.f, 0.f);
+        p.solver.method = m.name;
+        p.solver.cfl = m.defaultCfl;
+        p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.04f, 0.12f, 0.02f));
+        const double est = m.restStep(p);
+        auto s = makeSolver(p, initial(p));
+        // (DFSPH's first steps are longer: no pressure has built yet; its
+        // estimate is the step once the column carries its weight.)
+        FrameStats st;
+        for (int f = 1; f <= 30; ++f) st = s->advanceTo(f / 60.0, f);
+        std::printf("%s: estimated %.4g s, took %.4g-%.4g s (%d substeps); %s\n", m.name.c_str(), est,
+                    st.minDtSeconds, st.maxDtSeconds, st.substeps, m.describe(p.solver).c_str());
+        ASSERT_TRUE(std::isfinite(est) && est > 0) << m.name;
+        EXPECT_LE(st.maxDtSeconds, est * (1 + 1e-6)) << m.name;
+        EXPECT_GE(st.maxDtSeconds, 0.9 * est) << m.name;
+        EXPECT_EQ(m.describe(p.solver).rfind(m.name + ": ", 0), 0u) << m.name;
+    }
+}
+
 TEST(Solver, IdsStayAPermutationOfTheInitialIds) {
     const ParticleFrame a = runSmallDamBreak(2);
     std::vector<uint32_t> ids = a.id;
