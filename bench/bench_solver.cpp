@@ -1,6 +1,6 @@
 // Solver throughput on a dam break from rest (not a test: prints figures).
 //   bench_solver [particles ...] [--substeps N] [--threads T] [--domain-scale K] [--warmup S]
-//                [--method wcsph|dfsph] [--stiffness K] [--flow T]
+//                [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C] [--scene dam|block]
 // --warmup S: seconds of flow before measuring (0.02: the front has formed;
 // 0 measures from the lattice at rest: the only choice at 10M particles,
 // whose 0.02 s take ~600 substeps of ~2.5 s here).
@@ -13,6 +13,12 @@
 // wall seconds per simulated second and the run's average compression (the
 // mean over frames of mean max(rho/rho0 - 1, 0)) and largest (issue 11's
 // measure: DFSPH against WCSPH at the stiffness of the same compression).
+// --cfl C: the CFL number instead of the default (0.4 WCSPH, 0.1 DFSPH).
+// --scene block: issue 11's peer scene instead of the dam break: a 1 m^3
+// block of water at spacing 1/39 m (39^3 = 59,319 particles) in the corner
+// x, y, z in [0, 1] m of a 4 x 3 x 1.5 m tank (y up); the size argument is
+// ignored. SPlisHSPlasH's DFSPH on it (issue 11): 1.2x faster than our WCSPH
+// at k = 20000.
 // For each size: particle-steps per second, the share of time per phase,
 // and bytes of solver state per particle; DFSPH also its Jacobi iterations
 // per substep (density + divergence) and particle-iterations per second.
@@ -61,6 +67,24 @@ SimParams damBreak(std::size_t target, float domainScale) {
     p.fluids.push_back(f);
     return p;
 }
+SimParams peerBlock() {
+    SimParams p;
+    p.particleSpacing = 1.0f / 39;
+    p.domain.min[0] = p.domain.min[1] = p.domain.min[2] = 0;
+    p.domain.max[0] = 4;
+    p.domain.max[1] = 3;
+    p.domain.max[2] = 1.5f;
+    FluidParams f;
+    f.restDensity = 1000;
+    f.viscosity = 0.001f;
+    f.stiffness = 20000;
+    Box3 b;
+    b.min[0] = b.min[1] = b.min[2] = 0;
+    b.max[0] = b.max[1] = b.max[2] = 1;
+    f.boxSources.push_back(b);
+    p.fluids.push_back(f);
+    return p;
+}
 } // namespace
 
 int main(int argc, char** argv) {
@@ -69,7 +93,8 @@ int main(int argc, char** argv) {
     float domainScale = 1;
     double warmup = 0.02;
     std::string method = "wcsph";
-    double stiffness = 0, flow = 0;
+    double stiffness = 0, flow = 0, cfl = 0;
+    bool block = false;
     for (int i = 1; i < argc; ++i) {
         if (!std::strcmp(argv[i], "--substeps") && i + 1 < argc) substeps = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
@@ -78,9 +103,12 @@ int main(int argc, char** argv) {
         else if (!std::strcmp(argv[i], "--method") && i + 1 < argc) method = argv[++i];
         else if (!std::strcmp(argv[i], "--stiffness") && i + 1 < argc) stiffness = std::atof(argv[++i]);
         else if (!std::strcmp(argv[i], "--flow") && i + 1 < argc) flow = std::atof(argv[++i]);
+        else if (!std::strcmp(argv[i], "--cfl") && i + 1 < argc) cfl = std::atof(argv[++i]);
+        else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) block = !std::strcmp(argv[++i], "block");
         else sizes.push_back(std::strtoull(argv[i], nullptr, 10));
     }
     if (sizes.empty()) sizes = {10000, 60000, 1000000};
+    if (block) sizes = {59319};
     std::unique_ptr<tbb::global_control> gc;
     if (threads > 0) gc = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
     const bool dfsph = method == "dfsph";
@@ -88,9 +116,10 @@ int main(int argc, char** argv) {
         std::printf("%10s %10s %12s %8s %8s %8s %8s %10s%s\n", "particles", "substeps", "Mpsteps/s", "sort%", "dens%",
                     "force%", "integ%", "B/particle", dfsph ? "   it/step   Mpit/s" : "");
     for (std::size_t target : sizes) {
-        SimParams p = damBreak(target, domainScale);
+        SimParams p = block ? peerBlock() : damBreak(target, domainScale);
         p.solver.method = method;
         if (dfsph) p.solver.cfl = 0.1;  // the shot reader's default under DFSPH
+        if (cfl > 0) p.solver.cfl = float(cfl);
         if (stiffness > 0) p.fluids[0].stiffness = float(stiffness);
         uint32_t id = 0;
         ParticleFrame init = buildInitialParticles(p, id);
@@ -109,9 +138,9 @@ int main(int argc, char** argv) {
                 iterations += st.densitySolve.iterations + st.divergenceSolve.iterations;
             }
             const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-            std::printf("%s %zu particles, k %.0f: %.3f s of flow in %.2f s wall (%.1f s per simulated s), %ld "
+            std::printf("%s %zu particles, k %.0f, cfl %.2f: %.3f s of flow in %.2f s wall (%.1f s per simulated s), %ld "
                         "substeps, %.1f iterations each, average compression %.4f %%, largest %.3f %%\n",
-                        method.c_str(), n, dfsph ? 0.0 : double(p.fluids[0].stiffness), double(frames) / 60, wall,
+                        method.c_str(), n, dfsph ? 0.0 : double(p.fluids[0].stiffness), p.solver.cfl, double(frames) / 60, wall,
                         wall * 60 / frames, steps, steps ? double(iterations) / steps : 0.0, 100 * avg, 100 * largest);
             std::fflush(stdout);
             continue;
