@@ -3,7 +3,7 @@
 // from the rest lattice, in frames of `frame` seconds, on the floor of a
 // closed domain box, or with `tank` inside a collider tank (12 mm walls,
 // the domain 32 mm larger all round, never touched):
-//   dfsph_column [frame seconds = 0.005] [frames = 40] [box|tank] [dfsph|wcsph]
+//   dfsph_column [frame seconds = 0.005] [frames = 40] [box|tank] [dfsph|wcsph] [max_density_error] [cfl]
 // (wcsph: the same scene with WCSPH at the shot defaults, k = 1000, cfl
 // 0.4, for comparison; its iteration columns are 0)
 // Per frame: the density solve's iterations (100 = the limit: it stalled)
@@ -21,7 +21,6 @@
 //         largest speed 0.05-0.20 m/s, ~460 collider contacts per substep
 //         (with p_b = p_i before: 0.1-0.3 %, 1.6-8 %, 0.25-3.3 m/s).
 #include "box_field.h"  // tests/sim: the exact box and tank distances the tests use
-#include "dfsph.h"
 #include "solver.h"
 #include "sources.h"
 
@@ -48,6 +47,8 @@ int main(int argc, char** argv) {
     p.particleSpacing = 0.004f;
     p.solver.method = wcsph ? "wcsph" : "dfsph";
     p.solver.cfl = wcsph ? 0.4 : 0.2;
+    if (argc > 5) p.solver.maxDensityError = std::atof(argv[5]);
+    if (argc > 6) p.solver.cfl = std::atof(argv[6]);
     FluidParams f;
     f.restDensity = 1000;
     f.viscosity = 0.01f;
@@ -64,9 +65,7 @@ int main(int argc, char** argv) {
     }
     uint32_t id = 0;
     ParticleFrame init = buildInitialParticles(p, id);
-    // DFSPH is not a registered method yet (dfsph.h): created directly.
-    std::unique_ptr<FluidSolver> s = wcsph ? makeSolver(p, std::move(init))
-                                           : std::make_unique<DfsphSolver>(p, std::move(init));
+    std::unique_ptr<FluidSolver> s = makeSolver(p, std::move(init));
     std::printf("frame  t[s]    substeps  density-it mean/max  predicted%%  measured-avg%%  measured-max%%  "
                 "max-speed[m/s]  contacts\n");
     for (int k = 1; k <= frames; ++k) {
