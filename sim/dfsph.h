@@ -120,8 +120,8 @@ constexpr uint32_t kImage = 0x80000000u;
 /// A neighbour within h as the density pass found it: who (as Cand::id or
 /// Cand::bid) and dW/dr / r at |x_i - x_j|. The passes recompute x_i - x_j
 /// from the positions, which have not moved: the same floats as the pass's,
-/// and 8 bytes an entry instead of 20 (60k particles' lists fit in the L3
-/// cache: README, Speed).
+/// and 8 bytes an entry instead of 20 (half of DFSPH's memory; the speed
+/// did not change measurably: README, Speed).
 struct Near {
     uint32_t j;
     float g;
