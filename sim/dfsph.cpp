@@ -179,6 +179,17 @@ struct DfsphSolver::Neighbour {
     }
     float mass(const At& a) const { return d.mass_[fluid(a)]; }
     float volume(uint32_t b) const { return d.b_.frac[b] * d.latticeVolume_; }
+    /// x_i - x_j as the density pass computed it (positions have not moved
+    /// since; the lists keep only dW/dr / r), to a neighbour and to a sample.
+    struct Offset {
+        float x, y, z;
+    };
+    Offset offset(const At& j, float xi, float yi, float zi) const {
+        return {xi - j.f->px[j.q], yi - j.f->py[j.q], zi - j.f->pz[j.q]};
+    }
+    Offset solidOffset(uint32_t b, float xi, float yi, float zi) const {
+        return {xi - d.b_.x[b], yi - d.b_.y[b], zi - d.b_.z[b]};
+    }
 };
 
 template <class Body>
@@ -291,13 +302,13 @@ void DfsphSolver::ratePass() {
         for (uint32_t u = 0; u < nf; ++u) {
             const Near& e = f[u];
             const Neighbour::At j = nb.at(e.j);
-            const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
+            const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
             const float d = nb.mass(j) * e.g;
             div += d * ((vxi - j.f->vx[j.q]) * dx + (vyi - j.f->vy[j.q]) * dy + (vzi - j.f->vz[j.q]) * dz);
         }
         for (uint32_t u = 0; u < ns; ++u) {
             const Near& e = b[u];
-            const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
+            const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
             const float d = nb.volume(e.j) * e.g;
             bdiv += d * ((vxi - b_.vx[e.j]) * dx + (vyi - b_.vy[e.j]) * dy + (vzi - b_.vz[e.j]) * dz);
         }
@@ -330,7 +341,7 @@ void DfsphSolver::nonPressurePass() {
             for (uint32_t u = 0; u < nf; ++u) {
                 const Near& e = f[u];
                 const Neighbour::At j = nb.at(e.j);
-                const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
+                const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
                 const int fj = nb.fluid(j);
                 const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
                 const float muij = multi ? 0.5f * (mui + viscosity_[fj]) : mui;
@@ -341,7 +352,7 @@ void DfsphSolver::nonPressurePass() {
             }
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
-                const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
+                const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
                 const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
                 const float fv = mui * nb.volume(e.j) * cV * (h - r);
                 sx += fv * (b_.vx[e.j] - vxi);
@@ -375,7 +386,7 @@ void DfsphSolver::xsphPass(float eps) {
         for (uint32_t u = 0; u < nf; ++u) {
             const Near& e = f[u];
             const Neighbour::At j = nb.at(e.j);
-            const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
+            const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
             const float m = nb.mass(j);
             const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
             const float rhoj = m / (m / p_.density[j.s]);  // (as m_j / (m_j / rho_j) was gathered)
@@ -433,7 +444,7 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
         for (uint32_t u = 0; u < nf; ++u) {
             const Near& e = fn[u];
             const Neighbour::At j = nb.at(e.j);
-            const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
+            const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
             const float d = nb.mass(j) * (ki + kappa[j.s]) * e.g;
             sx += d * dx;
             sy += d * dy;
@@ -445,7 +456,7 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
             const float inv = 1.f / (rho0 * rho0);
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
-                const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
+                const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
                 const float d = nb.volume(e.j) * (ki + (bp ? bp[e.j] : 0.f) * inv) * e.g;
                 bx += d * dx;
                 by += d * dy;
@@ -456,7 +467,7 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
             if (ki > 0.f)
                 for (uint32_t u = 0; u < ns; ++u) {
                     const Near& e = b[u];
-                    const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
+                    const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
                     const float d = nb.volume(e.j) * e.g;
                     bx += d * dx;
                     by += d * dy;
@@ -495,7 +506,7 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
             for (uint32_t u = 0; u < nf; ++u) {
                 const Near& e = f[u];
                 const Neighbour::At j = nb.at(e.j);
-                const float dx = xi - j.f->px[j.q], dy = yi - j.f->py[j.q], dz = zi - j.f->pz[j.q];
+                const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
                 float axj = ax_[j.s], ayj = ay_[j.s], azj = az_[j.s];
                 if (j.image) {  // the source's acceleration, mirrored as the image is
                     const uint8_t fx = mirroredAxes(imageFaces_[j.q]);
@@ -508,7 +519,7 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
             }
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
-                const float dx = xi - b_.x[e.j], dy = yi - b_.y[e.j], dz = zi - b_.z[e.j];
+                const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
                 sb += nb.volume(e.j) * e.g * (axi * dx + ayi * dy + azi * dz);
             }
             change_[i] = fdtk * (s + restDensity_[fl ? fl[i] : 0] * sb);
