@@ -622,6 +622,27 @@ float DfsphSolver::pressureSpeed() const {
     return std::sqrt(gm * H);
 }
 
+double DfsphSolver::restStep(const SimParams& p) {
+    const double gm = std::hypot(p.gravity[0], p.gravity[1], p.gravity[2]);
+    double dt = p.solver.maxDt;
+    if (gm == 0) return dt;
+    auto extent = [&](const Box3& b) {
+        double e = 0;
+        for (int a = 0; a < 3; ++a) e += std::abs(p.gravity[a] / gm) * (double(b.max[a]) - b.min[a]);
+        return e;
+    };
+    double depth = 0;
+    bool onlyBoxes = p.scene.emitters.empty();
+    for (const auto& f : p.fluids) {
+        onlyBoxes = onlyBoxes && f.fills.empty();
+        for (const auto& b : f.boxSources) depth = std::max(depth, extent(b));
+    }
+    if (!onlyBoxes || depth == 0) depth = extent(p.domain);
+    const double h = p.kernelRadius();
+    dt = std::min(dt, p.solver.cfl * h / std::sqrt(gm * depth));
+    return std::min(dt, p.solver.forceFactor * std::sqrt(h / gm));
+}
+
 double DfsphSolver::stableDt() const {
     const double h = kern_.h;
     double dt = params_.solver.maxDt;

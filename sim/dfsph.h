@@ -146,6 +146,11 @@ public:
 
     /// Per-particle state arrays (ParticleFrame::state).
     static constexpr int kWarmDensity = 0, kWarmDivergence = 1, kStateArrays = 2;
+    /// stableDt for the fluid at rest, before the viscous limit (`check`'s
+    /// estimate, SolverMethod::restStep): the pressure's wave speed
+    /// sqrt(|g| H) with H the fluid's height along gravity (the boxes', or
+    /// the domain's if there are fills or emitters), the force limit, max_dt.
+    static double restStep(const SimParams& params);
 
 private:
     struct Neighbour;

@@ -5,45 +5,12 @@
 
 #include <fmt/format.h>
 
-#include <cmath>
-
 namespace sphfx {
 
 namespace {
 template <class S>
 std::unique_ptr<FluidSolver> create(const SimParams& p, ParticleFrame initial, uint32_t nextId, Comm* comm) {
     return std::make_unique<S>(p, std::move(initial), nextId, comm);
-}
-
-/// WCSPH at rest: dt = cfl h / c, c the fastest fluid's sound speed sqrt(k).
-double wcsphRestStep(const SimParams& p) {
-    float c = 0;
-    for (const auto& f : p.fluids) c = std::max(c, std::sqrt(f.stiffness));
-    return p.solver.cfl * p.kernelRadius() / c;
-}
-
-/// DFSPH at rest: the step follows the pressure's wave speed sqrt(|g| H)
-/// (dfsph.h), H the fluid's height along gravity: the boxes' if the fluid
-/// is only boxes, else the domain's (an upper bound); and the force limit.
-double dfsphRestStep(const SimParams& p) {
-    const double gm = std::hypot(p.gravity[0], p.gravity[1], p.gravity[2]);
-    double dt = p.solver.maxDt;
-    if (gm == 0) return dt;
-    auto extent = [&](const Box3& b) {
-        double e = 0;
-        for (int a = 0; a < 3; ++a) e += std::abs(p.gravity[a] / gm) * (double(b.max[a]) - b.min[a]);
-        return e;
-    };
-    double depth = 0;
-    bool onlyBoxes = p.scene.emitters.empty();
-    for (const auto& f : p.fluids) {
-        onlyBoxes = onlyBoxes && f.fills.empty();
-        for (const auto& b : f.boxSources) depth = std::max(depth, extent(b));
-    }
-    if (!onlyBoxes || depth == 0) depth = extent(p.domain);
-    const double h = p.kernelRadius();
-    dt = std::min(dt, p.solver.cfl * h / std::sqrt(gm * depth));
-    return std::min(dt, p.solver.forceFactor * std::sqrt(h / gm));
 }
 
 std::string wcsphDescribe(const SolverParams& sp) {
@@ -67,7 +34,7 @@ const std::vector<SolverMethod>& solverMethods() {
         // larger share (Solver.EveryMethodsStateFitsWhatTheMemoryCheckCounts,
         // 16k particles: 75.6; the benches 67-81).
         {"wcsph", "weakly compressible SPH (Mueller et al. 2003): p = k (rho - rho0), explicit", &create<WcsphSolver>,
-         85, 0.4, true, &wcsphRestStep, &wcsphDescribe},
+         85, 0.4, true, &WcsphSolver::restStep, &wcsphDescribe},
         // ... --method dfsph (10k, 60k, 1M particles): 408-421 bytes, most of
         // it the recorded neighbours (~40 of 8 bytes each, dfsph.h); the
         // test's 16k-particle dam break 402.
@@ -76,7 +43,7 @@ const std::vector<SolverMethod>& solverMethods() {
          "speed",
          // cfl 0.1, measured against 0.2 in configs/studies/solvers_*.yaml
          // (README): its largest compression 1.4-5.7x lower in all 8 pairs.
-         &create<DfsphSolver>, 460, 0.1, false, &dfsphRestStep, &dfsphDescribe},
+         &create<DfsphSolver>, 460, 0.1, false, &DfsphSolver::restStep, &dfsphDescribe},
     };
     return methods;
 }

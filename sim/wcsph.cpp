@@ -386,6 +386,12 @@ void WcsphSolver::prepare() {
     computeForces();
 }
 
+double WcsphSolver::restStep(const SimParams& p) {
+    float c = 0;
+    for (const auto& f : p.fluids) c = std::max(c, std::sqrt(f.stiffness));
+    return p.solver.cfl * p.kernelRadius() / c;
+}
+
 double WcsphSolver::stableDt() const {
     const double h = kern_.h;
     double dt = params_.solver.cfl * h / (double(soundSpeedMax_) + maxSpeed_);

@@ -108,6 +108,10 @@ public:
                 Comm* comm = nullptr);
 
     float particleMass(int fluid) const override { return mass_[fluid]; }
+    /// stableDt for the fluid at rest, before the viscous limit:
+    /// cfl h / c, c the fastest fluid's sound speed sqrt(k) (`check`'s
+    /// estimate, SolverMethod::restStep).
+    static double restStep(const SimParams& params);
 
 private:
     void prepare() override;
