@@ -104,7 +104,14 @@ int main(int argc, char** argv) {
         else if (!std::strcmp(argv[i], "--stiffness") && i + 1 < argc) stiffness = std::atof(argv[++i]);
         else if (!std::strcmp(argv[i], "--flow") && i + 1 < argc) flow = std::atof(argv[++i]);
         else if (!std::strcmp(argv[i], "--cfl") && i + 1 < argc) cfl = std::atof(argv[++i]);
-        else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) block = !std::strcmp(argv[++i], "block");
+        else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) {
+            const std::string scene = argv[++i];
+            if (scene != "dam" && scene != "block") {
+                std::fprintf(stderr, "bench_solver: --scene %s: dam or block\n", scene.c_str());
+                return 2;
+            }
+            block = scene == "block";
+        }
         else sizes.push_back(std::strtoull(argv[i], nullptr, 10));
     }
     if (sizes.empty()) sizes = {10000, 60000, 1000000};
