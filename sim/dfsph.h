@@ -81,7 +81,10 @@
 /// largest speed after 1 s in the box and in the tank), the 2 % layer
 /// pressure in the tank, and speed: ~50 Jacobi iterations per step at rest
 /// and ~10 in a dam break keep it 1.2-1.4x slower than WCSPH at equal
-/// compression on the dam break (about even on the resting column).
+/// compression on the dam break (about even on the resting column; 0.90x
+/// WCSPH at k = 20000 on issue 11's 1 m^3 block, bench_solver --scene
+/// block). In a collider tank the divergence solve's sample term keeps the
+/// column moving (3-10x faster than without that solve: README, Rest).
 #pragma once
 
 #include "kernels.h"
