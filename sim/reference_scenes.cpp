@@ -145,6 +145,10 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
     r.substeps += solver->advanceTo(t, 0).substeps;
     std::map<int, double> pSum, dSum;
     std::map<int, int> count;
+    std::vector<uint32_t> order;
+    // the column's cross-section: the domain box's, or the tank cavity's
+    const double area = double(d.width) * (6 * s);
+    const double weightPerParticle = g * solver->particleMass(0) / area;  // [Pa]
     const int snaps = std::max(1, int(std::lround(d.averageSeconds / d.sampleSeconds)));
     long averagedSubsteps = 0, collisions = 0;
     for (int k = 0; k < snaps; ++k) {
@@ -169,11 +173,23 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
         for (std::size_t i = 0; i < q.size(); ++i)
             if (top - q.py[i] > h) r.maxDensityError = std::max(r.maxDensityError, std::fabs(q.density[i] / rho0 - 1.0));
         r.meanDensityError += q.size() ? err / double(q.size()) / snaps : 0.0;
-        const double H = top + 0.5 * s;  // free surface: top particle + half a spacing
-        for (std::size_t i = 0; i < q.size(); ++i) {
+        // The hydrostatic pressure at a particle is the weight above it per
+        // unit area, g m (particles higher up) / A, and rho0 g d its depth
+        // equivalent: independent of how the lattice packs after it
+        // rearranges and of single particles at the free surface (measured
+        // from the highest particle, the depth moved by a millimetre as one
+        // rose: README, Validation). Particles at one height are ranked by
+        // index: on average half a layer lies above its own members.
+        order.resize(q.size());
+        for (std::size_t i = 0; i < q.size(); ++i) order[i] = uint32_t(i);
+        std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) {
+            return q.py[a] > q.py[b] || (q.py[a] == q.py[b] && a < b);
+        });
+        for (std::size_t k = 0; k < order.size(); ++k) {
+            const uint32_t i = order[k];
             const int L = int(q.py[i] / s);
             pSum[L] += q.pressure[i];
-            dSum[L] += H - q.py[i];
+            dSum[L] += double(k) * weightPerParticle / (rho0 * g);
             ++count[L];
         }
     }

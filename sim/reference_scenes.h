@@ -91,7 +91,10 @@ struct HydrostaticResult {
     int unconvergedSolves = 0;      ///< pressure solves that hit their iteration limit (DFSPH)
     int pressureLayers = 0;         ///< layers in the lower half that the pressure errors cover
     double collisionsPerSubstep = 0;  ///< particles the colliders projected out, per substep, while averaging
-    double pressureRmsError = 0;   ///< layers in the lower half: RMS of (p - rho0 g d) / (rho0 g d)
+    /// layers in the lower half: RMS of (p - rho0 g d) / (rho0 g d), with
+    /// rho0 g d the weight above a particle per unit area, g m (particles
+    /// higher up) / A (A the column's cross-section), averaged over the layer
+    double pressureRmsError = 0;
     double pressureMaxError = 0;   ///< the same, worst layer
     std::size_t particles = 0;
     long substeps = 0;

@@ -105,7 +105,11 @@ TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
     // compression 0.38 %, largest rho/rho0 - 1 29 %, worst lower-half layer
     // pressure 98 % off, largest speed 0.72 m/s. The 0.1 % and 2 % bounds are
     // the issue's; the 1 % bound on the largest compression is this test's
-    // own (measured values are printed). Not at rest in the sense:
+    // own (measured values are printed). The layer pressure is compared
+    // with the weight above it (runHydrostatic): against a depth from the
+    // highest particle the same runs read 1.75-2.33 % as the lattice
+    // packed after its rearrangement (settled 0.49-0.51 s), against the
+    // weight 0.82-1.41 %. Not at rest in the sense:
     // the lattice rearranges at ~0.2 s and the largest speed is still
     // ~15 mm/s after 1 s, against the 1 mm/s (the solve's tolerance
     // sets that floor); printed, not asserted.
@@ -138,10 +142,11 @@ TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
     // samples hold a resting particle there, so the projection caught ~285
     // of the 1,200 every substep and its kicks put every layer 90-120 Pa
     // over rho0 g d. With the margin at s/4 (0.3.1): 0.050 %, 2.8 %, 19 mm/s
-    // and < 1 contact per substep. Asserted: the average compression
-    // (0.1 %) and the 5 % the WCSPH tank and box tests hold their layers to
-    // (Collider.TankHoldsAColumnLikeTheDomainBox); the 2 % is not
-    // met (printed).
+    // and < 1 contact per substep. Those 2.8 % measured the depth from the
+    // highest particle; against the weight above each layer (runHydrostatic
+    // since 0.3.2) the same column reads 1.73-1.88 % (settled 0.49, 0.50,
+    // 0.51 s). Asserted:
+    // the average compression (0.1 %) and layer pressure (2 %).
     HydrostaticSetup h;
     h.base = dfsphWater(box(0, 0, 0, 1, 1, 1), 0.006f, 0.001f);
     h.minViscosity = 0;
@@ -156,7 +161,7 @@ TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
                 r.wallSeconds);
     EXPECT_EQ(r.unconvergedSolves, 0);
     EXPECT_LE(r.averageCompression, 0.001);
-    EXPECT_LE(r.pressureMaxError, 0.05);
+    EXPECT_LE(r.pressureMaxError, 0.02);
     EXPECT_GE(r.pressureLayers, 8);
 }
 
