@@ -48,6 +48,32 @@ void latticeGradSums(float spacing, const CubicKernel& k, double& grad2, int& ne
             }
 }
 
+/// sum over u < n of term(u) in four interleaved partial sums, added as
+/// (s0 + s1) + (s2 + s3): four independent chains of additions instead of
+/// one whose every step waits for the previous. The order depends on n
+/// only (never on threads).
+template <class V, class F>
+inline V interleavedSum(uint32_t n, F&& term) {
+    V a{}, b{}, c{}, d{};
+    uint32_t u = 0;
+    for (; u + 4 <= n; u += 4) {
+        a += term(u);
+        b += term(u + 1);
+        c += term(u + 2);
+        d += term(u + 3);
+    }
+    for (; u < n; ++u) a += term(u);
+    return (a + b) + (c + d);
+}
+struct Sum3 {
+    float x = 0, y = 0, z = 0;
+    Sum3& operator+=(const Sum3& o) {
+        x += o.x, y += o.y, z += o.z;
+        return *this;
+    }
+    friend Sum3 operator+(Sum3 a, const Sum3& b) { return a += b; }
+};
+
 /// f(j, dx, dy, dz, r) for each of the n candidates within h of (x, y, z)
 /// (positions X, Y, Z; d = x_i - x_j).
 template <class F>
@@ -166,18 +192,25 @@ struct DfsphSolver::Neighbour {
         : d(solver),
           fl(solver.p_.fluid.empty() ? nullptr : solver.p_.fluid.data()),
           gfl(solver.g_.fluid.empty() ? nullptr : solver.g_.fluid.data()) {}
+    /// kPlain: the entry is known to be a particle (NearRange::plain).
+    template <bool kPlain>
     At at(uint32_t j) const {
-        if (j & kImage) {
-            const uint32_t q = j & ~kImage;
-            return {&d.g_, q, d.g_.id[q], true};
-        }
+        if constexpr (!kPlain)
+            if (j & kImage) {
+                const uint32_t q = j & ~kImage;
+                return {&d.g_, q, d.g_.id[q], true};
+            }
         return {&d.p_, j, j, false};
     }
     int fluid(const At& a) const {
         const uint8_t* ff = a.image ? gfl : fl;
         return ff ? ff[a.q] : 0;
     }
-    float mass(const At& a) const { return d.mass_[fluid(a)]; }
+    template <bool kPlain>
+    float mass(const At& a) const {
+        if constexpr (kPlain) return d.mass_[0];  // one fluid
+        else return d.mass_[fluid(a)];
+    }
     float volume(uint32_t b) const { return d.b_.frac[b] * d.latticeVolume_; }
     /// x_i - x_j as the density pass computed it (positions have not moved
     /// since; the lists keep only dW/dr / r), to a neighbour and to a sample.
@@ -203,8 +236,10 @@ void DfsphSolver::forEachNear(Body&& body) {
             const NearRange& q = near_[i];
             if (q.arena == UINT32_MAX) continue;  // another rank's (halo)
             const NearArena& a = *arenaOf_[q.arena];
-            body(uint32_t(i), a.fluid.data() + q.fluidBegin, q.fluidCount, a.solid.data() + q.solidBegin,
-                 q.solidCount);
+            const Near* f = a.fluid.data() + q.fluidBegin;
+            const Near* b = a.solid.data() + q.solidBegin;
+            if (q.plain) body(std::true_type{}, uint32_t(i), f, uint32_t(q.fluidCount), b, q.solidCount);
+            else body(std::false_type{}, uint32_t(i), f, uint32_t(q.fluidCount), b, q.solidCount);
         }
     });
 }
@@ -236,10 +271,12 @@ void DfsphSolver::densityPass() {
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
         float rho = 0, gx = 0, gy = 0, gz = 0, g2 = 0, div = 0;
+        uint32_t ids = 0;  // OR of the entries: kImage set if any is an image
         fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
             const float m = c.m[j];
             rho += m * k.W(r);
             const float d = k.dWdrOverR(r);
+            ids |= c.id[j];
             arena.fluid.push_back({c.id[j], d});
             const float wx = d * dx, wy = d * dy, wz = d * dz;
             gx += m * wx;
@@ -266,7 +303,10 @@ void DfsphSolver::densityPass() {
         const float Gx = gx + bx, Gy = gy + by, Gz = gz + bz;
         alpha_[i] = Gx * (Gx + bx) + Gy * (Gy + by) + Gz * (Gz + bz) + mass_[fi] * g2;
         rate_[i] = div;
-        range.fluidCount = uint32_t(arena.fluid.size() - range.fluidBegin);
+        const std::size_t nf = arena.fluid.size() - range.fluidBegin;
+        if (nf >= (std::size_t(1) << 31)) throw std::length_error("DfsphSolver: more than 2^31 neighbours of one particle");
+        range.fluidCount = uint32_t(nf);
+        range.plain = !fl && !(ids & kImage);
         range.solidCount = uint32_t(arena.solid.size() - range.solidBegin);
     });
     arenaOf_.assign(arenaCount_, nullptr);
@@ -295,17 +335,18 @@ void DfsphSolver::computeDensity() {
 void DfsphSolver::ratePass() {
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const Neighbour nb(*this);
-    forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+    forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+        constexpr bool kPlain = decltype(plain)::value;
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
-        float div = 0, bdiv = 0;
-        for (uint32_t u = 0; u < nf; ++u) {
+        const float div = interleavedSum<float>(nf, [&](uint32_t u) {
             const Near& e = f[u];
-            const Neighbour::At j = nb.at(e.j);
+            const Neighbour::At j = nb.template at<kPlain>(e.j);
             const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
-            const float d = nb.mass(j) * e.g;
-            div += d * ((vxi - j.f->vx[j.q]) * dx + (vyi - j.f->vy[j.q]) * dy + (vzi - j.f->vz[j.q]) * dz);
-        }
+            const float d = nb.template mass<kPlain>(j) * e.g;
+            return d * ((vxi - j.f->vx[j.q]) * dx + (vyi - j.f->vy[j.q]) * dy + (vzi - j.f->vz[j.q]) * dz);
+        });
+        float bdiv = 0;
         for (uint32_t u = 0; u < ns; ++u) {
             const Near& e = b[u];
             const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
@@ -332,24 +373,23 @@ void DfsphSolver::nonPressurePass() {
         // (The same kernel radius as the cubic spline's: the recorded neighbours.)
         const float h = visc_.h, cV = visc_.viscLapCoef;
         const Neighbour nb(*this);
-        forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+        forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+            constexpr bool kPlain = decltype(plain)::value;
             const int fi = fl ? fl[i] : 0;
             const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
             const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
             const float mui = viscosity_[fi];
-            float sx = 0, sy = 0, sz = 0;
-            for (uint32_t u = 0; u < nf; ++u) {
+            const Sum3 sum = interleavedSum<Sum3>(nf, [&](uint32_t u) {
                 const Near& e = f[u];
-                const Neighbour::At j = nb.at(e.j);
+                const Neighbour::At j = nb.template at<kPlain>(e.j);
                 const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
-                const int fj = nb.fluid(j);
+                const int fj = kPlain ? 0 : nb.fluid(j);
                 const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
                 const float muij = multi ? 0.5f * (mui + viscosity_[fj]) : mui;
                 const float fv = muij * (mass_[fj] / p_.density[j.s]) * cV * (h - r);
-                sx += fv * (j.f->vx[j.q] - vxi);
-                sy += fv * (j.f->vy[j.q] - vyi);
-                sz += fv * (j.f->vz[j.q] - vzi);
-            }
+                return Sum3{fv * (j.f->vx[j.q] - vxi), fv * (j.f->vy[j.q] - vyi), fv * (j.f->vz[j.q] - vzi)};
+            });
+            float sx = sum.x, sy = sum.y, sz = sum.z;
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
                 const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
@@ -378,26 +418,24 @@ void DfsphSolver::xsphPass(float eps) {
     // of m v holds. Increments into anx_ (consumed) first: a Jacobi update.
     const CubicKernel k = kern_;
     const Neighbour nb(*this);
-    forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near*, uint32_t) {
+    forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near*, uint32_t) {
+        constexpr bool kPlain = decltype(plain)::value;
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         const float rhoi = p_.density[i];
-        float sx = 0, sy = 0, sz = 0;
-        for (uint32_t u = 0; u < nf; ++u) {
+        const Sum3 sum = interleavedSum<Sum3>(nf, [&](uint32_t u) {
             const Near& e = f[u];
-            const Neighbour::At j = nb.at(e.j);
+            const Neighbour::At j = nb.template at<kPlain>(e.j);
             const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
-            const float m = nb.mass(j);
+            const float m = nb.template mass<kPlain>(j);
             const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
             const float rhoj = m / (m / p_.density[j.s]);  // (as m_j / (m_j / rho_j) was gathered)
             const float w = 2.f * m / (rhoi + rhoj) * k.W(r);
-            sx += w * (j.f->vx[j.q] - vxi);
-            sy += w * (j.f->vy[j.q] - vyi);
-            sz += w * (j.f->vz[j.q] - vzi);
-        }
-        anx_[i] = eps * sx;
-        any_[i] = eps * sy;
-        anz_[i] = eps * sz;
+            return Sum3{w * (j.f->vx[j.q] - vxi), w * (j.f->vy[j.q] - vyi), w * (j.f->vz[j.q] - vzi)};
+        });
+        anx_[i] = eps * sum.x;
+        any_[i] = eps * sum.y;
+        anz_[i] = eps * sum.z;
     });
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i != r.end(); ++i) {
@@ -437,19 +475,18 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
     }
     const Neighbour nb(*this);
     const float* bp = b_.p.empty() ? nullptr : b_.p.data();
-    forEachNear([&](uint32_t i, const Near* fn, uint32_t nf, const Near* b, uint32_t ns) {
+    forEachNear([&](auto plain, uint32_t i, const Near* fn, uint32_t nf, const Near* b, uint32_t ns) {
+        constexpr bool kPlain = decltype(plain)::value;
         const float ki = kappa[i];
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
-        float sx = 0, sy = 0, sz = 0, bx = 0, by = 0, bz = 0;
-        for (uint32_t u = 0; u < nf; ++u) {
+        const Sum3 sum = interleavedSum<Sum3>(nf, [&](uint32_t u) {
             const Near& e = fn[u];
-            const Neighbour::At j = nb.at(e.j);
+            const Neighbour::At j = nb.template at<kPlain>(e.j);
             const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
-            const float d = nb.mass(j) * (ki + kappa[j.s]) * e.g;
-            sx += d * dx;
-            sy += d * dy;
-            sz += d * dz;
-        }
+            const float d = nb.template mass<kPlain>(j) * (ki + kappa[j.s]) * e.g;
+            return Sum3{d * dx, d * dy, d * dz};
+        });
+        float sx = sum.x, sy = sum.y, sz = sum.z, bx = 0, by = 0, bz = 0;
         const float rho0 = restDensity_[fl ? fl[i] : 0];
         float f;  // a_i = -(fluid + f * sum_b V_b (...) grad W)
         if (interpolated) {  // rho0 V_b (kappa_i + p_b / rho0^2)
@@ -499,13 +536,13 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
     bool converged = false;
     while (true) {
         accelPass(kappa, densitySolve);
-        forEachNear([&](uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+        forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+            constexpr bool kPlain = decltype(plain)::value;
             const float axi = ax_[i], ayi = ay_[i], azi = az_[i];
             const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
-            float s = 0, sb = 0;
-            for (uint32_t u = 0; u < nf; ++u) {
+            const float s = interleavedSum<float>(nf, [&](uint32_t u) {
                 const Near& e = f[u];
-                const Neighbour::At j = nb.at(e.j);
+                const Neighbour::At j = nb.template at<kPlain>(e.j);
                 const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
                 float axj = ax_[j.s], ayj = ay_[j.s], azj = az_[j.s];
                 if (j.image) {  // the source's acceleration, mirrored as the image is
@@ -514,9 +551,10 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
                     ayj = fx & 2 ? -ayj : ayj;
                     azj = fx & 4 ? -azj : azj;
                 }
-                const float d = nb.mass(j) * e.g;
-                s += d * ((axi - axj) * dx + (ayi - ayj) * dy + (azi - azj) * dz);
-            }
+                const float d = nb.template mass<kPlain>(j) * e.g;
+                return d * ((axi - axj) * dx + (ayi - ayj) * dy + (azi - azj) * dz);
+            });
+            float sb = 0;
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
                 const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);

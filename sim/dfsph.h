@@ -66,20 +66,24 @@
 /// the density solve, so the density pass records each particle's
 /// neighbours within h (who and dW/dr / r; 8 bytes each, ~35 per
 /// particle: ~0.3 KB) and every later pass of the substep and every Jacobi
-/// iteration reads them instead of gathering the ~27 cells again. The
-/// sums run over the same neighbours in the same order with the same
-/// operations as the gathers did, so results are bitwise those of the
-/// gathers (checked on caches: configs/dam_break.yaml, torus_box.yaml and
-/// the emitter/paddle scene under DFSPH, frame by frame).
+/// iteration reads them instead of gathering the ~27 cells again. Each
+/// pass sums a particle's entries in four interleaved partial sums (one
+/// chain of additions waits on every previous one: ~7 % of a substep,
+/// README), in an order fixed by the list, so by the positions and ids and
+/// never by the threads. A particle whose entries are all real particles
+/// of one fluid (NearRange::plain, most of the interior) takes the loop
+/// without the image and fluid look-ups: the same values (checked: with
+/// FMA contraction off, caches of torus_box.yaml with every particle forced
+/// through the general loop are the same bytes).
 ///
 /// Status: a shot method (`solver.method: dfsph`, keys in io/shot_keys.cpp).
 /// Deterministic across thread counts, resumable bitwise, momentum-
 /// conserving, and a water column holds 0.05 % average compression with
-/// its lower-half pressure within 1.75 % of rho0 g d (tests/sim/test_dfsph.cpp);
-/// in a collider tank 0.050 % with its lower-half layers within 2.8 %.
-/// Short of issue 11 (README): rest in the issue's sense (15-19 mm/s
-/// largest speed after 1 s in the box and in the tank), the 2 % layer
-/// pressure in the tank, and speed: ~50 Jacobi iterations per step at rest
+/// its lower-half layer pressures within 2 % of the weight above them
+/// (tests/sim/test_dfsph.cpp: 1.5 % in the domain box, 1.65 % in a
+/// collider tank). Short of issue 11 (README): rest in the issue's sense
+/// (15-19 mm/s largest speed after 1 s in the box and in the tank), and
+/// speed: ~50 Jacobi iterations per step at rest
 /// and ~10 in a dam break keep it 1.2-1.4x slower than WCSPH at equal
 /// compression on the dam break (about even on the resting column; 0.90x
 /// WCSPH at k = 20000 on issue 11's 1 m^3 block, bench_solver --scene
@@ -137,7 +141,11 @@ struct NearArena {
 /// Where a particle's neighbours are: arena, first entries and counts
 /// (arena UINT32_MAX: not visited, the halo of another rank).
 struct NearRange {
-    uint32_t arena = UINT32_MAX, fluidBegin = 0, solidBegin = 0, fluidCount = 0, solidCount = 0;
+    uint32_t arena = UINT32_MAX, fluidBegin = 0, solidBegin = 0, solidCount = 0;
+    uint32_t fluidCount : 31 = 0;
+    /// One fluid and no image among the fluid entries: every entry is a
+    /// particle of p_ with mass_[0] (the passes' loops without the branches).
+    uint32_t plain : 1 = 0;
 };
 } // namespace dfsph_internal
 
@@ -167,9 +175,11 @@ private:
     /// forEachCell with positions, masses and velocities gathered (the
     /// density pass, which records the neighbours).
     template <class Body> void forEach(Body&& body);
-    /// body(i, fluid, nf, solid, ns) for each particle the last density pass
-    /// visited, over the neighbours it recorded (in its summation order):
-    /// the passes after it in a substep read positions that have not moved.
+    /// body(plain, i, fluid, nf, solid, ns) for each particle the last
+    /// density pass visited, over the neighbours it recorded (in its
+    /// summation order): the passes after it in a substep read positions
+    /// that have not moved. plain is std::true_type if NearRange::plain,
+    /// else std::false_type.
     template <class Body> void forEachNear(Body&& body);
     void densityPass();
     /// Drho/Dt at the current velocities into rate_.
