@@ -87,6 +87,11 @@ SimParams peerBlock() {
 }
 } // namespace
 
+constexpr const char* kUsage =
+    "usage: bench_solver [particles ...] [--substeps N] [--threads T] [--domain-scale K] [--warmup S]\n"
+    "                    [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C] [--scene dam|block]\n"
+    "(the options are described at the top of bench/bench_solver.cpp and in the README's Speed section)\n";
+
 int main(int argc, char** argv) {
     std::vector<std::size_t> sizes;
     int substeps = 40, threads = 0;
@@ -112,7 +117,22 @@ int main(int argc, char** argv) {
             }
             block = scene == "block";
         }
-        else sizes.push_back(std::strtoull(argv[i], nullptr, 10));
+        else if (!std::strcmp(argv[i], "--help") || !std::strcmp(argv[i], "-h")) {
+            std::printf("%s", kUsage);
+            return 0;
+        } else {
+            char* end = nullptr;
+            const unsigned long long n = std::strtoull(argv[i], &end, 10);
+            if (argv[i][0] == '-' || *end || n == 0) {
+                std::fprintf(stderr, "bench_solver: %s: not an option or a particle count\n%s", argv[i], kUsage);
+                return 2;
+            }
+            sizes.push_back(n);
+        }
+    }
+    if (method != "wcsph" && method != "dfsph") {
+        std::fprintf(stderr, "bench_solver: --method %s: wcsph or dfsph\n", method.c_str());
+        return 2;
     }
     if (sizes.empty()) sizes = {10000, 60000, 1000000};
     if (block) sizes = {59319};
