@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cmath>
 #include <stdexcept>
@@ -59,26 +60,58 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
         h.erase(std::unique(h.begin(), h.end()), h.end());
         if (h.capacity() > h.size() + h.size() / 4 + 64) h.shrink_to_fit();  // e.g. an unsorted first build left it large
     });
-    // The occupied cells, ascending, and a key -> rank table at most half full.
-    std::size_t heads = 0;
-    for (const auto& h : heads_) heads += h.size();
-    resizeWithHeadroom(cells_, heads);
-    std::size_t at = 0;
-    for (const auto& h : heads_) at = std::size_t(std::copy(h.begin(), h.end(), cells_.begin() + std::ptrdiff_t(at)) - cells_.begin());
+    // The occupied cells, ascending, and a key -> rank table at most half
+    // full. Nothing here is serial over the cells or points: the blocks'
+    // heads are concatenated at offsets from a prefix over the blocks, and
+    // the duplicates across blocks dropped by a parallel compaction (each
+    // block's survivors into its heads_ vector, no longer needed, then back).
+    std::vector<std::size_t> at(blocks + 1, 0);
+    for (std::size_t b = 0; b < blocks; ++b) at[b + 1] = at[b] + heads_[b].size();
+    resizeWithHeadroom(cells_, at[blocks]);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::copy(heads_[b].begin(), heads_[b].end(), cells_.begin() + std::ptrdiff_t(at[b]));
+    });
     tbb::parallel_sort(cells_.begin(), cells_.end());
-    cells_.erase(std::unique(cells_.begin(), cells_.end()), cells_.end());
+    const std::size_t all = cells_.size();
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        const std::size_t i0 = all * b / blocks, e = all * (b + 1) / blocks;
+        std::size_t k = 0;
+        for (std::size_t i = i0; i < e; ++i) k += i == 0 || cells_[i] != cells_[i - 1];
+        auto& h = heads_[b];
+        h.clear();
+        h.reserve(k);  // exactly: capacity doubled here would be ~2 bytes per point at 1M
+        for (std::size_t i = i0; i < e; ++i)
+            if (i == 0 || cells_[i] != cells_[i - 1]) h.push_back(cells_[i]);
+    });
+    for (std::size_t b = 0; b < blocks; ++b) at[b + 1] = at[b] + heads_[b].size();
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::copy(heads_[b].begin(), heads_[b].end(), cells_.begin() + std::ptrdiff_t(at[b]));
+    });
+    cells_.resize(at[blocks]);
     if (cells_.capacity() > cells_.size() + cells_.size() / 4 + 64) cells_.shrink_to_fit();
     const std::size_t m = cells_.size();
     int bits = 4;
     while ((std::size_t(1) << bits) < 2 * m) ++bits;
     tableMask_ = (std::size_t(1) << bits) - 1;
     tableShift_ = 64 - bits;
-    table_.assign(tableMask_ + 1, kNone);
-    for (std::size_t r = 0; r < m; ++r) {
-        std::size_t s = slot(cells_[r]);
-        while (table_[s] != kNone) s = (s + 1) & tableMask_;
-        table_[s] = uint32_t(r);
-    }
+    table_.resize(tableMask_ + 1);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, table_.size(), kGrain), [&](const auto& r) {
+        std::fill(table_.begin() + std::ptrdiff_t(r.begin()), table_.begin() + std::ptrdiff_t(r.end()), kNone);
+    });
+    // Inserted concurrently: which slot a key takes depends on the order of
+    // the insertions, what find() returns for it does not (its rank).
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, kGrain), [&](const auto& r) {
+        for (std::size_t k = r.begin(); k != r.end(); ++k) {
+            std::size_t s = slot(cells_[k]);
+            while (true) {
+                uint32_t expected = kNone;
+                if (std::atomic_ref<uint32_t>(table_[s]).compare_exchange_strong(expected, uint32_t(k),
+                                                                                 std::memory_order_relaxed))
+                    break;
+                s = (s + 1) & tableMask_;
+            }
+        }
+    });
     // Stable counting sort by rank over contiguous chunks, one per thread:
     // per chunk counts, per cell its start and each chunk's offset in it,
     // then every chunk scatters its points in order. Stable whatever the
@@ -86,7 +119,10 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     const std::size_t chunks =
         std::max<std::size_t>(1, std::min<std::size_t>(blocks, std::size_t(tbb::this_task_arena::max_concurrency())));
     const std::size_t per = (n + chunks - 1) / chunks;
-    counts_.assign(chunks * m, 0u);
+    counts_.resize(chunks * m);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, counts_.size(), kGrain), [&](const auto& r) {
+        std::fill(counts_.begin() + std::ptrdiff_t(r.begin()), counts_.begin() + std::ptrdiff_t(r.end()), 0u);
+    });
     tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
         uint32_t* cnt = counts_.data() + c * m;
         Key prev = ~Key(0);
@@ -97,17 +133,31 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
             ++cnt[rank];
         }
     });
+    // Per cell its start and each chunk's offset in it: a prefix over the
+    // cells in chunk order, in two passes over blocks of cells (the blocks'
+    // totals, then each block from its start).
     resizeWithHeadroom(cellStart_, m + 1);
-    uint32_t run = 0;
-    for (std::size_t r = 0; r < m; ++r) {
-        cellStart_[r] = run;
-        for (std::size_t c = 0; c < chunks; ++c) {
-            const uint32_t k = counts_[c * m + r];
-            counts_[c * m + r] = run;
-            run += k;
+    const std::size_t cellBlocks = (m + kGrain - 1) / kGrain;
+    std::vector<uint32_t> blockStart(cellBlocks + 1, 0);
+    tbb::parallel_for(std::size_t(0), cellBlocks, [&](std::size_t q) {
+        uint32_t sum = 0;
+        for (std::size_t r = q * kGrain, e = std::min(m, r + kGrain); r < e; ++r)
+            for (std::size_t c = 0; c < chunks; ++c) sum += counts_[c * m + r];
+        blockStart[q + 1] = sum;
+    });
+    for (std::size_t q = 0; q < cellBlocks; ++q) blockStart[q + 1] += blockStart[q];
+    tbb::parallel_for(std::size_t(0), cellBlocks, [&](std::size_t q) {
+        uint32_t run = blockStart[q];
+        for (std::size_t r = q * kGrain, e = std::min(m, r + kGrain); r < e; ++r) {
+            cellStart_[r] = run;
+            for (std::size_t c = 0; c < chunks; ++c) {
+                const uint32_t k = counts_[c * m + r];
+                counts_[c * m + r] = run;
+                run += k;
+            }
         }
-    }
-    cellStart_[m] = run;
+    });
+    cellStart_[m] = blockStart[cellBlocks];
     tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
         uint32_t* off = counts_.data() + c * m;
         Key prev = ~Key(0);
