@@ -5,7 +5,8 @@ cmake_minimum_required(VERSION 3.25)
 # 0.2.0: collider boundary samples carry interpolated pressures (Adami 2012).
 # 0.3.0: solver.method dfsph is a shot method; its keys are in the simulation hash.
 # 0.3.1: colliders keep particles s/4 off their surface (was s/2).
-# 0.3.2: DFSPH sums its recorded neighbours in four interleaved partial sums.
+# 0.3.2: DFSPH sums its recorded neighbours in four interleaved partial sums,
+#        its density pass in one vector loop over the candidates.
 project(sphfx VERSION 0.3.2 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)

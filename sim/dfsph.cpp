@@ -2,7 +2,12 @@
 
 #include <tbb/parallel_for.h>
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <fmt/format.h>
 #include <stdexcept>
@@ -85,11 +90,44 @@ inline void forNear(const float* X, const float* Y, const float* Z, std::size_t 
         if (r2 < h2) f(j, dx, dy, dz, std::sqrt(r2));
     }
 }
-/// The fluid candidates (real and images) and the solid ones of a cell.
-template <class F>
-inline void fluidNear(const Cand& c, float x, float y, float z, float h2, F&& f) {
-    forNear(c.x.data(), c.y.data(), c.z.data(), c.n, x, y, z, h2, f);
+/// The candidates j < n (a multiple of 16) with keep[j] = 1 as entries
+/// {id[j], g[j]} in candidate order into out (room for n); returns how
+/// many, and sets `images` if one of them is an image (kImage). With AVX-512, 16 at a time (compress:
+/// read scalar right after the vector loop's stores, the flags stalled on
+/// store forwarding, a third of the density pass); else one at a time.
+inline std::size_t compactNear(const uint32_t* id, const float* g, const uint32_t* keep, std::size_t n, Near* out,
+                               bool& images) {
+    std::size_t kept = 0;
+#if defined(__AVX512F__)
+    static_assert(sizeof(Near) == 8);
+    const __m512i lo = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
+    const __m512i hi = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
+    const __m512i image = _mm512_set1_epi32(int(kImage));
+    __mmask16 any = 0;
+    for (std::size_t j = 0; j < n; j += 16) {
+        const __m512i kv = _mm512_loadu_si512(keep + j), idv = _mm512_loadu_si512(id + j);
+        const __mmask16 k = _mm512_test_epi32_mask(kv, kv);
+        any |= _mm512_mask_test_epi32_mask(k, idv, image);
+        const __m512i iv = _mm512_maskz_compress_epi32(k, idv);
+        const __m512i gv = _mm512_maskz_compress_epi32(k, _mm512_castps_si512(_mm512_loadu_ps(g + j)));
+        _mm512_storeu_si512(out + kept, _mm512_permutex2var_epi32(iv, lo, gv));
+        _mm512_storeu_si512(out + kept + 8, _mm512_permutex2var_epi32(iv, hi, gv));
+        kept += std::size_t(std::popcount(unsigned(k)));
+    }
+    images = images || any != 0;
+#else
+    uint32_t ids = 0;
+    for (std::size_t j = 0; j < n; ++j) {
+        out[kept] = {id[j], g[j]};
+        ids |= id[j] & (0u - keep[j]);
+        kept += keep[j];
+    }
+    images = images || (ids & kImage) != 0;
+#endif
+    return kept;
 }
+
+/// The solid candidates of a cell.
 template <class F>
 inline void solidNear(const Cand& c, float x, float y, float z, float h2, F&& f) {
     forNear(c.bx.data(), c.by.data(), c.bz.data(), c.nb, x, y, z, h2, f);
@@ -270,21 +308,43 @@ void DfsphSolver::densityPass() {
         const int fi = fl ? fl[i] : 0;
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
+        // Every fluid candidate in one vector loop (padded to whole vectors;
+        // a term beyond h is an exact zero), dW/dr / r and "within h" kept
+        // per candidate; then the ones within h are recorded in candidate
+        // order, without a branch.
         float rho = 0, gx = 0, gy = 0, gz = 0, g2 = 0, div = 0;
-        uint32_t ids = 0;  // OR of the entries: kImage set if any is an image
-        fluidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
-            const float m = c.m[j];
-            rho += m * k.W(r);
-            const float d = k.dWdrOverR(r);
-            ids |= c.id[j];
-            arena.fluid.push_back({c.id[j], d});
-            const float wx = d * dx, wy = d * dy, wz = d * dz;
-            gx += m * wx;
-            gy += m * wy;
-            gz += m * wz;
-            g2 += m * (wx * wx + wy * wy + wz * wz);
-            div += m * ((vxi - c.q0[j]) * wx + (vyi - c.q1[j]) * wy + (vzi - c.q2[j]) * wz);
-        });
+        {
+            const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data(), *M = c.m.data();
+            const float *U = c.q0.data(), *V = c.q1.data(), *W = c.q2.data();
+            float* G = c.g.data();  // the cell's scratch (this thread's)
+            uint32_t* in = c.keep.data();
+            const float h2 = k.h2, invH = k.invH, coef = k.coef, gradCoef = k.gradCoef;
+#pragma omp simd reduction(+ : rho, gx, gy, gz, g2, div)
+            for (std::size_t j = 0; j < c.n; ++j) {
+                const float dx = xi - X[j], dy = yi - Y[j], dz = zi - Z[j];
+                const float r2 = dx * dx + dy * dy + dz * dz;
+                const float r = std::sqrt(r2);
+                const float q = r * invH, t = 1.f - q;
+                // CubicKernel::W and dWdrOverR without branches
+                const bool within = r2 < h2, support = within && q < 1.f;
+                const float w = support ? (q <= 0.5f ? coef * (6.f * q * q * (q - 1.f) + 1.f) : coef * 2.f * t * t * t) : 0.f;
+                const float dq = q <= 0.5f ? q * (3.f * q - 2.f) : -(1.f - q) * (1.f - q);
+                const float d = support && r > 0.f ? gradCoef * dq / r : 0.f;
+                G[j] = d;
+                in[j] = within ? 1u : 0u;
+                const float m = M[j];
+                rho += m * w;
+                const float wx = d * dx, wy = d * dy, wz = d * dz;
+                gx += m * wx;
+                gy += m * wy;
+                gz += m * wz;
+                g2 += m * (wx * wx + wy * wy + wz * wz);
+                div += m * ((vxi - U[j]) * wx + (vyi - V[j]) * wy + (vzi - W[j]) * wz);
+            }
+        }
+        bool images = false;
+        const std::size_t kept = compactNear(c.id.data(), c.g.data(), c.keep.data(), c.n, c.near.data(), images);
+        arena.fluid.insert(arena.fluid.end(), c.near.begin(), c.near.begin() + std::ptrdiff_t(kept));
         const float rho0 = restDensity_[fi];
         float bx = 0, by = 0, bz = 0;
         solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
@@ -306,7 +366,7 @@ void DfsphSolver::densityPass() {
         const std::size_t nf = arena.fluid.size() - range.fluidBegin;
         if (nf >= (std::size_t(1) << 31)) throw std::length_error("DfsphSolver: more than 2^31 neighbours of one particle");
         range.fluidCount = uint32_t(nf);
-        range.plain = !fl && !(ids & kImage);
+        range.plain = !fl && !images;
         range.solidCount = uint32_t(arena.solid.size() - range.solidBegin);
     });
     arenaOf_.assign(arenaCount_, nullptr);

@@ -66,7 +66,11 @@
 /// the density solve, so the density pass records each particle's
 /// neighbours within h (who and dW/dr / r; 8 bytes each, ~35 per
 /// particle: ~0.3 KB) and every later pass of the substep and every Jacobi
-/// iteration reads them instead of gathering the ~27 cells again. Each
+/// iteration reads them instead of gathering the ~27 cells again. The
+/// density pass itself runs one vector loop over all of a cell's ~125
+/// fluid candidates (padded to whole vectors, a term beyond h an exact
+/// zero), then records the ones within h in candidate order (16 at a time
+/// with AVX-512's compress). Each
 /// pass sums a particle's entries in four interleaved partial sums (one
 /// chain of additions waits on every previous one: ~7 % of a substep,
 /// README), in an order fixed by the list, so by the positions and ids and
@@ -100,30 +104,6 @@
 namespace sphfx {
 
 namespace dfsph_internal {
-/// Candidates of one cell for the density pass (see wcsph.h): positions,
-/// masses and velocities; boundary samples in their own arrays.
-struct Cand {
-    std::vector<float> x, y, z, m, q0, q1, q2;
-    std::vector<uint32_t> id;  // the candidate: a particle's index, or kImage | an image's
-    std::size_t n = 0;
-    std::vector<float> bx, by, bz, bv, bq0, bq1, bq2;
-    std::vector<uint32_t> bid;  // the sample's index
-    std::size_t nb = 0;
-    void clear() { n = nb = 0; }
-    void reserve(std::size_t c) {
-        if (x.size() < c) {
-            for (auto* a : {&x, &y, &z, &m, &q0, &q1, &q2}) a->resize(2 * c);
-            id.resize(2 * c);
-        }
-    }
-    void reserveBoundary(std::size_t c) {
-        if (bx.size() < c) {
-            for (auto* a : {&bx, &by, &bz, &bv, &bq0, &bq1, &bq2}) a->resize(2 * c);
-            bid.resize(2 * c);
-        }
-    }
-};
-constexpr uint32_t kImage = 0x80000000u;
 /// A neighbour within h as the density pass found it: who (as Cand::id or
 /// Cand::bid) and dW/dr / r at |x_i - x_j|. The passes recompute x_i - x_j
 /// from the positions, which have not moved: the same floats as the pass's,
@@ -133,6 +113,56 @@ struct Near {
     uint32_t j;
     float g;
 };
+/// Candidates of one cell for the density pass (see wcsph.h): positions,
+/// masses and velocities; boundary samples in their own arrays.
+struct Cand {
+    std::vector<float> x, y, z, m, q0, q1, q2;
+    std::vector<uint32_t> id;  // the candidate: a particle's index, or kImage | an image's
+    // Per candidate, the density pass's scratch (written while the cell's
+    // candidates are read as const): dW/dr / r (0 beyond h), 1 if within h.
+    mutable std::vector<float> g;
+    mutable std::vector<uint32_t> keep;
+    mutable std::vector<Near> near;  // one particle's entries before they are appended to its arena
+    std::size_t n = 0;
+    std::vector<float> bx, by, bz, bv, bq0, bq1, bq2;
+    std::vector<uint32_t> bid;  // the sample's index
+    std::size_t nb = 0;
+    void clear() { n = nb = 0; }
+    void reserve(std::size_t c) {
+        if (x.size() < c) {
+            for (auto* a : {&x, &y, &z, &m, &q0, &q1, &q2, &g}) a->resize(2 * c);
+            id.resize(2 * c);
+            keep.resize(2 * c);
+            near.resize(2 * c);
+        }
+    }
+    /// Pads the fluid candidates to a multiple of 16 (a 512-bit vector of
+    /// floats) with entries 3-4 cells beyond the box, massless and never
+    /// within h, so the density pass's vector loop runs whole vectors (as
+    /// WCSPH's CellCandidates::padToLanes).
+    void padToLanes(const CellBox& box) {
+        constexpr std::size_t kLanes = 16;
+        const std::size_t end = (n + kLanes - 1) / kLanes * kLanes;
+        if (end == n) return;
+        reserve(end);
+        const float far = box.lo[0] - 4.f * (box.hi[0] - box.lo[0]);
+        for (std::size_t j = n; j < end; ++j) {
+            x[j] = far;
+            y[j] = box.lo[1];
+            z[j] = box.lo[2];
+            m[j] = q0[j] = q1[j] = q2[j] = 0.f;
+            id[j] = 0;
+        }
+        n = end;
+    }
+    void reserveBoundary(std::size_t c) {
+        if (bx.size() < c) {
+            for (auto* a : {&bx, &by, &bz, &bv, &bq0, &bq1, &bq2}) a->resize(2 * c);
+            bid.resize(2 * c);
+        }
+    }
+};
+constexpr uint32_t kImage = 0x80000000u;
 /// The neighbours one thread recorded in a density pass, particle after particle.
 struct NearArena {
     std::vector<Near> fluid, solid;
