@@ -489,8 +489,7 @@ void DfsphSolver::xsphPass(float eps) {
             const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
             const float m = nb.template mass<kPlain>(j);
             const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
-            const float rhoj = m / (m / p_.density[j.s]);  // (as m_j / (m_j / rho_j) was gathered)
-            const float w = 2.f * m / (rhoi + rhoj) * k.W(r);
+            const float w = 2.f * m / (rhoi + p_.density[j.s]) * k.W(r);
             return Sum3{w * (j.f->vx[j.q] - vxi), w * (j.f->vy[j.q] - vyi), w * (j.f->vz[j.q] - vzi)};
         });
         anx_[i] = eps * sum.x;

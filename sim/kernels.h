@@ -85,19 +85,20 @@ struct CubicKernel {
         coef = float(8.0 / (pi * hMeters * hMeters * hMeters));
         gradCoef = float(48.0 / (pi * std::pow(hMeters, 4)));
     }
+    /// Both pieces evaluated and one selected (no branch: q <= 1/2 is
+    /// taken by an eighth of the neighbours in no pattern a predictor sees).
     float W(float r) const {
-        const float q = r * invH;
-        if (q >= 1.f) return 0.f;
-        if (q <= 0.5f) return coef * (6.f * q * q * (q - 1.f) + 1.f);
-        const float t = 1.f - q;
-        return coef * 2.f * t * t * t;
+        const float q = r * invH, t = 1.f - q;
+        const float inner = coef * (6.f * q * q * (q - 1.f) + 1.f), outer = coef * 2.f * t * t * t;
+        const float w = q <= 0.5f ? inner : outer;
+        return q >= 1.f ? 0.f : w;
     }
     /// dW/dr divided by r (the gradient is this times the vector r_ij); 0 at r = 0.
     float dWdrOverR(float r) const {
         const float q = r * invH;
-        if (q >= 1.f || r <= 0.f) return 0.f;
         const float d = q <= 0.5f ? q * (3.f * q - 2.f) : -(1.f - q) * (1.f - q);
-        return gradCoef * d / r;
+        const float g = gradCoef * d / r;
+        return q >= 1.f || r <= 0.f ? 0.f : g;
     }
 };
 
