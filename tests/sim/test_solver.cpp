@@ -80,25 +80,35 @@ TEST(Solver, EveryMethodsStateFitsWhatTheMemoryCheckCounts) {
 
 TEST(Solver, EveryMethodsRestStepIsTheStepItTakesAtRest) {
     // `check` estimates the substeps per frame from the registry's restStep
-    // (sim_stage.cpp): on a column at rest (after 0.5 s) the solver's own
-    // steps must be that step (WCSPH: cfl h / c; DFSPH: cfl h / sqrt(g H)), and each
-    // method describes itself under its own name.
+    // (sim_stage.cpp): on a column at rest (after 0.5 s) the solver's largest
+    // step must be within 10 % of that step (WCSPH: cfl h / c; DFSPH:
+    // cfl h / sqrt(g H)), and each method describes itself under its own
+    // name. The column fills the tank's width: until 0.3.2 it stood 4 cm
+    // wide in the 10 cm tank, collapsed, and at 0.5 s still sloshed at
+    // 0.9-1.2 m/s, so DFSPH's step was its flow-speed limit (0.68 ms against
+    // the estimate's 0.74: 0.93x, passing) until the order of its sums
+    // changed (0.84 ms, 1.14x; 22-35 substeps per frame over three builds).
+    // At rest the three builds' largest steps are 0.97-1.02x the estimate
+    // (DFSPH's follows the last solve's largest pressure, which fluctuates
+    // by a few percent), so "<= the estimate" was not a bound either.
     for (const SolverMethod& m : solverMethods()) {
         SimParams p = waterIn(box(0, 0, 0, 0.1f, 0.2f, 0.02f), 0.004f, 3000.f, 0.f);
         p.solver.method = m.name;
         p.solver.cfl = m.defaultCfl;
-        p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.04f, 0.12f, 0.02f));
+        p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.1f, 0.12f, 0.02f));
         const double est = m.restStep(p);
         auto s = makeSolver(p, initial(p));
         // (DFSPH's first steps are longer: no pressure has built yet; its
         // estimate is the step once the column carries its weight.)
         FrameStats st;
         for (int f = 1; f <= 30; ++f) st = s->advanceTo(f / 60.0, f);
-        std::printf("%s: estimated %.4g s, took %.4g-%.4g s (%d substeps); %s\n", m.name.c_str(), est,
-                    st.minDtSeconds, st.maxDtSeconds, st.substeps, m.describe(p.solver).c_str());
+        std::printf("%s: estimated %.4g s, took %.4g-%.4g s (largest %.3f x; %d substeps, largest speed %.1f mm/s); %s\n",
+                    m.name.c_str(), est, st.minDtSeconds, st.maxDtSeconds, st.maxDtSeconds / est, st.substeps,
+                    1000 * st.maxSpeed, m.describe(p.solver).c_str());
         ASSERT_TRUE(std::isfinite(est) && est > 0) << m.name;
-        EXPECT_LE(st.maxDtSeconds, est * (1 + 1e-6)) << m.name;
+        EXPECT_LE(st.maxDtSeconds, 1.1 * est) << m.name;
         EXPECT_GE(st.maxDtSeconds, 0.9 * est) << m.name;
+        EXPECT_LT(st.maxSpeed, 0.1) << m.name;  // at rest, not the collapse of a narrow column
         EXPECT_EQ(m.describe(p.solver).rfind(m.name + ": ", 0), 0u) << m.name;
     }
 }
