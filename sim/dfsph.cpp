@@ -325,7 +325,9 @@ void DfsphSolver::densityPass() {
                 const float r2 = dx * dx + dy * dy + dz * dz;
                 const float r = std::sqrt(r2);
                 const float q = r * invH, t = 1.f - q;
-                // CubicKernel::W and dWdrOverR without branches
+                // CubicKernel::W and dWdrOverR, written out: with the two
+                // calls inlined here instead the pass ran 1.2-1.4x slower
+                // (six alternated runs of bench_solver --scene block)
                 const bool within = r2 < h2, support = within && q < 1.f;
                 const float w = support ? (q <= 0.5f ? coef * (6.f * q * q * (q - 1.f) + 1.f) : coef * 2.f * t * t * t) : 0.f;
                 const float dq = q <= 0.5f ? q * (3.f * q - 2.f) : -(1.f - q) * (1.f - q);

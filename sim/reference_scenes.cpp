@@ -147,7 +147,7 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
     std::map<int, int> count;
     std::vector<uint32_t> order;
     // the column's cross-section: the domain box's, or the tank cavity's
-    const double area = double(d.width) * (6 * s);
+    const double area = double(d.width) * thick;
     const double weightPerParticle = g * solver->particleMass(0) / area;  // [Pa]
     const int snaps = std::max(1, int(std::lround(d.averageSeconds / d.sampleSeconds)));
     long averagedSubsteps = 0, collisions = 0;
@@ -178,7 +178,7 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
         // equivalent: independent of how the lattice packs after it
         // rearranges and of single particles at the free surface (measured
         // from the highest particle, the depth moved by a millimetre as one
-        // rose: README, Validation). Particles at one height are ranked by
+        // rose: README, DFSPH). Particles at one height are ranked by
         // index: on average half a layer lies above its own members.
         order.resize(q.size());
         for (std::size_t i = 0; i < q.size(); ++i) order[i] = uint32_t(i);
