@@ -84,15 +84,16 @@
 /// Deterministic across thread counts, resumable bitwise, momentum-
 /// conserving, and a water column holds 0.05 % average compression with
 /// its lower-half layer pressures within 2 % of the weight above them
-/// (tests/sim/test_dfsph.cpp: 1.5 % in the domain box, 1.65 % in a
-/// collider tank). Short of issue 11 (README): rest in the issue's sense
-/// (15-19 mm/s largest speed after 1 s in the box and in the tank), and
-/// speed: ~50 Jacobi iterations per step at rest
-/// and ~10 in a dam break keep it 1.2-1.4x slower than WCSPH at equal
-/// compression on the dam break (about even on the resting column; 0.90x
-/// WCSPH at k = 20000 on issue 11's 1 m^3 block, bench_solver --scene
-/// block). In a collider tank the divergence solve's sample term keeps the
-/// column moving (3-10x faster than without that solve: README, Rest).
+/// (tests/sim/test_dfsph.cpp: 1.7 % in the domain box, 1.9 % in a
+/// collider tank; the sanitized build's box 2.06 %). Short of issue 11
+/// (README): rest in the issue's sense (16-21 mm/s largest speed after 1 s
+/// in the box and in the tank), and speed: ~50 Jacobi iterations per step
+/// at rest and ~6-8 in a dam break; WCSPH at k = 2000 is still 1.26x
+/// faster on the 60k dam break at less compression, and DFSPH 1.23-1.45x
+/// faster than WCSPH at k = 20000 on issue 11's 1 m^3 block (bench_solver
+/// --scene block; the issue asks 2.4x). In a collider tank the divergence
+/// solve's sample term keeps the column moving (3-10x faster than without
+/// that solve: README, Rest).
 #pragma once
 
 #include "kernels.h"
