@@ -92,9 +92,10 @@ inline void forNear(const float* X, const float* Y, const float* Z, std::size_t 
 }
 /// The candidates j < n (a multiple of 16) with keep[j] = 1 as entries
 /// {id[j], g[j]} in candidate order into out (room for n); returns how
-/// many, and sets `images` if one of them is an image (kImage). With AVX-512, 16 at a time (compress:
-/// read scalar right after the vector loop's stores, the flags stalled on
-/// store forwarding, a third of the density pass); else one at a time.
+/// many, and sets `images` if one of them is an image (kImage). With
+/// AVX-512 16 at a time (compress): read one by one right after the vector
+/// loop's stores, the flags stalled on store forwarding (a third of the
+/// density pass); else one at a time.
 inline std::size_t compactNear(const uint32_t* id, const float* g, const uint32_t* keep, std::size_t n, Near* out,
                                bool& images) {
     std::size_t kept = 0;
@@ -329,7 +330,8 @@ void DfsphSolver::densityPass() {
                 // calls inlined here instead the pass ran 1.2-1.4x slower
                 // (six alternated runs of bench_solver --scene block)
                 const bool within = r2 < h2, support = within && q < 1.f;
-                const float w = support ? (q <= 0.5f ? coef * (6.f * q * q * (q - 1.f) + 1.f) : coef * 2.f * t * t * t) : 0.f;
+                const float wq = q <= 0.5f ? coef * (6.f * q * q * (q - 1.f) + 1.f) : coef * 2.f * t * t * t;
+                const float w = support ? wq : 0.f;
                 const float dq = q <= 0.5f ? q * (3.f * q - 2.f) : -(1.f - q) * (1.f - q);
                 const float d = support && r > 0.f ? gradCoef * dq / r : 0.f;
                 G[j] = d;
@@ -366,7 +368,8 @@ void DfsphSolver::densityPass() {
         alpha_[i] = Gx * (Gx + bx) + Gy * (Gy + by) + Gz * (Gz + bz) + mass_[fi] * g2;
         rate_[i] = div;
         const std::size_t nf = arena.fluid.size() - range.fluidBegin;
-        if (nf >= (std::size_t(1) << 31)) throw std::length_error("DfsphSolver: more than 2^31 neighbours of one particle");
+        if (nf >= (std::size_t(1) << 31))
+            throw std::length_error("DfsphSolver: more than 2^31 neighbours of one particle");
         range.fluidCount = uint32_t(nf);
         range.plain = !fl && !images;
         range.solidCount = uint32_t(arena.solid.size() - range.solidBegin);

@@ -102,7 +102,8 @@ TEST(Solver, EveryMethodsRestStepIsTheStepItTakesAtRest) {
         // estimate is the step once the column carries its weight.)
         FrameStats st;
         for (int f = 1; f <= 30; ++f) st = s->advanceTo(f / 60.0, f);
-        std::printf("%s: estimated %.4g s, took %.4g-%.4g s (largest %.3f x; %d substeps, largest speed %.1f mm/s); %s\n",
+        std::printf("%s: estimated %.4g s, took %.4g-%.4g s (largest %.3f x; %d substeps, largest speed %.1f mm/s); "
+                    "%s\n",
                     m.name.c_str(), est, st.minDtSeconds, st.maxDtSeconds, st.maxDtSeconds / est, st.substeps,
                     1000 * st.maxSpeed, m.describe(p.solver).c_str());
         ASSERT_TRUE(std::isfinite(est) && est > 0) << m.name;
