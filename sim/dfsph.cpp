@@ -379,6 +379,14 @@ void DfsphSolver::densityPass() {
         if (a.id == UINT32_MAX) continue;
         if (a.fluid.size() > UINT32_MAX || a.solid.size() > UINT32_MAX)
             throw std::length_error("DfsphSolver: more than 2^32 neighbour entries in one thread");
+        // Capacity is kept from pass to pass, but the threads' shares of the
+        // cells are not: a thread held up by other work records 10 % in one
+        // pass and 90 % in the next, and every arena kept room for its
+        // largest share (489 bytes per particle in a loaded test run against
+        // 384-399 unloaded, over the registry's 460). Room beyond a quarter
+        // is given back.
+        for (auto* v : {&a.fluid, &a.solid})
+            if (v->capacity() > v->size() + v->size() / 4 + 4096) v->shrink_to_fit();
         arenaOf_[a.id] = &a;
     }
     exchangeHalo({&p_.density});  // several ranks: neighbours read it (viscosity, XSPH)
