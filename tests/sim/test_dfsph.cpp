@@ -109,7 +109,9 @@ TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
     // with the weight above it (runHydrostatic): against a depth from the
     // highest particle the same runs read 1.75-2.49 % as the lattice
     // packed after its rearrangement (settled 0.49-0.51 s, two builds that
-    // differ in the order of the sums), against the weight 0.82-1.51 %. Not at rest in the sense:
+    // differ in the order of the sums), against the weight 0.82-1.51 %;
+    // 1.69 % with 0.3.2's vector density pass, and the sanitized -O1 build
+    // reads 2.06 % (so this test runs in Release only). Not at rest in the sense:
     // the lattice rearranges at ~0.2 s and the largest speed is still
     // ~15 mm/s after 1 s, against the 1 mm/s (the solve's tolerance
     // sets that floor); printed, not asserted.
@@ -145,7 +147,8 @@ TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
     // and < 1 contact per substep. Those 2.8 % measured the depth from the
     // highest particle; against the weight above each layer (runHydrostatic
     // since 0.3.2) the same column reads 1.73-1.88 %, and 1.65-1.99 % with
-    // the interleaved sums of 0.3.2 (settled 0.49, 0.50, 0.51 s). Asserted:
+    // the interleaved sums of 0.3.2 (settled 0.49, 0.50, 0.51 s), 1.91 %
+    // with its vector density pass and 1.57 % in the -O1 build. Asserted:
     // the average compression (0.1 %) and layer pressure (2 %).
     HydrostaticSetup h;
     h.base = dfsphWater(box(0, 0, 0, 1, 1, 1), 0.006f, 0.001f);
