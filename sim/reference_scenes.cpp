@@ -205,6 +205,7 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
         const double rel = (pMean - rho0 * g * dMean) / (rho0 * g * dMean);
         sum2 += rel * rel;
         r.pressureMaxError = std::max(r.pressureMaxError, std::fabs(rel));
+        r.layerPressureErrors.emplace_back(L * s, rel);
         ++layers;
     }
     r.pressureLayers = layers;

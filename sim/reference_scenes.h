@@ -11,6 +11,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace sphfx {
@@ -96,6 +97,8 @@ struct HydrostaticResult {
     /// higher up) / A (A the column's cross-section), averaged over the layer
     double pressureRmsError = 0;
     double pressureMaxError = 0;   ///< the same, worst layer
+    /// per lower-half layer, bottom first: {height of the layer's floor [m], signed error}
+    std::vector<std::pair<double, double>> layerPressureErrors;
     std::size_t particles = 0;
     long substeps = 0;
     double wallSeconds = 0;

@@ -129,6 +129,9 @@ TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
                 "%.2f%% (%d layers), largest speed at the end %.1f mm/s\n",
                 100 * r.averageCompression, 100 * r.largestCompression, 100 * r.pressureMaxError,
                 r.pressureLayers, 1000 * r.finalMaxSpeed);
+    std::printf("  layer pressure errors, bottom first:");
+    for (const auto& [y, e] : r.layerPressureErrors) std::printf(" %.1f mm %+.2f%%", 1000 * y, 100 * e);
+    std::printf("\n");
 }
 
 TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
@@ -162,6 +165,9 @@ TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
                 100 * r.averageCompression, 100 * r.largestCompression, 100 * r.pressureMaxError,
                 100 * r.pressureRmsError, r.pressureLayers, 1000 * r.finalMaxSpeed, r.collisionsPerSubstep, r.substeps,
                 r.wallSeconds);
+    std::printf("  layer pressure errors, bottom first:");
+    for (const auto& [y, e] : r.layerPressureErrors) std::printf(" %.1f mm %+.2f%%", 1000 * y, 100 * e);
+    std::printf("\n");
     EXPECT_EQ(r.unconvergedSolves, 0);
     EXPECT_LE(r.averageCompression, 0.001);
     EXPECT_LE(r.pressureMaxError, 0.02);
