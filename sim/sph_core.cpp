@@ -20,8 +20,8 @@ Box3 expanded(const Box3& b, float by) {
     }
     return e;
 }
-/// The boundary samples of every collider, in their rest frames (see
-/// sph_core.h), in a fixed order.
+} // namespace
+
 BoundarySamples sampleColliderBoundaries(const SimParams& params) {
     BoundarySamples out;
     const float s = params.particleSpacing, h = params.kernelRadius();
@@ -103,7 +103,6 @@ BoundarySamples sampleColliderBoundaries(const SimParams& params) {
     }
     return out;  // world positions: SphCore::moveBoundary
 }
-} // namespace
 
 SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId, int stateArrays, const char* name,
                  Comm* comm)

@@ -112,6 +112,11 @@ struct BoundarySamples {
     bool empty() const { return x.empty(); }
 };
 
+/// The boundary samples of every collider of params.scene, in their rest
+/// frames (rx, ry, rz, rfrac, collider; see the file comment), in a fixed
+/// order. What SphCore builds; bench/boundary_models measures it.
+BoundarySamples sampleColliderBoundaries(const SimParams& params);
+
 class SphCore : public FluidSolver {
 public:
     FrameStats advanceTo(double endSeconds, int frame) override;
