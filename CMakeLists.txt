@@ -7,7 +7,9 @@ cmake_minimum_required(VERSION 3.25)
 # 0.3.1: colliders keep particles s/4 off their surface (was s/2).
 # 0.3.2: DFSPH sums its recorded neighbours in four interleaved partial sums,
 #        its density pass in one vector loop over the candidates.
-project(sphfx VERSION 0.3.2 LANGUAGES CXX)
+# 0.3.3: a disc emitter whose velocity leaves the disc emits on a lattice of
+#        the spacing (was: random points on the disc).
+project(sphfx VERSION 0.3.3 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -146,7 +146,8 @@ std::vector<KeySpec> buildShotKeys() {
     add("fluids[].emitters[].lifetime", V, "number", ">= 0", "0", Sim, "1.5", "[s], 0 = forever");
     add("fluids[].emitters[].start_frame", V, "number", "", "first frame", Sim, "3", "first frame it emits at");
     add("fluids[].emitters[].end_frame", V, "number", "> start_frame", "never", Sim, "5", "frame it stops at");
-    add("fluids[].emitters[].seed", V, "integer", ">= 0", "1", Sim, "7", "random seed (positions, jitter)");
+    add("fluids[].emitters[].seed", V, "integer", ">= 0", "1", Sim, "7",
+        "random seed (positions, shifts along a disc's stream, jitter)");
 
     block("colliders", L, "triangle meshes the fluid cannot enter");
     add("colliders[].name", V, "name", "", "collider<i>", None, "board", "for messages");

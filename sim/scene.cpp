@@ -224,6 +224,25 @@ SceneDynamics::SceneDynamics(const SimParams& params)
             }
         }
         emitterCdf_.push_back(std::move(cdf));
+        // A disc whose stream leaves it emits on a lattice of the spacing
+        // (point k mod N of the disc, N its points): consecutive particles
+        // of one point leave it |v.n| N / rate apart, one spacing at the
+        // rate the disc holds (check warns above it). Random points on the
+        // disc put pairs at any distance down to zero, and the stream blew
+        // apart (a 2,500/s disc at 2 cm under either solver: 8-34 m/s
+        // within 0.15 s from 1 m/s, README, Emitters). A disc with no
+        // normal speed keeps random points: its lattice would put each
+        // particle onto the one before.
+        std::vector<std::array<float, 2>> lattice;
+        const float vn = e.velocity[0] * e.normal[0] + e.velocity[1] * e.normal[1] + e.velocity[2] * e.normal[2];
+        if (e.shape == EmitterParams::Shape::Disc && vn != 0.f && params.particleSpacing > 0.f) {
+            const float s = params.particleSpacing;
+            const int m = int(std::floor(e.radius / s));
+            for (int j = -m; j <= m; ++j)
+                for (int i = -m; i <= m; ++i)
+                    if (float(i * i + j * j) * s * s <= e.radius * e.radius) lattice.push_back({i * s, j * s});
+        }
+        emitterLattice_.push_back(std::move(lattice));
     }
     for (const auto& f : params.scene.forces) {
         if (f.isZero()) continue;
@@ -440,6 +459,20 @@ uint64_t SceneDynamics::emit(ParticleFrame& p, double t0, double t1, uint32_t& n
                 for (int c = 0; c < 3; ++c) x[c] = em.box.min[c] + unit(s) * (em.box.max[c] - em.box.min[c]);
                 break;
             case EmitterParams::Shape::Disc: {
+                const auto& lattice = emitterLattice_[e];
+                if (!lattice.empty()) {
+                    const auto& uv = lattice[std::size_t(k % lattice.size())];
+                    // up to a quarter of the point's emission period earlier
+                    // or later along the stream (never within half a
+                    // spacing of the point's previous particle at the rate
+                    // the disc holds): particles born together stay level,
+                    // and a falling stream, which stretches, parted into
+                    // flat plates
+                    const float shift = (unit(s) - 0.5f) * 0.5f * float(double(lattice.size()) / em.rate);
+                    for (int c = 0; c < 3; ++c)
+                        x[c] = em.center[c] + uv[0] * t1v[c] + uv[1] * t2v[c] + shift * em.velocity[c];
+                    break;
+                }
                 const float r = em.radius * std::sqrt(unit(s)), th = float(2 * std::numbers::pi) * unit(s);
                 for (int c = 0; c < 3; ++c)
                     x[c] = em.center[c] + r * (std::cos(th) * t1v[c] + std::sin(th) * t2v[c]);

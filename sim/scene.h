@@ -266,6 +266,10 @@ private:
     std::vector<Collider> colliders_;
     std::vector<EmitterParams> emitters_;
     std::vector<std::vector<double>> emitterCdf_;  ///< per mesh emitter: cumulative triangle areas
+    /// Per disc emitter whose velocity leaves the disc: the points of a
+    /// square lattice of the particle spacing inside the disc, as (u, v)
+    /// offsets along the disc's basis, row by row (empty: random points).
+    std::vector<std::vector<std::array<float, 2>>> emitterLattice_;
     std::vector<ForceParams> accelForces_, fieldForces_;
     std::array<float, 3> gravity_;
     std::vector<uint8_t> emitterFluid_;

@@ -78,6 +78,51 @@ TEST(SceneShots, DfsphTorusBoxKeepsTheWaterOutOfTheTorus) {
     torusKeepsTheWaterOut("dfsph", {"solver.method=dfsph"});
 }
 
+// configs/pour_torus.yaml as shipped (DFSPH, a disc emitter over the
+// torus and a pool), frames 1-10: the stream falls as a stream — no
+// particle faster than free fall from the disc with its start speed (on
+// the emitter's random points before 0.3.3 the fastest reached 39 m/s
+// here), none in the torus, none lost.
+TEST(SceneShots, PourOntoTheTorusFallsAsAStreamAndStaysOutOfTheTorus) {
+    const fs::path out = fs::temp_directory_path() / ("sphfx_pour_" + std::to_string(::getpid()));
+    const Shot shot = loadShot(fs::path(SPHFX_CONFIGS_DIR) / "pour_torus.yaml",
+                               {"frames=1-10", "output=" + out.string()});
+    runSimStage(shot, quiet());
+    const float s = shot.sim.particleSpacing;
+    // the torus as placed: scale 1.2, rotate 30 degrees about x, at (0.5, 0.45, 0.5)
+    float R[3][3];
+    const float rot[3] = {30, 0, 0};
+    eulerDegreesToMatrix(rot, R);
+    const double freeFall = std::sqrt(1.0 + 2 * 9.81 * 0.9);  // from the disc at 1 m/s to the floor
+    double worst = 1e9, fastest = 0;
+    uint64_t contacts = 0;
+    std::size_t n0 = 0;
+    for (int f : shot.frames) {
+        const ParticleFrame p = readParticleCache(shot.particlePath(f));
+        if (f == 1) n0 = p.size();
+        // the pool plus the emitter's count, nothing lost
+        EXPECT_EQ(p.size(), n0 + std::size_t(std::floor(2500.0 * (f - 1) / 24.0 + 1e-9))) << "frame " << f;
+        for (std::size_t i = 0; i < p.size(); ++i) {
+            const float d[3] = {p.px[i] - 0.5f, p.py[i] - 0.45f, p.pz[i] - 0.5f};
+            float l[3];  // R^T d / 1.2
+            for (int a = 0; a < 3; ++a) l[a] = (R[0][a] * d[0] + R[1][a] * d[1] + R[2][a] * d[2]) / 1.2f;
+            const double ring = std::sqrt(double(l[0]) * l[0] + double(l[2]) * l[2]) - 0.25;
+            const double dist = 1.2 * (std::sqrt(ring * ring + double(l[1]) * l[1]) - 0.08);
+            worst = std::min(worst, dist);
+            contacts += dist < 0.6 * s;
+            fastest = std::max(fastest, std::sqrt(double(p.vx[i]) * p.vx[i] + double(p.vy[i]) * p.vy[i] +
+                                                  double(p.vz[i]) * p.vz[i]));
+        }
+    }
+    std::printf("pour_torus, frames 1-10: fastest particle %.2f m/s (free fall from the disc %.2f), min distance to "
+                "the torus %.3f spacings, %llu particle-frames in contact\n",
+                fastest, freeFall, worst / s, (unsigned long long)contacts);
+    EXPECT_LE(fastest, 1.1 * freeFall);
+    EXPECT_GT(contacts, 50u);   // the stream reached the torus
+    EXPECT_GE(worst, -0.1 * s);  // and did not go in
+    fs::remove_all(out);
+}
+
 namespace {
 const fs::path kSceneData = fs::path(SPHFX_SOURCE_DIR) / "tests/data/scenes/emitter_paddle";
 

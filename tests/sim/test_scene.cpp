@@ -301,6 +301,50 @@ TEST(Emitter, CountEqualsRateTimesTimeAndSameSeedSameParticles) {
     EXPECT_NE(a.px, c.px);
 }
 
+// A disc emitter's stream leaves it on a lattice of the spacing: no two
+// particles closer than half a spacing, and the stream falls as a stream.
+// With random points on the disc (before 0.3.3) pairs started at any
+// distance down to zero and the stream blew apart: here the closest pairs
+// of the first frame were 0.17 / 0.21 spacings apart and the fastest
+// particle 3.8 / 1.4x free fall within five frames (WCSPH / DFSPH); the
+// same stream as a shot (`sphfx sim`) reached 8.5 / 34 m/s within 0.13 s,
+// where free fall from 1 m/s gives 2.2 m/s.
+TEST(Emitter, DiscStreamStartsOnTheSpacingAndFallsFreely) {
+    for (const char* method : {"wcsph", "dfsph"}) {
+        SimParams p = water(box(0, 0, 0, 1, 1, 1), 0.02f, 1000.f);
+        p.solver.method = method;
+        if (p.solver.method == "dfsph") p.fluids[0].stiffness = 0;
+        EmitterParams e;
+        e.shape = EmitterParams::Shape::Disc;
+        e.center = {0.5f, 0.9f, 0.5f};
+        e.normal = {0, -1, 0};
+        e.radius = 0.08f;
+        e.rate = 2500;  // what the disc holds at 1 m/s: pi 0.08^2 1 / 0.02^3 = 2513/s
+        e.velocity = {0, -1, 0};
+        p.scene.emitters.push_back(e);
+        auto solver = makeSolver(p, ParticleFrame{});
+        double worst = 0;
+        float closest = 1e30f;
+        for (int k = 1; k <= 5; ++k) {
+            const double t = k / 24.0;
+            const FrameStats st = solver->advanceTo(t, k);
+            worst = std::max(worst, st.maxSpeed / (1.0 + 9.81 * t));  // over free fall from 1 m/s
+            if (k == 1) {  // the first frame's 104 particles: none has moved far from its birth
+                const ParticleFrame& f = solver->particles();
+                for (std::size_t i = 0; i < f.size(); ++i)
+                    for (std::size_t j = i + 1; j < f.size(); ++j) {
+                        const float dx = f.px[i] - f.px[j], dy = f.py[i] - f.py[j], dz = f.pz[i] - f.pz[j];
+                        closest = std::min(closest, std::sqrt(dx * dx + dy * dy + dz * dz));
+                    }
+            }
+        }
+        std::printf("%s: closest pair of the first frame %.2f spacings, fastest particle %.3f x free fall\n", method,
+                    closest / p.particleSpacing, worst);
+        EXPECT_GE(closest, 0.5f * p.particleSpacing) << method;
+        EXPECT_LE(worst, 1.05) << method;
+    }
+}
+
 TEST(Emitter, LifetimeKillsOnSchedule) {
     SimParams p = water(box(0, 0, 0, 0.2f, 0.2f, 0.2f), 0.005f);
     p.gravity[1] = 0;
