@@ -7,7 +7,6 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <atomic>
 #include <bit>
 #include <cmath>
 #include <stdexcept>
@@ -98,20 +97,20 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, table_.size(), kGrain), [&](const auto& r) {
         std::fill(table_.begin() + std::ptrdiff_t(r.begin()), table_.begin() + std::ptrdiff_t(r.end()), kNone);
     });
-    // Inserted concurrently: which slot a key takes depends on the order of
-    // the insertions, what find() returns for it does not (its rank).
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, kGrain), [&](const auto& r) {
-        for (std::size_t k = r.begin(); k != r.end(); ++k) {
-            std::size_t s = slot(cells_[k]);
-            while (true) {
-                uint32_t expected = kNone;
-                if (std::atomic_ref<uint32_t>(table_[s]).compare_exchange_strong(expected, uint32_t(k),
-                                                                                 std::memory_order_relaxed))
-                    break;
-                s = (s + 1) & tableMask_;
-            }
-        }
-    });
+    // Inserted in rank order by one thread. Concurrent compare-exchange
+    // inserts (eighteenth session) were slower at every size measured with
+    // two threads, the cores fighting over the table's cache lines:
+    // clearing and filling the table took 160-200 us against 6-16 us at
+    // 60k points (7.5k cells), 1.1 against 0.25 ms at 1M, 21-23 against
+    // 13 ms at 10M (a probe timing the build's phases, alternated). Serial
+    // over the cells, not the points, and 1-2 % of the build; find()
+    // returns a key's rank, whichever slot it took, so the permutation is
+    // the same either way.
+    for (std::size_t k = 0; k < m; ++k) {
+        std::size_t s = slot(cells_[k]);
+        while (table_[s] != kNone) s = (s + 1) & tableMask_;
+        table_[s] = uint32_t(k);
+    }
     // Stable counting sort by rank over contiguous chunks, one per thread:
     // per chunk counts, per cell its start and each chunk's offset in it,
     // then every chunk scatters its points in order. Stable whatever the
