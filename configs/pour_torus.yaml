@@ -1,7 +1,7 @@
 # Water poured from a disc emitter onto the side of the torus of
 # torus_box.yaml (tilted 30 degrees, scaled 1.2), above
 # a shallow pool, with the incompressible solver (~12,500 particles at the
-# start, +2,500 per second; 24 frames in ~15 s on 2 cores).
+# start, +2,500 per second; 24 frames simulated in ~9 s on 2 cores).
 # Y is up (Houdini's convention). SI units throughout.
 frames: 1-24          # frame 1 = t 0 (initial state); 1 s at 24 fps
 fps: 24

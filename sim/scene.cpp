@@ -229,8 +229,8 @@ SceneDynamics::SceneDynamics(const SimParams& params)
         // of one point leave it |v.n| N / rate apart, one spacing at the
         // rate the disc holds (check warns above it). Random points on the
         // disc put pairs at any distance down to zero, and the stream blew
-        // apart (a 2,500/s disc at 2 cm under either solver: 8-34 m/s
-        // within 0.15 s from 1 m/s, README, Emitters). A disc with no
+        // apart (a 2,500/s disc at 2 cm under either solver: 8.5-34 m/s
+        // within 0.13 s from 1 m/s; README, Scenes, Emitters). A disc with no
         // normal speed keeps random points: its lattice would put each
         // particle onto the one before.
         std::vector<std::array<float, 2>> lattice;
