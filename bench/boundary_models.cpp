@@ -196,31 +196,13 @@ struct BallRule {
     }
 };
 
-/// Density-map node value: int W(|xi|) chi(x + xi), chi the solid share
-/// of the point's cell (1/2 - phi / delta, clamped): exact for a plane
-/// through a cell to first order, as the samples' share is.
-double densityIntegral(const Shape& s, const Cubic& k, const BallRule& q, V3 x) {
-    double sum = 0;
-    for (std::size_t u = 0; u < q.xi.size(); ++u) {
-        const double chi = std::clamp(0.5 - s.phi(x + q.xi[u]) / q.delta, 0.0, 1.0);
-        if (chi > 0) sum += q.w[u] * chi * k.W(norm(q.xi[u]));
-    }
-    return sum;
-}
-/// Density-map gradient node value: int grad_x W(|xi|) chi(x + xi) =
-/// -int chi(x + xi) dW/dr xi / |xi| (the map stores it: the gradient of a
-/// trilinear I is a step function, 18-25 % off at D = s/2).
-V3 densityGradient(const Shape& s, const Cubic& k, const BallRule& q, V3 x) {
-    V3 g;
-    for (std::size_t u = 0; u < q.xi.size(); ++u) {
-        const double chi = std::clamp(0.5 - s.phi(x + q.xi[u]) / q.delta, 0.0, 1.0);
-        const double r = norm(q.xi[u]);
-        if (chi > 0 && r > 0) g = g + (-q.w[u] * chi * k.dW(r) / r) * q.xi[u];
-    }
-    return g;
-}
-/// Both at once (one pass over the rule: the torus build).
-double densityBoth(const Shape& s, const Cubic& k, const BallRule& q, V3 x, V3& g) {
+/// Density-map node values: I = int W(|xi|) chi(x + xi), chi the solid
+/// share of the point's cell (1/2 - phi / delta, clamped: exact for a
+/// plane through a cell to first order, as the samples' share is), and
+/// into g its gradient, -int chi(x + xi) dW/dr xi / |xi| (the map stores
+/// it: the gradient of a trilinear I is a step function, 18-25 % off at
+/// D = s/2).
+double densityIntegral(const Shape& s, const Cubic& k, const BallRule& q, V3 x, V3& g) {
     double sum = 0;
     g = {};
     for (std::size_t u = 0; u < q.xi.size(); ++u) {
@@ -308,7 +290,7 @@ Grid buildDensityMap(V3 lo, V3 hi, double D, const Shape& s, const Cubic& k, con
         lo, hi, D, 4,
         [&](V3 x, float* o) {
             V3 g;
-            o[0] = float(densityBoth(s, k, rule, x, g));
+            o[0] = float(densityIntegral(s, k, rule, x, g));
             o[1] = float(g.x), o[2] = float(g.y), o[3] = float(g.z);
         },
         s, k.h + 2 * D, nodes);
@@ -427,7 +409,9 @@ CaseResult runCase(const Shape& s, V3 lo, V3 hi, double spacing, const Cubic& k,
         }
         as.add(B - I, F + B - 1, norm(gB - gI) / gScale);
         // the quadrature itself (the maps' node rule) at the point
-        aq.add(densityIntegral(s, k, rule, x) - I, 0, norm(densityGradient(s, k, rule, x) - gI) / gScale);
+        V3 gq;
+        const double Iq = densityIntegral(s, k, rule, x, gq);
+        aq.add(Iq - I, 0, norm(gq - gI) / gScale);
         for (int q = 0; q < 2; ++q) {
             const double D = dmap[q].sample(x, 0);
             const V3 gD{dmap[q].sample(x, 1), dmap[q].sample(x, 2), dmap[q].sample(x, 3)};
