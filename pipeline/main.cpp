@@ -108,6 +108,24 @@ int runCheck(const Common& c) {
     if (s.emittedMax)
         fmt::print("  emitters      {} emitter(s), up to {} particles alive at once\n", shot.sim.scene.emitters.size(),
                    s.emittedMax);
+    for (std::size_t i = 0; i < shot.sim.scene.emitters.size(); ++i) {
+        // where an emitter's particles start (scene.cpp, emit)
+        const EmitterParams& e = shot.sim.scene.emitters[i];
+        const float sp = shot.sim.particleSpacing;
+        const auto lattice = emitterLattice(e, sp);
+        const float vn = e.velocity[0] * e.normal[0] + e.velocity[1] * e.normal[1] + e.velocity[2] * e.normal[2];
+        if (!lattice.empty())
+            fmt::print("  emitter {}     disc on a lattice of {} points: a point's particles {:.3g} spacings apart "
+                       "along the stream\n",
+                       i, lattice.size(), std::fabs(vn) * double(lattice.size()) / e.rate / sp);
+        else
+            fmt::print("  emitter {}     {} on random points{}\n", i,
+                       e.shape == EmitterParams::Shape::Box    ? "box"
+                       : e.shape == EmitterParams::Shape::Mesh ? "mesh surface"
+                                                               : "disc",
+                       e.shape == EmitterParams::Shape::Disc ? " (its velocity does not leave the disc)"
+                                                             : ": pairs can start closer than the spacing");
+    }
     for (const auto& m : shot.meshes) {
         fmt::print("mesh            {}: {} ({} triangles, {}{}, volume {:.6g} m^3{})\n", m.key, m.file, m.triangles,
                    m.closed ? "closed" : fmt::format("open: {} boundary edges", m.boundaryEdges),

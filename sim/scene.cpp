@@ -233,16 +233,7 @@ SceneDynamics::SceneDynamics(const SimParams& params)
         // within 0.13 s from 1 m/s; README, Scenes, Emitters). A disc with no
         // normal speed keeps random points: its lattice would put each
         // particle onto the one before.
-        std::vector<std::array<float, 2>> lattice;
-        const float vn = e.velocity[0] * e.normal[0] + e.velocity[1] * e.normal[1] + e.velocity[2] * e.normal[2];
-        if (e.shape == EmitterParams::Shape::Disc && vn != 0.f && params.particleSpacing > 0.f) {
-            const float s = params.particleSpacing;
-            const int m = int(std::floor(e.radius / s));
-            for (int j = -m; j <= m; ++j)
-                for (int i = -m; i <= m; ++i)
-                    if (float(i * i + j * j) * s * s <= e.radius * e.radius) lattice.push_back({i * s, j * s});
-        }
-        emitterLattice_.push_back(std::move(lattice));
+        emitterLattice_.push_back(emitterLattice(e, params.particleSpacing));
     }
     for (const auto& f : params.scene.forces) {
         if (f.isZero()) continue;
@@ -421,6 +412,17 @@ uint64_t SceneDynamics::removeInsideColliders(ParticleFrame& p, double t) const 
     const uint64_t removed = uint64_t(std::count(keep.begin(), keep.end(), uint8_t(0)));
     if (removed) compactParticles(p, [&](std::size_t i) { return keep[i] != 0; });
     return removed;
+}
+
+std::vector<std::array<float, 2>> emitterLattice(const EmitterParams& e, float s) {
+    std::vector<std::array<float, 2>> lattice;
+    const float vn = e.velocity[0] * e.normal[0] + e.velocity[1] * e.normal[1] + e.velocity[2] * e.normal[2];
+    if (e.shape != EmitterParams::Shape::Disc || vn == 0.f || !(s > 0.f)) return lattice;
+    const int m = int(std::floor(e.radius / s));
+    for (int j = -m; j <= m; ++j)
+        for (int i = -m; i <= m; ++i)
+            if (float(i * i + j * j) * s * s <= e.radius * e.radius) lattice.push_back({i * s, j * s});
+    return lattice;
 }
 
 uint64_t SceneDynamics::emit(ParticleFrame& p, double t0, double t1, uint32_t& nextId) const {

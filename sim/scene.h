@@ -285,6 +285,12 @@ private:
 std::size_t fillShape(const FillSource& f, const Box3& domain, float spacing, uint8_t fluid, bool multiFluid,
                       ParticleFrame& out, uint32_t& nextId);
 
+/// The points a disc emitter whose velocity leaves the disc emits on: a
+/// square lattice of the spacing inside the disc, as (u, v) offsets along
+/// the disc's basis, row by row (particle k takes point k mod N). Empty for
+/// any other emitter, which emits on random points.
+std::vector<std::array<float, 2>> emitterLattice(const EmitterParams& e, float spacing);
+
 /// splitmix64: the counter-based random numbers of emitters.
 uint64_t splitmix64(uint64_t x);
 

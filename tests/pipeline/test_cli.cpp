@@ -218,6 +218,38 @@ TEST(Cli, CheckPrintsResolvedParameters) {
     fs::remove_all(d);
 }
 
+// check says where each emitter's particles start: the shipped pour's disc
+// on its lattice (49 points at 2 cm in an 8 cm disc; 2,500/s at 1 m/s puts
+// a point's particles 0.98 spacings apart), a box on random points.
+TEST(Cli, CheckSaysWhereEachEmittersParticlesStart) {
+    const std::string shot = (fs::path(SPHFX_CONFIGS_DIR) / "pour_torus.yaml").string();
+    const CmdResult r = run("check " + shot);
+    ASSERT_EQ(r.code, 0) << r.out;
+    EXPECT_NE(r.out.find("emitter 0     disc on a lattice of 49 points: a point's particles 0.98 spacings apart"),
+              std::string::npos)
+        << r.out;
+    const fs::path d = fs::temp_directory_path() / ("sphfx_cli_boxemit_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    std::ofstream(d / "shot.yaml") << R"(frames: 1-2
+output: out
+particle_spacing: 0.01
+domain: {min: [0, 0, 0], max: [0.2, 0.2, 0.2]}
+solver: {method: dfsph}
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    emitters:
+      - {shape: box, box: {min: [0.05, 0.15, 0.05], max: [0.15, 0.18, 0.15]}, rate: 1000, velocity: [0, -1, 0]}
+)";
+    const CmdResult b = run("check " + (d / "shot.yaml").string());
+    ASSERT_EQ(b.code, 0) << b.out;
+    EXPECT_NE(b.out.find("emitter 0     box on random points: pairs can start closer than the spacing"),
+              std::string::npos)
+        << b.out;
+    fs::remove_all(d);
+}
+
 // The incompressible solver chosen on the command line for a WCSPH shot:
 // check names it and its stopping rule, drops the stiffness with a warning,
 // estimates its step from the column's height (sqrt(g H), not the sound
