@@ -228,6 +228,9 @@ TEST(Cli, CheckSaysWhereEachEmittersParticlesStart) {
     EXPECT_NE(r.out.find("emitter 0     disc on a lattice of 49 points: a point's particles 0.98 spacings apart"),
               std::string::npos)
         << r.out;
+    const CmdResult z = run("check " + shot + " --set fluids.water.emitters.0.rate=0");  // (was "inf spacings")
+    ASSERT_EQ(z.code, 0) << z.out;
+    EXPECT_NE(z.out.find("emitter 0     emits nothing (rate 0)"), std::string::npos) << z.out;
     const fs::path d = fs::temp_directory_path() / ("sphfx_cli_boxemit_" + std::to_string(::getpid()));
     fs::create_directories(d);
     std::ofstream(d / "shot.yaml") << R"(frames: 1-2
