@@ -557,8 +557,7 @@ private:
     /// A disc stream holds area x normal speed / s^3 particles per second at
     /// rest density; much more packs them too densely.
     void warnDiscPacking(const EmitterParams& e, const YAML::Node& en, const std::string& q) {
-        const double vn = std::fabs(double(e.velocity[0]) * e.normal[0] + double(e.velocity[1]) * e.normal[1] +
-                                    double(e.velocity[2]) * e.normal[2]);
+        const double vn = std::fabs(double(e.normalSpeed()));
         const double s = spacing();
         const double holds = kPi * double(e.radius) * e.radius * vn / (s * s * s);
         if (e.rate > 1.5 * holds)

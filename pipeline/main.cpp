@@ -113,13 +113,12 @@ int runCheck(const Common& c) {
         const EmitterParams& e = shot.sim.scene.emitters[i];
         const float sp = shot.sim.particleSpacing;
         const auto lattice = emitterLattice(e, sp);
-        const float vn = e.velocity[0] * e.normal[0] + e.velocity[1] * e.normal[1] + e.velocity[2] * e.normal[2];
         if (!(e.rate > 0))
             fmt::print("  emitter {}     emits nothing (rate 0)\n", i);
         else if (!lattice.empty())
             fmt::print("  emitter {}     disc on a lattice of {} points: a point's particles {:.3g} spacings apart "
                        "along the stream\n",
-                       i, lattice.size(), std::fabs(vn) * double(lattice.size()) / e.rate / sp);
+                       i, lattice.size(), std::fabs(e.normalSpeed()) * double(lattice.size()) / e.rate / sp);
         else
             fmt::print("  emitter {}     {} on random points{}\n", i,
                        e.shape == EmitterParams::Shape::Box    ? "box"

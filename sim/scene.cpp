@@ -416,8 +416,7 @@ uint64_t SceneDynamics::removeInsideColliders(ParticleFrame& p, double t) const 
 
 std::vector<std::array<float, 2>> emitterLattice(const EmitterParams& e, float s) {
     std::vector<std::array<float, 2>> lattice;
-    const float vn = e.velocity[0] * e.normal[0] + e.velocity[1] * e.normal[1] + e.velocity[2] * e.normal[2];
-    if (e.shape != EmitterParams::Shape::Disc || vn == 0.f || !(s > 0.f)) return lattice;
+    if (e.shape != EmitterParams::Shape::Disc || e.normalSpeed() == 0.f || !(s > 0.f)) return lattice;
     const int m = int(std::floor(e.radius / s));
     for (int j = -m; j <= m; ++j)
         for (int i = -m; i <= m; ++i)

@@ -175,6 +175,10 @@ struct EmitterParams {
     double lifetime = 0;                       ///< seconds; 0 = forever
     double startSeconds = 0, endSeconds = std::numeric_limits<double>::infinity();
     uint64_t seed = 1;
+    /// velocity . normal [m/s]: how fast a disc's stream leaves it
+    float normalSpeed() const {
+        return velocity[0] * normal[0] + velocity[1] * normal[1] + velocity[2] * normal[2];
+    }
     /// Particles emitted by time t (a pure function of t: emission carries
     /// no state beyond the simulated time and the id counter).
     uint64_t emittedBy(double t) const;
