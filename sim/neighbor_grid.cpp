@@ -103,9 +103,9 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     // clearing and filling the table took 160-200 us against 6-16 us at
     // 60k points (7.5k cells), 1.1 against 0.25 ms at 1M, 21-23 against
     // 13 ms at 10M (a probe timing the build's phases, alternated). Serial
-    // over the cells, not the points, and 1-2 % of the build; find()
-    // returns a key's rank, whichever slot it took, so the permutation is
-    // the same either way.
+    // over the cells, not the points: with two threads 4 % of the build at
+    // 60k and 1M, 16 % at 10M (13 of 81 ms); find() returns a key's rank,
+    // whichever slot it took, so the permutation is the same either way.
     for (std::size_t k = 0; k < m; ++k) {
         std::size_t s = slot(cells_[k]);
         while (table_[s] != kNone) s = (s + 1) & tableMask_;

@@ -36,6 +36,13 @@ SimParams dfsphWater(const Box3& domain, float spacing, float mu = 0.01f) {
     return p;
 }
 
+/// The lower-half layers' signed pressure errors, bottom first.
+void printLayerErrors(const HydrostaticResult& r) {
+    std::printf("  layer pressure errors, bottom first:");
+    for (const auto& [y, e] : r.layerPressureErrors) std::printf(" %.1f mm %+.2f%%", 1000 * y, 100 * e);
+    std::printf("\n");
+}
+
 std::unique_ptr<FluidSolver> make(const SimParams& p, ParticleFrame init) {
     return std::make_unique<DfsphSolver>(p, std::move(init));
 }
@@ -129,9 +136,7 @@ TEST(Dfsph, HydrostaticColumnHoldsItsPressureAndDensity) {
                 "%.2f%% (%d layers), largest speed at the end %.1f mm/s\n",
                 100 * r.averageCompression, 100 * r.largestCompression, 100 * r.pressureMaxError,
                 r.pressureLayers, 1000 * r.finalMaxSpeed);
-    std::printf("  layer pressure errors, bottom first:");
-    for (const auto& [y, e] : r.layerPressureErrors) std::printf(" %.1f mm %+.2f%%", 1000 * y, 100 * e);
-    std::printf("\n");
+    printLayerErrors(r);
 }
 
 TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
@@ -165,9 +170,7 @@ TEST(Dfsph, ColliderTankKeepsTheColumnIncompressible) {
                 100 * r.averageCompression, 100 * r.largestCompression, 100 * r.pressureMaxError,
                 100 * r.pressureRmsError, r.pressureLayers, 1000 * r.finalMaxSpeed, r.collisionsPerSubstep, r.substeps,
                 r.wallSeconds);
-    std::printf("  layer pressure errors, bottom first:");
-    for (const auto& [y, e] : r.layerPressureErrors) std::printf(" %.1f mm %+.2f%%", 1000 * y, 100 * e);
-    std::printf("\n");
+    printLayerErrors(r);
     EXPECT_EQ(r.unconvergedSolves, 0);
     EXPECT_LE(r.averageCompression, 0.001);
     EXPECT_LE(r.pressureMaxError, 0.02);
