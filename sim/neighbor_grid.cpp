@@ -97,19 +97,39 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, table_.size(), kGrain), [&](const auto& r) {
         std::fill(table_.begin() + std::ptrdiff_t(r.begin()), table_.begin() + std::ptrdiff_t(r.end()), kNone);
     });
-    // Inserted in rank order by one thread. Concurrent compare-exchange
-    // inserts (eighteenth session) were slower at every size measured with
-    // two threads, the cores fighting over the table's cache lines:
-    // clearing and filling the table took 160-200 us against 6-16 us at
-    // 60k points (7.5k cells), 1.1 against 0.25 ms at 1M, 21-23 against
-    // 13 ms at 10M (a probe timing the build's phases, alternated). Serial
-    // over the cells, not the points: with two threads 4 % of the build at
-    // 60k and 1M, 16 % at 10M (13 of 81 ms); find() returns a key's rank,
-    // whichever slot it took, so the permutation is the same either way.
-    for (std::size_t k = 0; k < m; ++k) {
-        std::size_t s = slot(cells_[k]);
-        while (table_[s] != kNone) s = (s + 1) & tableMask_;
-        table_[s] = uint32_t(k);
+    // A table of up to 2^19 slots (2 MiB; up to 2^18 cells, ~2M points) is
+    // filled by one thread in rank order: it stays in the core's cache and
+    // takes ~0.25 ms at 1M points. A larger one is filled in parallel over
+    // regions of the table, one task per region: the ranks are first
+    // grouped by the region of their home slot (a counting sort over blocks
+    // of keys, so within a region in rank order), then each task inserts
+    // its region's, probing no further than the region's end; a key whose
+    // probe would leave it is put aside and inserted afterwards with
+    // wrap-around (a few per region). Linear probing's invariant holds for
+    // every key (the slots from its home to its place were occupied when it
+    // was placed, and stay so), so find() returns its rank whatever slot it
+    // took, and the permutation is the one thread's. Each task writes only
+    // its own part of the table: no compare-exchange and no cache line
+    // written by two cores (the eighteenth session's concurrent inserts
+    // were slower than one thread at every size: the cores fought over the
+    // table's lines). A probe timing build() on jittered lattices, best of
+    // 10-100 builds, alternated in one binary (an environment switch):
+    // 10M points (1.26M cells) 52.4-55.2 ms against 56.1-57.7 with one
+    // thread (four pairs); at 1M (125k cells) regions cost 0.3 ms more than
+    // one thread (5.2 against 4.9 ms), hence the size at which they start.
+    const std::size_t S = table_.size();
+    constexpr std::size_t kParallelTable = std::size_t(1) << 20;
+    const std::size_t regions =
+        S < kParallelTable ? 1 : std::min<std::size_t>(std::size_t(tbb::this_task_arena::max_concurrency()), S / 4096);
+    overflows_ = 0;
+    if (regions <= 1) {
+        for (std::size_t k = 0; k < m; ++k) {
+            std::size_t s = slot(cells_[k]);
+            while (table_[s] != kNone) s = (s + 1) & tableMask_;
+            table_[s] = uint32_t(k);
+        }
+    } else {
+        fillTableByRegions(regions, bits);
     }
     // Stable counting sort by rank over contiguous chunks, one per thread:
     // per chunk counts, per cell its start and each chunk's offset in it,
@@ -184,9 +204,63 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     });
 }
 
+void NeighborGrid::fillTableByRegions(std::size_t regions, int bits) {
+    const std::size_t m = cells_.size(), S = table_.size();
+    // Slot s lies in region (s regions) >> bits, i.e. [lo(g), lo(g + 1)).
+    auto regionOf = [&](std::size_t s) { return (s * regions) >> bits; };
+    auto lo = [&](std::size_t g) { return (g * S + regions - 1) / regions; };
+    const std::size_t keyBlocks = (m + kGrain - 1) / kGrain;
+    regionCounts_.assign(keyBlocks * regions, 0);
+    tbb::parallel_for(std::size_t(0), keyBlocks, [&](std::size_t q) {
+        uint32_t* c = regionCounts_.data() + q * regions;
+        for (std::size_t k = q * kGrain, e = std::min(m, k + kGrain); k < e; ++k) ++c[regionOf(slot(cells_[k]))];
+    });
+    // (region, block) order: a region's ranks contiguous, its blocks ascending
+    regionStart_.assign(regions + 1, 0);
+    uint32_t run = 0;
+    for (std::size_t g = 0; g < regions; ++g) {
+        regionStart_[g] = run;
+        for (std::size_t q = 0; q < keyBlocks; ++q) {
+            const uint32_t c = regionCounts_[q * regions + g];
+            regionCounts_[q * regions + g] = run;
+            run += c;
+        }
+    }
+    regionStart_[regions] = run;
+    byRegion_.resize(m);
+    tbb::parallel_for(std::size_t(0), keyBlocks, [&](std::size_t q) {
+        uint32_t* at = regionCounts_.data() + q * regions;
+        for (std::size_t k = q * kGrain, e = std::min(m, k + kGrain); k < e; ++k)
+            byRegion_[at[regionOf(slot(cells_[k]))]++] = uint32_t(k);
+    });
+    overflow_.resize(regions);
+    tbb::parallel_for(std::size_t(0), regions, [&](std::size_t g) {
+        const std::size_t hi = lo(g + 1);
+        auto& aside = overflow_[g];
+        aside.clear();
+        for (uint32_t i = regionStart_[g]; i < regionStart_[g + 1]; ++i) {
+            const uint32_t k = byRegion_[i];
+            std::size_t s = slot(cells_[k]);
+            while (s < hi && table_[s] != kNone) ++s;
+            if (s == hi) aside.push_back(k);
+            else table_[s] = k;
+        }
+    });
+    for (const auto& aside : overflow_) {
+        overflows_ += aside.size();
+        for (const uint32_t k : aside) {
+            std::size_t s = slot(cells_[k]);
+            while (table_[s] != kNone) s = (s + 1) & tableMask_;
+            table_[s] = k;
+        }
+    }
+}
+
 std::size_t NeighborGrid::bytesHeld() const {
     std::size_t heads = 0;
     for (const auto& h : heads_) heads += h.capacity() * sizeof(Key);
+    for (const auto& a : overflow_) heads += a.capacity() * sizeof(uint32_t);
+    heads += (regionCounts_.capacity() + regionStart_.capacity() + byRegion_.capacity()) * sizeof(uint32_t);
     return cells_.capacity() * sizeof(Key) +
            (perm_.capacity() + cellStart_.capacity() + table_.capacity() + counts_.capacity()) *
                sizeof(uint32_t) +

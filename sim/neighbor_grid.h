@@ -76,6 +76,10 @@ public:
     /// Key of each occupied cell, ascending.
     const std::vector<Key>& cellKeys() const { return cells_; }
     std::size_t occupiedCells() const { return cells_.size(); }
+    /// Keys the last build put aside while filling its key table by regions
+    /// (a probe that would leave its region or the table's end; 0 for a
+    /// table filled by one thread). Tests check that the path runs.
+    std::size_t tableOverflows() const { return overflows_; }
 
     int dim(int axis) const { return dims_[axis]; }
     float cellSize() const { return cell_; }
@@ -184,6 +188,8 @@ private:
         const uint32_t r = prev + 1;  // kNone + 1 = 0
         return r < cells_.size() && cells_[r] == key ? r : find(key);
     }
+    /// build()'s key table for a large table, by regions in parallel.
+    void fillTableByRegions(std::size_t regions, int bits);
     std::size_t slot(Key key) const { return std::size_t((key * 0x9E3779B97F4A7C15ull) >> tableShift_); }
 
     float origin_[3];
@@ -197,6 +203,9 @@ private:
     std::size_t tableMask_ = 0;
     int tableShift_ = 64;
     std::vector<uint32_t> counts_;     // per chunk and cell (the parallel counting sort)
+    std::vector<std::vector<uint32_t>> overflow_;  // per table region, ranks put aside (build)
+    std::vector<uint32_t> regionCounts_, regionStart_, byRegion_;  // ranks grouped by table region (build)
+    std::size_t overflows_ = 0;
     std::vector<std::vector<Key>> heads_;  // per block, keys where a run of equal keys starts
 };
 

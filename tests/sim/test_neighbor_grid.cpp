@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <random>
 #include <set>
 #include <utility>
@@ -188,6 +189,50 @@ TEST(NeighborGrid, SameOrderForAnyThreadCount) {
     };
     const auto one = run(1), two = run(2);
     EXPECT_EQ(one, two);
+}
+
+TEST(NeighborGrid, KeyTableFilledByRegionsFindsEveryCell) {
+    // A key table of 2^20 slots or more is filled by one task per region of
+    // it, a key whose probe would leave its region (or the table's end)
+    // inserted afterwards. Point sets that make such a table, eight
+    // regions: the permutation and cells must be those of a one-thread
+    // build (one thread fills the table), every point sorted into its cell,
+    // and the put-aside path must have run (else this would not test it).
+    std::mt19937 rng(21);
+    std::uniform_real_distribution<float> u(0.f, 1.f);
+    std::size_t aside = 0;
+    for (int set = 0; set < 8; ++set) {
+        SCOPED_TRACE(::testing::Message() << "set " << set);
+        // 510,000 sparse points in 10^9 cells: as many occupied cells, keys
+        // scattered over the key space (a dense block's consecutive keys
+        // spread evenly and hardly collide), the table (2^20 slots) near its
+        // fullest, where probes are longest.
+        Points p;
+        for (int i = 0; i < 510000; ++i) {
+            p.x.push_back(u(rng));
+            p.y.push_back(u(rng));
+            p.z.push_back(u(rng));
+        }
+        auto run = [&](int threads) {
+            tbb::task_arena arena(threads);
+            NeighborGrid g(unitBox(), 0.001f);
+            arena.execute([&] { g.build(p.x.data(), p.y.data(), p.z.data(), p.x.size()); });
+            return g;
+        };
+        const NeighborGrid one = run(1), eight = run(8);
+        EXPECT_EQ(one.tableOverflows(), 0u);
+        aside += eight.tableOverflows();
+        ASSERT_EQ(one.perm(), eight.perm());
+        ASSERT_EQ(one.cellStart(), eight.cellStart());
+        ASSERT_EQ(one.cellKeys(), eight.cellKeys());
+        for (std::size_t c = 0; c < eight.occupiedCells(); ++c)
+            for (uint32_t i = eight.cellStart()[c]; i < eight.cellStart()[c + 1]; ++i) {
+                const uint32_t q = eight.perm()[i];
+                ASSERT_EQ(eight.keyOf(p.x[q], p.y[q], p.z[q]), eight.cellKeys()[c]);
+            }
+    }
+    std::printf("keys put aside over 8 builds of ~510k cells by eight regions: %zu\n", aside);
+    EXPECT_GT(aside, 0u);
 }
 
 TEST(NeighborGrid, WithIdsAnySubsetSortsIntoTheWholesOrder) {
