@@ -257,14 +257,14 @@ void NeighborGrid::fillTableByRegions(std::size_t regions, int bits) {
 }
 
 std::size_t NeighborGrid::bytesHeld() const {
-    std::size_t heads = 0;
-    for (const auto& h : heads_) heads += h.capacity() * sizeof(Key);
-    for (const auto& a : overflow_) heads += a.capacity() * sizeof(uint32_t);
-    heads += (regionCounts_.capacity() + regionStart_.capacity() + byRegion_.capacity()) * sizeof(uint32_t);
+    std::size_t scratch = 0;  // the build's: run heads, the table's regions
+    for (const auto& h : heads_) scratch += h.capacity() * sizeof(Key);
+    for (const auto& a : overflow_) scratch += a.capacity() * sizeof(uint32_t);
+    scratch += (regionCounts_.capacity() + regionStart_.capacity() + byRegion_.capacity()) * sizeof(uint32_t);
     return cells_.capacity() * sizeof(Key) +
            (perm_.capacity() + cellStart_.capacity() + table_.capacity() + counts_.capacity()) *
                sizeof(uint32_t) +
-           heads;
+           scratch;
 }
 
 template <class T>
