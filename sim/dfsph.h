@@ -93,7 +93,9 @@
 /// at rest and ~6-8 in a dam break; WCSPH at k = 2000 is still 1.26x
 /// faster on the 60k dam break at less compression, and DFSPH 1.23-1.45x
 /// faster than WCSPH at k = 20000 on issue 11's 1 m^3 block (bench_solver
-/// --scene block; the issue asks 2.4x; 1.33x in the twentieth session). In
+/// --scene block; the issue asks 2.4x; 1.33x in the twentieth session;
+/// against the WCSPH build the peer was measured with, 2.14x, i.e. 1.79x
+/// the peer where the issue asks 2x: scripts/peer_reference). In
 /// a collider tank the divergence solve's sample term kept the column
 /// moving (3-10x faster than without that solve: README, Rest); since
 /// 0.3.4 it corrects no particle next to samples, and the tank's largest
