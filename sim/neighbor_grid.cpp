@@ -123,11 +123,7 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
         S < kParallelTable ? 1 : std::min<std::size_t>(std::size_t(tbb::this_task_arena::max_concurrency()), S / 4096);
     overflows_ = 0;
     if (regions <= 1) {
-        for (std::size_t k = 0; k < m; ++k) {
-            std::size_t s = slot(cells_[k]);
-            while (table_[s] != kNone) s = (s + 1) & tableMask_;
-            table_[s] = uint32_t(k);
-        }
+        for (std::size_t k = 0; k < m; ++k) insert(uint32_t(k));
     } else {
         fillTableByRegions(regions, bits);
     }
@@ -248,11 +244,7 @@ void NeighborGrid::fillTableByRegions(std::size_t regions, int bits) {
     });
     for (const auto& aside : overflow_) {
         overflows_ += aside.size();
-        for (const uint32_t k : aside) {
-            std::size_t s = slot(cells_[k]);
-            while (table_[s] != kNone) s = (s + 1) & tableMask_;
-            table_[s] = k;
-        }
+        for (const uint32_t k : aside) insert(k);
     }
 }
 

@@ -188,6 +188,13 @@ private:
         const uint32_t r = prev + 1;  // kNone + 1 = 0
         return r < cells_.size() && cells_[r] == key ? r : find(key);
     }
+    /// Puts rank k (key cells_[k]) into the table: linear probing from its
+    /// home slot, wrapping round.
+    void insert(uint32_t k) {
+        std::size_t s = slot(cells_[k]);
+        while (table_[s] != kNone) s = (s + 1) & tableMask_;
+        table_[s] = k;
+    }
     /// build()'s key table for a large table, by regions in parallel.
     void fillTableByRegions(std::size_t regions, int bits);
     std::size_t slot(Key key) const { return std::size_t((key * 0x9E3779B97F4A7C15ull) >> tableShift_); }
