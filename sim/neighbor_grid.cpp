@@ -121,11 +121,11 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     constexpr std::size_t kParallelTable = std::size_t(1) << 20;
     const std::size_t regions =
         S < kParallelTable ? 1 : std::min<std::size_t>(std::size_t(tbb::this_task_arena::max_concurrency()), S / 4096);
-    overflows_ = 0;
     if (regions <= 1) {
+        overflow_.clear();
         for (std::size_t k = 0; k < m; ++k) insert(uint32_t(k));
     } else {
-        fillTableByRegions(regions, bits);
+        fillTableByRegions(regions);
     }
     // Stable counting sort by rank over contiguous chunks, one per thread:
     // per chunk counts, per cell its start and each chunk's offset in it,
@@ -200,8 +200,9 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     });
 }
 
-void NeighborGrid::fillTableByRegions(std::size_t regions, int bits) {
+void NeighborGrid::fillTableByRegions(std::size_t regions) {
     const std::size_t m = cells_.size(), S = table_.size();
+    const int bits = 64 - tableShift_;  // S = 2^bits
     // Slot s lies in region (s regions) >> bits, i.e. [lo(g), lo(g + 1)).
     auto regionOf = [&](std::size_t s) { return (s * regions) >> bits; };
     auto lo = [&](std::size_t g) { return (g * S + regions - 1) / regions; };
@@ -242,10 +243,8 @@ void NeighborGrid::fillTableByRegions(std::size_t regions, int bits) {
             else table_[s] = k;
         }
     });
-    for (const auto& aside : overflow_) {
-        overflows_ += aside.size();
+    for (const auto& aside : overflow_)
         for (const uint32_t k : aside) insert(k);
-    }
 }
 
 std::size_t NeighborGrid::bytesHeld() const {

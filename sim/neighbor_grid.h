@@ -79,7 +79,11 @@ public:
     /// Keys the last build put aside while filling its key table by regions
     /// (a probe that would leave its region or the table's end; 0 for a
     /// table filled by one thread). Tests check that the path runs.
-    std::size_t tableOverflows() const { return overflows_; }
+    std::size_t tableOverflows() const {
+        std::size_t n = 0;
+        for (const auto& a : overflow_) n += a.size();
+        return n;
+    }
 
     int dim(int axis) const { return dims_[axis]; }
     float cellSize() const { return cell_; }
@@ -196,7 +200,7 @@ private:
         table_[s] = k;
     }
     /// build()'s key table for a large table, by regions in parallel.
-    void fillTableByRegions(std::size_t regions, int bits);
+    void fillTableByRegions(std::size_t regions);
     std::size_t slot(Key key) const { return std::size_t((key * 0x9E3779B97F4A7C15ull) >> tableShift_); }
 
     float origin_[3];
@@ -212,7 +216,6 @@ private:
     std::vector<uint32_t> counts_;     // per chunk and cell (the parallel counting sort)
     std::vector<std::vector<uint32_t>> overflow_;  // per table region, ranks put aside (build)
     std::vector<uint32_t> regionCounts_, regionStart_, byRegion_;  // ranks grouped by table region (build)
-    std::size_t overflows_ = 0;
     std::vector<std::vector<Key>> heads_;  // per block, keys where a run of equal keys starts
 };
 
