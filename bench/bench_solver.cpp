@@ -19,7 +19,8 @@
 // x, y, z in [0, 1] m of a 4 x 3 x 1.5 m tank (y up); the size argument is
 // ignored. SPlisHSPlasH's DFSPH on it (issue 11): 1.2x faster than our WCSPH
 // at k = 20000.
-// For each size: particle-steps per second, the share of time per phase,
+// For each size: particle-steps per second (timed after a first 1/2400 s,
+// whose substeps and wall time are printed apart as the start: see below), the share of time per phase,
 // and bytes of solver state per particle; DFSPH also its Jacobi iterations
 // per substep (density + divergence) and particle-iterations per second.
 #include "solver.h"
@@ -179,7 +180,14 @@ int main(int argc, char** argv) {
         PhaseSeconds ph;
         long iterations = 0;
         int done = 0;
-        double t = warmup;
+        double t = warmup + 1.0 / 2400;
+        // The first 1/2400 s is timed apart: the solver's first substep grows
+        // its arrays and thread-local buffers, and (at --warmup 0) sorts the
+        // lattice out of its construction order. A few ms whatever the size:
+        // in 40 substeps of 10k particles 10-15 % of the time, of 10M none.
+        const auto s0 = std::chrono::steady_clock::now();
+        const int startSteps = solver->advanceTo(t, 1).substeps;
+        const double startMs = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
         const auto t0 = std::chrono::steady_clock::now();
         while (done < substeps) {
             t += 1.0 / 2400;
@@ -197,7 +205,7 @@ int main(int argc, char** argv) {
                     100 * ph.sort / tot, 100 * ph.density / tot, 100 * ph.forces / tot, 100 * ph.integrate / tot,
                     solver->bytesPerParticle());
         if (dfsph) std::printf(" %9.1f %8.2f", double(iterations) / done, double(n) * iterations / wall / 1e6);
-        std::printf("\n");
+        std::printf("   (start: %d substeps in %.1f ms)\n", startSteps, startMs);
         std::fflush(stdout);
     }
 }
