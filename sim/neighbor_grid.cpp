@@ -293,6 +293,12 @@ void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool 
     for (auto& a : f.state) applyPermutation(a, perm, scratch);
 }
 
+void keepRows(ParticleFrame& p, const std::vector<uint32_t>& kept) {
+    std::vector<float> scratch;
+    std::vector<uint8_t> bytes;
+    applyPermutation(p, kept, true, scratch, bytes);
+}
+
 template void applyPermutation<float>(std::vector<float>&, const std::vector<uint32_t>&, std::vector<float>&);
 template void applyPermutation<uint32_t>(std::vector<uint32_t>&, const std::vector<uint32_t>&, std::vector<uint32_t>&);
 template void applyPermutation<uint8_t>(std::vector<uint8_t>&, const std::vector<uint32_t>&, std::vector<uint8_t>&);

@@ -22,6 +22,9 @@
 
 #include "particles.h"
 
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -231,5 +234,37 @@ void applyPermutation(std::vector<uint32_t>& a, const std::vector<uint32_t>& per
 /// `withDensity`: a solver recomputes them after its sort).
 void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool withDensity, std::vector<float>& scratch,
                       std::vector<uint8_t>& byteScratch);
+
+/// Keep the particles where keep(i) (read-only, any thread), in their order,
+/// every array in use (density and pressure too). In parallel over blocks
+/// of 4096: a count per block, a prefix over the blocks, the kept indices
+/// written at their block's offset, then every array gathered as
+/// applyPermutation does; the same particles in the same order whatever the
+/// thread count.
+template <class Keep>
+void compactParticles(ParticleFrame& p, Keep&& keep);
+/// compactParticles' gather: p becomes the rows `kept` (ascending) of p.
+void keepRows(ParticleFrame& p, const std::vector<uint32_t>& kept);
+
+template <class Keep>
+void compactParticles(ParticleFrame& p, Keep&& keep) {
+    constexpr std::size_t kBlock = 4096;
+    const std::size_t n = p.size(), blocks = (n + kBlock - 1) / kBlock;
+    std::vector<std::size_t> at(blocks + 1, 0);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::size_t c = 0;
+        for (std::size_t i = b * kBlock, e = std::min(n, i + kBlock); i < e; ++i) c += keep(i) ? 1 : 0;
+        at[b + 1] = c;
+    });
+    for (std::size_t b = 0; b < blocks; ++b) at[b + 1] += at[b];
+    if (at[blocks] == n) return;
+    std::vector<uint32_t> kept(at[blocks]);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+        std::size_t o = at[b];
+        for (std::size_t i = b * kBlock, e = std::min(n, i + kBlock); i < e; ++i)
+            if (keep(i)) kept[o++] = uint32_t(i);
+    });
+    keepRows(p, kept);
+}
 
 } // namespace sphfx

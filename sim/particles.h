@@ -85,29 +85,6 @@ struct ParticleFrame {
     }
 };
 
-/// Keep the particles where keep(i), in their order (every array in use).
-template <class Keep>
-void compactParticles(ParticleFrame& p, Keep&& keep) {
-    std::size_t o = 0;
-    const std::size_t n = p.size();
-    const bool pr = !p.pressure.empty(), fl = !p.fluid.empty(), de = !p.death.empty();
-    for (std::size_t i = 0; i < n; ++i) {
-        if (!keep(i)) continue;
-        if (o != i) {
-            p.px[o] = p.px[i]; p.py[o] = p.py[i]; p.pz[o] = p.pz[i];
-            p.vx[o] = p.vx[i]; p.vy[o] = p.vy[i]; p.vz[o] = p.vz[i];
-            p.density[o] = p.density[i];
-            p.id[o] = p.id[i];
-            if (pr) p.pressure[o] = p.pressure[i];
-            if (fl) p.fluid[o] = p.fluid[i];
-            if (de) p.death[o] = p.death[i];
-            for (auto& a : p.state) a[o] = a[i];
-        }
-        ++o;
-    }
-    p.resize(o);
-}
-
 /// Axis-aligned box [m].
 struct Box3 {
     float min[3] = {0, 0, 0};

@@ -1,5 +1,6 @@
 #include "scene.h"
 
+#include "neighbor_grid.h"
 #include "sim_params.h"
 
 #include <tbb/parallel_for.h>

@@ -1,5 +1,6 @@
 #include "sources.h"
 
+#include "neighbor_grid.h"
 #include "sim_params.h"
 
 #include <cmath>

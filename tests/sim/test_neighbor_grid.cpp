@@ -318,3 +318,62 @@ TEST(NeighborGrid, CursorSweepGivesTheLookUpsRanges) {
         ASSERT_EQ(r, fresh(k)) << "key " << k;
     }
 }
+
+TEST(CompactParticles, KeepsTheChosenRowsInOrderWithEveryArrayWhateverTheThreads) {
+    // Over several blocks of 4096 and a ragged last one; every optional array
+    // in use. Against a one-by-one copy of the kept rows.
+    const std::size_t n = 3 * 4096 + 517;
+    ParticleFrame f;
+    f.state.resize(2);
+    f.append(n, true, 1, true);
+    f.pressure.assign(n, 0.f);
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> u(-1.f, 1.f);
+    for (std::size_t i = 0; i < n; ++i) {
+        for (auto* a : {&f.px, &f.py, &f.pz, &f.vx, &f.vy, &f.vz, &f.density, &f.pressure, &f.death, &f.state[0],
+                        &f.state[1]})
+            (*a)[i] = u(rng);
+        f.id[i] = uint32_t(7 * i + 3);
+        f.fluid[i] = uint8_t(i % 3);
+    }
+    std::vector<uint8_t> keep(n);
+    for (std::size_t i = 0; i < n; ++i) keep[i] = u(rng) > 0.2f;  // ~40 % go, in no pattern
+    std::fill(keep.begin() + 4096, keep.begin() + 2 * 4096, uint8_t(0));  // a whole block goes
+    auto pick = [&](const auto& v) {
+        std::decay_t<decltype(v)> r;
+        for (std::size_t i = 0; i < n; ++i)
+            if (keep[i]) r.push_back(v[i]);
+        return r;
+    };
+    ParticleFrame want = f;
+    for (auto* a : {&want.px, &want.py, &want.pz, &want.vx, &want.vy, &want.vz, &want.density, &want.pressure,
+                    &want.death, &want.state[0], &want.state[1]})
+        *a = pick(*a);
+    want.id = pick(f.id);
+    want.fluid = pick(f.fluid);
+    ASSERT_LT(want.size(), n - 4096);
+    for (int threads : {1, 2, 4}) {
+        SCOPED_TRACE(threads);
+        ParticleFrame g = f;
+        tbb::task_arena arena(threads);
+        arena.execute([&] { compactParticles(g, [&](std::size_t i) { return keep[i] != 0; }); });
+        EXPECT_EQ(g.px, want.px);
+        EXPECT_EQ(g.vz, want.vz);
+        EXPECT_EQ(g.density, want.density);
+        EXPECT_EQ(g.pressure, want.pressure);
+        EXPECT_EQ(g.death, want.death);
+        EXPECT_EQ(g.state, want.state);
+        EXPECT_EQ(g.id, want.id);
+        EXPECT_EQ(g.fluid, want.fluid);
+        EXPECT_EQ(g.size(), want.size());
+    }
+    ParticleFrame all = f;  // nothing goes: untouched
+    compactParticles(all, [](std::size_t) { return true; });
+    EXPECT_EQ(all.px, f.px);
+    EXPECT_EQ(all.id, f.id);
+    ParticleFrame none = f;  // everything goes
+    compactParticles(none, [](std::size_t) { return false; });
+    EXPECT_EQ(none.size(), 0u);
+    EXPECT_EQ(none.id.size(), 0u);
+    EXPECT_EQ(none.state[1].size(), 0u);
+}
