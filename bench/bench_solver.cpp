@@ -1,9 +1,12 @@
 // Solver throughput on a dam break from rest (not a test: prints figures).
-//   bench_solver [particles ...] [--substeps N] [--threads T] [--domain-scale K] [--warmup S]
-//                [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C] [--scene dam|block]
+//   bench_solver [particles ...] [--rounds R] [--substeps N] [--threads T]
+//                [--domain-scale K] [--warmup S] [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C] [--scene dam|block]
 // --warmup S: seconds of flow before measuring (0.02: the front has formed;
 // 0 measures from the lattice at rest: the only choice at 10M particles,
 // whose 0.02 s take ~600 substeps of ~2.5 s here).
+// --rounds R, --substeps N: every size is timed in R rounds (3) of N
+// substeps (40), the sizes in turn within each round. Printed: the median
+// of the rounds and their range (40 substeps of 10k particles are ~45 ms).
 // --domain-scale K: the same fluid in a domain K times larger along each
 // axis (K^3 the volume; the walls at x, y, z = 0 stay where they are).
 // --method: the solver (default wcsph; DFSPH at the shot defaults: cfl 0.1,
@@ -20,7 +23,7 @@
 // ignored. SPlisHSPlasH's DFSPH on it (issue 11): 1.2x faster than our WCSPH
 // at k = 20000.
 // For each size: particle-steps per second (timed after a first 1/2400 s,
-// whose substeps and wall time are printed apart as the start: see below), the share of time per phase,
+// whose substeps and wall time are printed apart as the start), the share of time per phase,
 // and bytes of solver state per particle; DFSPH also its Jacobi iterations
 // per substep (density + divergence) and particle-iterations per second.
 #include "solver.h"
@@ -89,8 +92,9 @@ SimParams peerBlock() {
 } // namespace
 
 constexpr const char* kUsage =
-    "usage: bench_solver [particles ...] [--substeps N] [--threads T] [--domain-scale K] [--warmup S]\n"
-    "                    [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C] [--scene dam|block]\n"
+    "usage: bench_solver [particles ...] [--rounds R] [--substeps N] [--threads T]\n"
+    "                    [--domain-scale K] [--warmup S] [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C]\n"
+    "                    [--scene dam|block]\n"
     "(the options are described at the top of bench/bench_solver.cpp and in the README's Speed section)\n";
 
 int main(int argc, char** argv) {
@@ -98,11 +102,13 @@ int main(int argc, char** argv) {
     int substeps = 40, threads = 0;
     float domainScale = 1;
     double warmup = 0.02;
+    int rounds = 3;
     std::string method = "wcsph";
     double stiffness = 0, flow = 0, cfl = 0;
     bool block = false;
     for (int i = 1; i < argc; ++i) {
         if (!std::strcmp(argv[i], "--substeps") && i + 1 < argc) substeps = std::atoi(argv[++i]);
+        else if (!std::strcmp(argv[i], "--rounds") && i + 1 < argc) rounds = std::max(1, std::atoi(argv[++i]));
         else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--domain-scale") && i + 1 < argc) domainScale = float(std::atof(argv[++i]));
         else if (!std::strcmp(argv[i], "--warmup") && i + 1 < argc) warmup = std::atof(argv[++i]);
@@ -143,6 +149,16 @@ int main(int argc, char** argv) {
     if (flow == 0)
         std::printf("%10s %10s %12s %8s %8s %8s %8s %10s%s\n", "particles", "substeps", "Mpsteps/s", "sort%", "dens%",
                     "force%", "integ%", "B/particle", dfsph ? "   it/step   Mpit/s" : "");
+    struct Run {
+        std::size_t n = 0;
+        std::unique_ptr<FluidSolver> solver;
+        double t = 0, startMs = 0, wall = 0;
+        int startSteps = 0, done = 0;
+        long iterations = 0;
+        PhaseSeconds ph;
+        std::vector<double> rates;  // M particle-steps/s per round
+    };
+    std::vector<Run> runs;
     for (std::size_t target : sizes) {
         SimParams p = block ? peerBlock() : damBreak(target, domainScale);
         p.solver.method = method;
@@ -175,37 +191,56 @@ int main(int argc, char** argv) {
             std::fflush(stdout);
             continue;
         }
-        // Warm up (0.02 s of flow by default: the front has formed), then measure.
+        // Warm up (0.02 s of flow by default: the front has formed), then
+        // take the start: the first 1/2400 s is timed apart, since the
+        // solver's first substep grows its arrays and thread-local buffers
+        // and (at --warmup 0) sorts the lattice out of its construction
+        // order: a few ms whatever the size, 10-15 % of 40 substeps of 10k
+        // particles, nothing at 10M.
+        Run r;
+        r.n = n;
         if (warmup > 0) solver->advanceTo(warmup, 0);
-        PhaseSeconds ph;
-        long iterations = 0;
-        int done = 0;
-        double t = warmup + 1.0 / 2400;
-        // The first 1/2400 s is timed apart: the solver's first substep grows
-        // its arrays and thread-local buffers, and (at --warmup 0) sorts the
-        // lattice out of its construction order. A few ms whatever the size:
-        // in 40 substeps of 10k particles 10-15 % of the time, of 10M none.
+        r.t = warmup + 1.0 / 2400;
         const auto s0 = std::chrono::steady_clock::now();
-        const int startSteps = solver->advanceTo(t, 1).substeps;
-        const double startMs = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
-        const auto t0 = std::chrono::steady_clock::now();
-        while (done < substeps) {
-            t += 1.0 / 2400;
-            const FrameStats st = solver->advanceTo(t, 1);
-            done += st.substeps;
-            ph.sort += st.phases.sort;
-            ph.density += st.phases.density;
-            ph.forces += st.phases.forces;
-            ph.integrate += st.phases.integrate;
-            iterations += st.densitySolve.iterations + st.divergenceSolve.iterations;
+        r.startSteps = solver->advanceTo(r.t, 1).substeps;
+        r.startMs = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
+        r.solver = std::move(solver);
+        runs.push_back(std::move(r));
+    }
+    // The sizes in turn, round after round, so that the host's slow changes
+    // (a neighbour's load: this machine's 10k figure moved 20 % within
+    // minutes) fall on every size alike; per size the median of its rounds.
+    for (int round = 0; round < rounds; ++round)
+        for (Run& r : runs) {
+            int done = 0;
+            const auto t0 = std::chrono::steady_clock::now();
+            while (done < substeps) {
+                r.t += 1.0 / 2400;
+                const FrameStats st = r.solver->advanceTo(r.t, 1);
+                done += st.substeps;
+                r.ph.sort += st.phases.sort;
+                r.ph.density += st.phases.density;
+                r.ph.forces += st.phases.forces;
+                r.ph.integrate += st.phases.integrate;
+                r.iterations += st.densitySolve.iterations + st.divergenceSolve.iterations;
+            }
+            const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            r.done += done;
+            r.wall += wall;
+            r.rates.push_back(double(r.n) * done / wall / 1e6);
         }
-        const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        const double tot = ph.total();
-        std::printf("%10zu %10d %12.2f %8.1f %8.1f %8.1f %8.1f %10.1f", n, done, double(n) * done / wall / 1e6,
-                    100 * ph.sort / tot, 100 * ph.density / tot, 100 * ph.forces / tot, 100 * ph.integrate / tot,
-                    solver->bytesPerParticle());
-        if (dfsph) std::printf(" %9.1f %8.2f", double(iterations) / done, double(n) * iterations / wall / 1e6);
-        std::printf("   (start: %d substeps in %.1f ms)\n", startSteps, startMs);
+    for (Run& r : runs) {
+        std::vector<double> q = r.rates;
+        std::sort(q.begin(), q.end());
+        const double median = q.size() % 2 ? q[q.size() / 2] : 0.5 * (q[q.size() / 2 - 1] + q[q.size() / 2]);
+        const double tot = r.ph.total();
+        std::printf("%10zu %10d %12.2f %8.1f %8.1f %8.1f %8.1f %10.1f", r.n, r.done, median, 100 * r.ph.sort / tot,
+                    100 * r.ph.density / tot, 100 * r.ph.forces / tot, 100 * r.ph.integrate / tot,
+                    r.solver->bytesPerParticle());
+        if (dfsph)
+            std::printf(" %9.1f %8.2f", double(r.iterations) / r.done, double(r.n) * r.iterations / r.wall / 1e6);
+        std::printf("   (rounds %.2f-%.2f; start: %d substeps in %.1f ms)\n", q.front(), q.back(), r.startSteps,
+                    r.startMs);
         std::fflush(stdout);
     }
 }
