@@ -235,36 +235,41 @@ void applyPermutation(std::vector<uint32_t>& a, const std::vector<uint32_t>& per
 void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool withDensity, std::vector<float>& scratch,
                       std::vector<uint8_t>& byteScratch);
 
-/// Keep the particles where keep(i) (read-only, any thread), in their order,
-/// every array in use (density and pressure too). In parallel over blocks
-/// of 4096: a count per block, a prefix over the blocks, the kept indices
-/// written at their block's offset, then every array gathered as
-/// applyPermutation does; the same particles in the same order whatever the
+/// The i < n with pred(i) (read-only, any thread), ascending. In parallel
+/// over blocks of 4096: a count per block, a prefix over the blocks, then
+/// each block writes its rows at its offset; the same list whatever the
 /// thread count.
-template <class Keep>
-void compactParticles(ParticleFrame& p, Keep&& keep);
-/// compactParticles' gather: p becomes the rows `kept` (ascending) of p.
-void keepRows(ParticleFrame& p, const std::vector<uint32_t>& kept);
-
-template <class Keep>
-void compactParticles(ParticleFrame& p, Keep&& keep) {
+template <class Pred>
+std::vector<uint32_t> rowsWhere(std::size_t n, Pred&& pred) {
     constexpr std::size_t kBlock = 4096;
-    const std::size_t n = p.size(), blocks = (n + kBlock - 1) / kBlock;
+    const std::size_t blocks = (n + kBlock - 1) / kBlock;
     std::vector<std::size_t> at(blocks + 1, 0);
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
         std::size_t c = 0;
-        for (std::size_t i = b * kBlock, e = std::min(n, i + kBlock); i < e; ++i) c += keep(i) ? 1 : 0;
+        for (std::size_t i = b * kBlock, e = std::min(n, i + kBlock); i < e; ++i) c += pred(i) ? 1 : 0;
         at[b + 1] = c;
     });
     for (std::size_t b = 0; b < blocks; ++b) at[b + 1] += at[b];
-    if (at[blocks] == n) return;
-    std::vector<uint32_t> kept(at[blocks]);
+    std::vector<uint32_t> rows(at[blocks]);
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
         std::size_t o = at[b];
         for (std::size_t i = b * kBlock, e = std::min(n, i + kBlock); i < e; ++i)
-            if (keep(i)) kept[o++] = uint32_t(i);
+            if (pred(i)) rows[o++] = uint32_t(i);
     });
-    keepRows(p, kept);
+    return rows;
+}
+
+/// compactParticles' gather: p becomes the rows `kept` (ascending) of p,
+/// every array in use (density and pressure too), gathered as
+/// applyPermutation does.
+void keepRows(ParticleFrame& p, const std::vector<uint32_t>& kept);
+
+/// Keep the particles where keep(i), in their order (rowsWhere, then
+/// keepRows: parallel, the same particles whatever the thread count).
+template <class Keep>
+void compactParticles(ParticleFrame& p, Keep&& keep) {
+    const std::vector<uint32_t> kept = rowsWhere(p.size(), keep);
+    if (kept.size() != p.size()) keepRows(p, kept);
 }
 
 } // namespace sphfx

@@ -221,21 +221,19 @@ void SphCore::migrate() {
     // Particles that left my slab go to the rank that owns their layer now
     // (any rank: a fast particle may cross several slabs in one step).
     const int ranks = comm_->size(), me = comm_->rank();
-    std::vector<std::vector<uint32_t>> out(static_cast<std::size_t>(ranks));
-    std::vector<uint8_t> stay(p_.size(), 1);
-    for (std::size_t i = 0; i < p_.size(); ++i) {
+    auto stays = [&](std::size_t i) {
         const int l = layerOf(i);
-        if (l >= slabLo_ && l < slabHi_) continue;
-        const int r = slabs_.owner(l);
-        out[std::size_t(r)].push_back(uint32_t(i));
-        stay[i] = 0;
-    }
+        return l >= slabLo_ && l < slabHi_;
+    };
+    std::vector<std::vector<uint32_t>> out(static_cast<std::size_t>(ranks));
+    for (const uint32_t i : rowsWhere(p_.size(), [&](std::size_t i) { return !stays(i); }))
+        out[std::size_t(slabs_.owner(layerOf(i)))].push_back(i);
     std::vector<Bytes> send(static_cast<std::size_t>(ranks));
     for (int r = 0; r < ranks; ++r)
         if (r != me && !out[std::size_t(r)].empty()) send[std::size_t(r)] = packRows(p_, out[std::size_t(r)]);
     std::vector<Bytes> recv = exchange(std::move(send), migrationBytes_);
     for (int r = 0; r < ranks; ++r) migrated_ += int64_t(out[std::size_t(r)].size());
-    compactParticles(p_, [&](std::size_t i) { return stay[i] != 0; });
+    compactParticles(p_, stays);
     for (int r = 0; r < ranks; ++r)
         if (r != me) unpackRows(p_, recv[std::size_t(r)]);
 }
@@ -244,11 +242,8 @@ void SphCore::addHalo() {
     // Copies of my first layer to the rank below, of my last to the rank above.
     const int ranks = comm_->size(), me = comm_->rank();
     std::vector<uint32_t> down, up;
-    for (std::size_t i = 0; i < p_.size(); ++i) {
-        const int l = layerOf(i);
-        if (me > 0 && l == slabLo_) down.push_back(uint32_t(i));
-        if (me + 1 < ranks && l == slabHi_ - 1) up.push_back(uint32_t(i));
-    }
+    if (me > 0) down = rowsWhere(p_.size(), [&](std::size_t i) { return layerOf(i) == slabLo_; });
+    if (me + 1 < ranks) up = rowsWhere(p_.size(), [&](std::size_t i) { return layerOf(i) == slabHi_ - 1; });
     std::vector<Bytes> send(static_cast<std::size_t>(ranks));
     if (me > 0) send[std::size_t(me - 1)] = packRows(p_, down);
     if (me + 1 < ranks) send[std::size_t(me + 1)] = packRows(p_, up);
