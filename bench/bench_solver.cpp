@@ -1,6 +1,6 @@
 // Solver throughput on a dam break from rest (not a test: prints figures).
-//   bench_solver [particles ...] [--rounds R] [--substeps N] [--threads T]
-//                [--domain-scale K] [--warmup S] [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C] [--scene dam|block]
+//   bench_solver [particles ...] [--rounds R] [--substeps N] [--threads T[,T...]]
+//                [--domain-scale K[,K...]] [--warmup S] [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C] [--scene dam|block]
 // --warmup S: seconds of flow before measuring (0.02: the front has formed;
 // 0 measures from the lattice at rest: the only choice at 10M particles,
 // whose 0.02 s take ~600 substeps of ~2.5 s here).
@@ -9,6 +9,12 @@
 // of the rounds and their range (40 substeps of 10k particles are ~45 ms).
 // --domain-scale K: the same fluid in a domain K times larger along each
 // axis (K^3 the volume; the walls at x, y, z = 0 stay where they are).
+// --threads T: at most T threads. A comma list of thread counts or of
+// domain scales runs every size once per value, each run in its own
+// arena, all of them taking their turns in every round, and prints per
+// size the last value's speed over the first's (the median of the
+// rounds' ratios): 2 threads over 1 (--threads 1,2) or the large domain
+// over the tight one (--domain-scale 1,10) measured side by side.
 // --method: the solver (default wcsph; DFSPH at the shot defaults: cfl 0.1,
 // max_density_error 0.05 %; WCSPH's stiffness is (10 v_max)^2).
 // --stiffness K: WCSPH's k [m^2/s^2] instead of (10 v_max)^2.
@@ -29,7 +35,9 @@
 #include "solver.h"
 #include "sources.h"
 
+#include <fmt/format.h>
 #include <tbb/global_control.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <chrono>
@@ -91,16 +99,51 @@ SimParams peerBlock() {
 }
 } // namespace
 
+/// One size at one thread count and domain scale, timed in rounds.
+struct Run {
+    int threads = 0;  // 0: no arena of its own
+    float scale = 1;
+    std::unique_ptr<tbb::task_arena> arena;
+    template <class F>
+    void run(F&& f) {
+        if (arena) arena->execute(f);
+        else f();
+    }
+    std::size_t n = 0;
+    std::unique_ptr<FluidSolver> solver;
+    double t = 0, startMs = 0, wall = 0;
+    int startSteps = 0, done = 0;
+    long iterations = 0;
+    PhaseSeconds ph;
+    std::vector<double> rates;  // M particle-steps/s per round
+};
+
+std::vector<double> parseList(const char* s) {
+    std::vector<double> v;
+    for (const char* p = s; *p;) {
+        char* end = nullptr;
+        v.push_back(std::strtod(p, &end));
+        if (end == p) return {std::nan("")};  // refused by the checks in main
+        p = *end == ',' ? end + 1 : end;
+        if (*end && *end != ',') return {std::nan("")};
+    }
+    return v;
+}
+std::string label(int threads, float scale) {
+    return fmt::format("{}{}: ", threads ? fmt::format("{} thread{}", threads, threads > 1 ? "s" : "") : "default threads",
+                       scale != 1 ? fmt::format(", domain x{}", scale) : "");
+}
+
 constexpr const char* kUsage =
-    "usage: bench_solver [particles ...] [--rounds R] [--substeps N] [--threads T]\n"
-    "                    [--domain-scale K] [--warmup S] [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C]\n"
+    "usage: bench_solver [particles ...] [--rounds R] [--substeps N] [--threads T[,T...]]\n"
+    "                    [--domain-scale K[,K...]] [--warmup S] [--method wcsph|dfsph] [--stiffness K] [--flow T] [--cfl C]\n"
     "                    [--scene dam|block]\n"
     "(the options are described at the top of bench/bench_solver.cpp and in the README's Speed section)\n";
 
 int main(int argc, char** argv) {
     std::vector<std::size_t> sizes;
-    int substeps = 40, threads = 0;
-    float domainScale = 1;
+    int substeps = 40;
+    std::vector<double> threadList, scaleList;  // --threads, --domain-scale: one value or a comma list
     double warmup = 0.02;
     int rounds = 3;
     std::string method = "wcsph";
@@ -109,8 +152,8 @@ int main(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         if (!std::strcmp(argv[i], "--substeps") && i + 1 < argc) substeps = std::atoi(argv[++i]);
         else if (!std::strcmp(argv[i], "--rounds") && i + 1 < argc) rounds = std::max(1, std::atoi(argv[++i]));
-        else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
-        else if (!std::strcmp(argv[i], "--domain-scale") && i + 1 < argc) domainScale = float(std::atof(argv[++i]));
+        else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threadList = parseList(argv[++i]);
+        else if (!std::strcmp(argv[i], "--domain-scale") && i + 1 < argc) scaleList = parseList(argv[++i]);
         else if (!std::strcmp(argv[i], "--warmup") && i + 1 < argc) warmup = std::atof(argv[++i]);
         else if (!std::strcmp(argv[i], "--method") && i + 1 < argc) method = argv[++i];
         else if (!std::strcmp(argv[i], "--stiffness") && i + 1 < argc) stiffness = std::atof(argv[++i]);
@@ -143,24 +186,32 @@ int main(int argc, char** argv) {
     }
     if (sizes.empty()) sizes = {10000, 60000, 1000000};
     if (block) sizes = {59319};
+    if (scaleList.empty()) scaleList = {1};
+    for (double v : threadList)
+        if (!(v >= 1) || v != std::floor(v)) return std::fprintf(stderr, "bench_solver: --threads: whole numbers >= 1\n"), 2;
+    for (double v : scaleList)
+        if (!(v > 0)) return std::fprintf(stderr, "bench_solver: --domain-scale: positive numbers\n"), 2;
+    if (flow > 0 && (threadList.size() > 1 || scaleList.size() > 1))
+        return std::fprintf(stderr, "bench_solver: --flow takes one --threads and one --domain-scale\n"), 2;
+    // One thread count: a global limit. Several: each run in an arena of its own.
     std::unique_ptr<tbb::global_control> gc;
-    if (threads > 0) gc = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
+    if (threadList.size() == 1)
+        gc = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, int(threadList[0]));
+    const bool arenas = threadList.size() > 1;
+    if (!arenas) threadList = {0};  // 0: the default (or the global limit)
     const bool dfsph = method == "dfsph";
     if (flow == 0)
         std::printf("%10s %10s %12s %8s %8s %8s %8s %10s%s\n", "particles", "substeps", "Mpsteps/s", "sort%", "dens%",
                     "force%", "integ%", "B/particle", dfsph ? "   it/step   Mpit/s" : "");
-    struct Run {
-        std::size_t n = 0;
-        std::unique_ptr<FluidSolver> solver;
-        double t = 0, startMs = 0, wall = 0;
-        int startSteps = 0, done = 0;
-        long iterations = 0;
-        PhaseSeconds ph;
-        std::vector<double> rates;  // M particle-steps/s per round
-    };
     std::vector<Run> runs;
-    for (std::size_t target : sizes) {
-        SimParams p = block ? peerBlock() : damBreak(target, domainScale);
+    for (std::size_t target : sizes)
+    for (double scale : scaleList)
+    for (double threads : threadList) {
+        Run r;
+        r.threads = int(threads);
+        r.scale = float(scale);
+        if (arenas) r.arena = std::make_unique<tbb::task_arena>(r.threads);
+        SimParams p = block ? peerBlock() : damBreak(target, r.scale);
         p.solver.method = method;
         if (dfsph) p.solver.cfl = 0.1;  // the shot reader's default under DFSPH
         if (cfl > 0) p.solver.cfl = float(cfl);
@@ -168,7 +219,8 @@ int main(int argc, char** argv) {
         uint32_t id = 0;
         ParticleFrame init = buildInitialParticles(p, id);
         const std::size_t n = init.size();
-        auto solver = makeSolver(p, std::move(init));
+        std::unique_ptr<FluidSolver> solver;
+        r.run([&] { solver = makeSolver(p, std::move(init)); });
         if (flow > 0) {
             const int frames = std::max(1, int(std::lround(flow * 60)));
             double avg = 0, largest = 0;
@@ -197,13 +249,14 @@ int main(int argc, char** argv) {
         // and (at --warmup 0) sorts the lattice out of its construction
         // order: a few ms whatever the size, 10-15 % of 40 substeps of 10k
         // particles, nothing at 10M.
-        Run r;
         r.n = n;
-        if (warmup > 0) solver->advanceTo(warmup, 0);
-        r.t = warmup + 1.0 / 2400;
-        const auto s0 = std::chrono::steady_clock::now();
-        r.startSteps = solver->advanceTo(r.t, 1).substeps;
-        r.startMs = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
+        r.run([&] {
+            if (warmup > 0) solver->advanceTo(warmup, 0);
+            r.t = warmup + 1.0 / 2400;
+            const auto s0 = std::chrono::steady_clock::now();
+            r.startSteps = solver->advanceTo(r.t, 1).substeps;
+            r.startMs = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
+        });
         r.solver = std::move(solver);
         runs.push_back(std::move(r));
     }
@@ -213,28 +266,35 @@ int main(int argc, char** argv) {
     for (int round = 0; round < rounds; ++round)
         for (Run& r : runs) {
             int done = 0;
-            const auto t0 = std::chrono::steady_clock::now();
-            while (done < substeps) {
-                r.t += 1.0 / 2400;
-                const FrameStats st = r.solver->advanceTo(r.t, 1);
-                done += st.substeps;
-                r.ph.sort += st.phases.sort;
-                r.ph.density += st.phases.density;
-                r.ph.forces += st.phases.forces;
-                r.ph.integrate += st.phases.integrate;
-                r.iterations += st.densitySolve.iterations + st.divergenceSolve.iterations;
-            }
-            const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            double wall = 0;
+            r.run([&] {
+                const auto t0 = std::chrono::steady_clock::now();
+                while (done < substeps) {
+                    r.t += 1.0 / 2400;
+                    const FrameStats st = r.solver->advanceTo(r.t, 1);
+                    done += st.substeps;
+                    r.ph.sort += st.phases.sort;
+                    r.ph.density += st.phases.density;
+                    r.ph.forces += st.phases.forces;
+                    r.ph.integrate += st.phases.integrate;
+                    r.iterations += st.densitySolve.iterations + st.divergenceSolve.iterations;
+                }
+                wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            });
             r.done += done;
             r.wall += wall;
             r.rates.push_back(double(r.n) * done / wall / 1e6);
         }
+    auto median = [](std::vector<double> q) {
+        std::sort(q.begin(), q.end());
+        return q.size() % 2 ? q[q.size() / 2] : 0.5 * (q[q.size() / 2 - 1] + q[q.size() / 2]);
+    };
     for (Run& r : runs) {
         std::vector<double> q = r.rates;
         std::sort(q.begin(), q.end());
-        const double median = q.size() % 2 ? q[q.size() / 2] : 0.5 * (q[q.size() / 2 - 1] + q[q.size() / 2]);
         const double tot = r.ph.total();
-        std::printf("%10zu %10d %12.2f %8.1f %8.1f %8.1f %8.1f %10.1f", r.n, r.done, median, 100 * r.ph.sort / tot,
+        if (arenas || scaleList.size() > 1) std::printf("%s", label(r.threads, r.scale).c_str());
+        std::printf("%10zu %10d %12.2f %8.1f %8.1f %8.1f %8.1f %10.1f", r.n, r.done, median(q), 100 * r.ph.sort / tot,
                     100 * r.ph.density / tot, 100 * r.ph.forces / tot, 100 * r.ph.integrate / tot,
                     r.solver->bytesPerParticle());
         if (dfsph)
@@ -243,4 +303,29 @@ int main(int argc, char** argv) {
                     r.startMs);
         std::fflush(stdout);
     }
+    // Ratios within a round (the two runs minutes apart at most): the last
+    // thread count over the first, the last domain scale over the first.
+    auto ratio = [&](const Run& a, const Run& b, const char* what) {
+        std::vector<double> q;
+        for (std::size_t k = 0; k < a.rates.size(); ++k) q.push_back(b.rates[k] / a.rates[k]);
+        const auto [lo, hi] = std::minmax_element(q.begin(), q.end());
+        std::printf("%zu particles, %s: %.2fx (median of %zu rounds; %.2f-%.2f)\n", a.n, what, median(q), q.size(), *lo,
+                    *hi);
+    };
+    const std::size_t nt = threadList.size(), ns = scaleList.size();
+    for (std::size_t g = 0; g < runs.size(); g += nt) {
+        if (nt > 1) {
+            const std::string what = fmt::format("{} threads over {}{}", runs[g + nt - 1].threads, runs[g].threads,
+                                                 ns > 1 ? fmt::format(" (domain x{})", runs[g].scale) : "");
+            ratio(runs[g], runs[g + nt - 1], what.c_str());
+        }
+    }
+    for (std::size_t g = 0; g < runs.size(); g += nt * ns)
+        for (std::size_t t = 0; ns > 1 && t < nt; ++t) {
+            const Run& a = runs[g + t];
+            const Run& b = runs[g + (ns - 1) * nt + t];
+            const std::string what = fmt::format("domain x{} over x{}{}", b.scale, a.scale,
+                                                 nt > 1 ? fmt::format(" ({} thread{})", a.threads, a.threads > 1 ? "s" : "") : "");
+            ratio(a, b, what.c_str());
+        }
 }
