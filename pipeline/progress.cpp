@@ -28,7 +28,18 @@ Progress::Progress(std::string stage, int total, Mode mode)
     }
 }
 
-void Progress::update(int done, const std::string& detail) {
+double etaSeconds(double elapsed, double done, int total, int unpacedItems, double unpacedSeconds) {
+    const double work = done - unpacedItems, seconds = elapsed - unpacedSeconds;
+    return work > 0 ? seconds / work * (total - done) : -1;
+}
+
+void Progress::update(int done, const std::string& detail, bool paced) {
+    const double now = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    if (!paced) {
+        ++unpacedItems_;
+        unpacedSeconds_ += now - lastItemEnd_;
+    }
+    lastItemEnd_ = now;
     if (quiet_) return;
     draw(double(done), fmt::format("{}/{} {}", done, total_, detail));
     lastWithin_ = std::chrono::steady_clock::now();
@@ -45,7 +56,10 @@ void Progress::within(int done, double fraction, const std::function<std::string
 
 void Progress::draw(double done, const std::string& detail) {
     const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    const double eta = done > 0 ? el / done * (total_ - done) : -1;
+    // (The sim stage's first frame, written in a second before minutes of
+    // substeps per frame, counted as a frame done: an ETA of 0:57 where 9
+    // minutes were left, the 10M shot's second frame at 11 %.)
+    const double eta = etaSeconds(el, done, total_, unpacedItems_, unpacedSeconds_);
     if (tty_) {
         const int width = 24;
         const int fill = total_ > 0 ? int(width * done / total_) : width;

@@ -14,8 +14,11 @@ class Progress {
 public:
     enum class Mode { Auto, Quiet };
     Progress(std::string stage, int total, Mode mode = Mode::Auto);
-    /// Report item `done` (1-based) of total with a detail string.
-    void update(int done, const std::string& detail);
+    /// Report item `done` (1-based) of total with a detail string. An item
+    /// that did not cost what the others do (`paced` false: the sim stage's
+    /// first frame, the initial state, written without a substep) is left
+    /// out of the rate the ETA extrapolates, with the time it took.
+    void update(int done, const std::string& detail, bool paced = true);
     /// Progress inside an item: `done` items finished and `fraction` (0-1)
     /// of the next one, for items that take minutes (a frame of millions of
     /// particles). Throttled: a terminal redraws at most twice a second, a
@@ -32,7 +35,15 @@ private:
     bool tty_, quiet_;
     std::chrono::steady_clock::time_point start_, lastWithin_;
     double withinInterval_ = 30;  ///< [s] between lines within an item
+    int unpacedItems_ = 0;        ///< items left out of the rate
+    double unpacedSeconds_ = 0;   ///< [s] they took
+    double lastItemEnd_ = 0;      ///< [s] since start_ when the last item was reported
 };
+
+/// Seconds left: the items still to do at the rate of the paced ones
+/// (elapsed and done less the unpaced items and their time); negative
+/// (unknown) before any paced work is done.
+double etaSeconds(double elapsed, double done, int total, int unpacedItems, double unpacedSeconds);
 
 /// "1:23" / "1:02:03".
 std::string formatDuration(double seconds);

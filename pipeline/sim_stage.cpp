@@ -469,7 +469,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         appendFrameRecord(log, shot.logPath(), f, record, opt.verbose);
         progress.update(res.framesWritten,
                         fmt::format("frame {} | {} substeps | {} particles | compression avg {:.3f}% max {:.2f}%", f,
-                                    st.substeps, p.size(), 100.0 * st.averageCompression, 100.0 * st.maxDensityError));
+                                    st.substeps, p.size(), 100.0 * st.averageCompression, 100.0 * st.maxDensityError),
+                        st.substeps > 0);  // the initial state: no simulation, not the pace
     }
     progress.finish();
     res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -1,6 +1,7 @@
 // The sphfx binary end to end: exit codes, what is (not) written, logs.
 #include "image.h"
 #include "preview_stage.h"
+#include "progress.h"
 #include "render.h"
 #include "shot.h"
 #include "solver.h"
@@ -178,6 +179,17 @@ TEST(Cli, ALongFrameShowsProgressWithinIt) {
     ASSERT_EQ(quiet.code, 0) << quiet.out;
     EXPECT_EQ(quiet.out.find("of the next"), std::string::npos) << quiet.out;
     fs::remove_all(d);
+}
+
+TEST(Progress, TheEtaLeavesOutTheInitialFramesWrite) {
+    // The 10M shot's sim stage: frame 1 (the initial state) written in 3 s,
+    // then 11 % of frame 2 after 33 s in all, 3 frames: ~515 s are left.
+    // Counted as a frame done, the initial state made it 56 s.
+    EXPECT_NEAR(sphfx::etaSeconds(33, 1.11, 3, 1, 3), 30 / 0.11 * 1.89, 1e-9);
+    EXPECT_NEAR(sphfx::etaSeconds(33, 1.11, 3, 0, 0), 33 / 1.11 * 1.89, 1e-9);  // every item paced: as before
+    EXPECT_LT(sphfx::etaSeconds(3, 1, 3, 1, 3), 0);  // nothing paced done yet: unknown ("--:--")
+    EXPECT_EQ(sphfx::formatDuration(sphfx::etaSeconds(3, 1, 3, 1, 3)), "--:--");
+    EXPECT_EQ(sphfx::etaSeconds(100, 3, 3, 1, 3), 0);  // all done
 }
 
 TEST(Cli, FramesSubsetAndSetOverride) {
