@@ -337,7 +337,7 @@ TEST(CompactParticles, KeepsTheChosenRowsInOrderWithEveryArrayWhateverTheThreads
         f.fluid[i] = uint8_t(i % 3);
     }
     std::vector<uint8_t> keep(n);
-    for (std::size_t i = 0; i < n; ++i) keep[i] = u(rng) > 0.2f;  // ~40 % go, in no pattern
+    for (std::size_t i = 0; i < n; ++i) keep[i] = u(rng) > 0.2f;  // ~60 % go, in no pattern
     std::fill(keep.begin() + 4096, keep.begin() + 2 * 4096, uint8_t(0));  // a whole block goes
     auto pick = [&](const auto& v) {
         std::decay_t<decltype(v)> r;
@@ -357,11 +357,11 @@ TEST(CompactParticles, KeepsTheChosenRowsInOrderWithEveryArrayWhateverTheThreads
         ParticleFrame g = f;
         tbb::task_arena arena(threads);
         arena.execute([&] { compactParticles(g, [&](std::size_t i) { return keep[i] != 0; }); });
-        EXPECT_EQ(g.px, want.px);
-        EXPECT_EQ(g.vz, want.vz);
-        EXPECT_EQ(g.density, want.density);
-        EXPECT_EQ(g.pressure, want.pressure);
-        EXPECT_EQ(g.death, want.death);
+        for (auto [got, expected] : {std::pair{&g.px, &want.px}, {&g.py, &want.py}, {&g.pz, &want.pz},
+                                     {&g.vx, &want.vx}, {&g.vy, &want.vy}, {&g.vz, &want.vz},
+                                     {&g.density, &want.density}, {&g.pressure, &want.pressure},
+                                     {&g.death, &want.death}})
+            EXPECT_EQ(*got, *expected);
         EXPECT_EQ(g.state, want.state);
         EXPECT_EQ(g.id, want.id);
         EXPECT_EQ(g.fluid, want.fluid);
