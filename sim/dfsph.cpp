@@ -606,34 +606,49 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
     int it = 0;
     double err = 0;
     bool converged = false;
+    // A solve that starts from kappa = 0 everywhere (on every rank) without
+    // interpolated sample pressures needs no pass for its first iteration:
+    // a(0) = -0 and (A 0) = +0 exactly, what the two passes give, so the
+    // result is bitwise the same. The divergence solve of a flow whose
+    // compression rate is within its tolerance is one: its kappa_v is never
+    // updated and its warm start stays 0 (all 549 of the peer scene's, the
+    // first check converged every time).
+    const bool fromZero = !(densitySolve && hasBoundary()) &&
+                          globalMax(parallelMax([&](std::size_t i) { return kappa[i] != 0.f ? 1.f : 0.f; })) == 0.f;
     while (true) {
-        accelPass(kappa, densitySolve);
-        forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
-            constexpr bool kPlain = decltype(plain)::value;
-            const float axi = ax_[i], ayi = ay_[i], azi = az_[i];
-            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
-            const float s = interleavedSum<float>(nf, [&](uint32_t u) {
-                const Near& e = f[u];
-                const Neighbour::At j = nb.template at<kPlain>(e.j);
-                const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
-                float axj = ax_[j.s], ayj = ay_[j.s], azj = az_[j.s];
-                if (j.image) {  // the source's acceleration, mirrored as the image is
-                    const uint8_t fx = mirroredAxes(imageFaces_[j.q]);
-                    axj = fx & 1 ? -axj : axj;
-                    ayj = fx & 2 ? -ayj : ayj;
-                    azj = fx & 4 ? -azj : azj;
-                }
-                const float d = nb.template mass<kPlain>(j) * e.g;
-                return d * ((axi - axj) * dx + (ayi - ayj) * dy + (azi - azj) * dz);
+        if (it == 0 && fromZero) {
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+                for (std::size_t i = r.begin(); i != r.end(); ++i) ax_[i] = ay_[i] = az_[i] = -0.f, change_[i] = 0.f;
             });
-            float sb = 0;
-            for (uint32_t u = 0; u < ns; ++u) {
-                const Near& e = b[u];
-                const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
-                sb += nb.volume(e.j) * e.g * (axi * dx + ayi * dy + azi * dz);
-            }
-            change_[i] = fdtk * (s + restDensity_[fl ? fl[i] : 0] * sb);
-        });
+        } else {
+            accelPass(kappa, densitySolve);
+            forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+                constexpr bool kPlain = decltype(plain)::value;
+                const float axi = ax_[i], ayi = ay_[i], azi = az_[i];
+                const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
+                const float s = interleavedSum<float>(nf, [&](uint32_t u) {
+                    const Near& e = f[u];
+                    const Neighbour::At j = nb.template at<kPlain>(e.j);
+                    const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
+                    float axj = ax_[j.s], ayj = ay_[j.s], azj = az_[j.s];
+                    if (j.image) {  // the source's acceleration, mirrored as the image is
+                        const uint8_t fx = mirroredAxes(imageFaces_[j.q]);
+                        axj = fx & 1 ? -axj : axj;
+                        ayj = fx & 2 ? -ayj : ayj;
+                        azj = fx & 4 ? -azj : azj;
+                    }
+                    const float d = nb.template mass<kPlain>(j) * e.g;
+                    return d * ((axi - axj) * dx + (ayi - ayj) * dy + (azi - azj) * dz);
+                });
+                float sb = 0;
+                for (uint32_t u = 0; u < ns; ++u) {
+                    const Near& e = b[u];
+                    const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
+                    sb += nb.volume(e.j) * e.g * (axi * dx + ayi * dy + azi * dz);
+                }
+                change_[i] = fdtk * (s + restDensity_[fl ? fl[i] : 0] * sb);
+            });
+        }
         ++it;
         // the mean over all ranks' particles, summed exactly (exactSum)
         err = count ? exactSum([&](std::size_t i) {
@@ -651,6 +666,9 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
         });
     }
     stats.add(it, densitySolve ? err : err * dt, converged);
+    // Stopped at the first check of a solve from zero: a = -0, v + dt (-0)
+    // is v itself (every rank stops alike: err is global).
+    if (fromZero && it == 1) return;
     // v += dt a(kappa): ax_ holds the acceleration of the final kappa.
     const float fdt = float(dt);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {

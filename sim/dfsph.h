@@ -24,7 +24,12 @@
 /// that one process and any number of ranks stop at the same iteration)
 /// is at most max_density_error (density)
 /// or max_divergence_error / dt (divergence), after the minimum and before
-/// the maximum iterations. Warm start: each solve starts from half of the
+/// the maximum iterations. A solve starting from kappa = 0 everywhere
+/// (without the density solve's interpolated sample pressures) takes its
+/// first iteration without the two passes: a(0) and (A 0) are exact zeros.
+/// That is the divergence solve of most substeps: when the compression rate
+/// is already within its tolerance it stops at that first check, kappa_v is
+/// never updated and its warm start stays 0. Warm start: each solve starts from half of the
 /// previous step's value, stored in the particle state (so a resume
 /// continues bitwise): the density solve's kappa itself (a pressure /
 /// rho^2, whatever the step; stored as kappa dt^2 a step-size drop from 5
