@@ -100,7 +100,8 @@
 /// faster than WCSPH at k = 20000 on issue 11's 1 m^3 block (bench_solver
 /// --scene block; the issue asks 2.4x; 1.33x in the twentieth session;
 /// against the WCSPH build the peer was measured with, 2.14x, i.e. 1.79x
-/// the peer where the issue asks 2x: scripts/peer_reference). In
+/// the peer where the issue asks 2x: scripts/peer_reference; 1.95-1.96x
+/// since the divergence solve's pass-free first iteration). In
 /// a collider tank the divergence solve's sample term kept the column
 /// moving (3-10x faster than without that solve: README, Rest); since
 /// 0.3.4 it corrects no particle next to samples, and the tank's largest
