@@ -97,7 +97,6 @@ SimParams peerBlock() {
     p.fluids.push_back(f);
     return p;
 }
-} // namespace
 
 /// One size at one thread count and domain scale, timed in rounds.
 struct Run {
@@ -133,6 +132,7 @@ std::string label(int threads, float scale) {
     return fmt::format("{}{}: ", threads ? fmt::format("{} thread{}", threads, threads > 1 ? "s" : "") : "default threads",
                        scale != 1 ? fmt::format(", domain x{}", scale) : "");
 }
+} // namespace
 
 constexpr const char* kUsage =
     "usage: bench_solver [particles ...] [--rounds R] [--substeps N] [--threads T[,T...]]\n"

@@ -27,9 +27,10 @@
 /// the maximum iterations. A solve starting from kappa = 0 everywhere
 /// (without the density solve's interpolated sample pressures) takes its
 /// first iteration without the two passes: a(0) and (A 0) are exact zeros.
-/// That is the divergence solve of most substeps: when the compression rate
-/// is already within its tolerance it stops at that first check, kappa_v is
-/// never updated and its warm start stays 0. Warm start: each solve starts from half of the
+/// The divergence solve often is one: when the compression rate is already
+/// within its tolerance it stops at that first check, kappa_v is never
+/// updated and its warm start stays 0 (every divergence solve of the peer
+/// scene and of dam_break.yaml's first frames; 60 of 195 in emitter_paddle). Warm start: each solve starts from half of the
 /// previous step's value, stored in the particle state (so a resume
 /// continues bitwise): the density solve's kappa itself (a pressure /
 /// rho^2, whatever the step; stored as kappa dt^2 a step-size drop from 5
