@@ -247,9 +247,9 @@ int main(int argc, char** argv) {
         // take the start: the first 1/2400 s is timed apart, since the
         // solver's first substep grows its arrays and thread-local buffers
         // and (at --warmup 0) sorts the lattice out of its construction
-        // order: beyond what the same substeps cost later, a few ms at 10k
-        // and 60k particles (10-15 % of 40 substeps of 10k), 1-3 s at 10M
-        // (3-7 % of 40 substeps there).
+        // order: beyond what the same substeps cost later, 3-10 ms at 10k
+        // and 60k particles (10-15 % of 40 substeps of 10k), 0.7-1.1 s at
+        // 10M (2-3 % of 40 substeps there).
         r.n = n;
         r.run([&] {
             if (warmup > 0) solver->advanceTo(warmup, 0);
