@@ -221,19 +221,24 @@ void SphCore::migrate() {
     // Particles that left my slab go to the rank that owns their layer now
     // (any rank: a fast particle may cross several slabs in one step).
     const int ranks = comm_->size(), me = comm_->rank();
-    auto stays = [&](std::size_t i) {
-        const int l = layerOf(i);
-        return l >= slabLo_ && l < slabHi_;
-    };
+    // Each particle's layer once (rowsWhere and the compaction read a
+    // predicate twice each: four layer look-ups per particle otherwise).
+    std::vector<uint8_t> stay(p_.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), kGrain), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            const int l = layerOf(i);
+            stay[i] = l >= slabLo_ && l < slabHi_;
+        }
+    });
     std::vector<std::vector<uint32_t>> out(static_cast<std::size_t>(ranks));
-    for (const uint32_t i : rowsWhere(p_.size(), [&](std::size_t i) { return !stays(i); }))
+    for (const uint32_t i : rowsWhere(p_.size(), [&](std::size_t i) { return !stay[i]; }))
         out[std::size_t(slabs_.owner(layerOf(i)))].push_back(i);
     std::vector<Bytes> send(static_cast<std::size_t>(ranks));
     for (int r = 0; r < ranks; ++r)
         if (r != me && !out[std::size_t(r)].empty()) send[std::size_t(r)] = packRows(p_, out[std::size_t(r)]);
     std::vector<Bytes> recv = exchange(std::move(send), migrationBytes_);
     for (int r = 0; r < ranks; ++r) migrated_ += int64_t(out[std::size_t(r)].size());
-    compactParticles(p_, stays);
+    compactParticles(p_, [&](std::size_t i) { return stay[i] != 0; });
     for (int r = 0; r < ranks; ++r)
         if (r != me) unpackRows(p_, recv[std::size_t(r)]);
 }
@@ -241,9 +246,18 @@ void SphCore::migrate() {
 void SphCore::addHalo() {
     // Copies of my first layer to the rank below, of my last to the rank above.
     const int ranks = comm_->size(), me = comm_->rank();
+    // Each particle's layer once: 1 if it goes down, 2 if up (3: both, a
+    // slab one layer thick), then the rows of each.
+    std::vector<uint8_t> edge(p_.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p_.size(), kGrain), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            const int l = layerOf(i);
+            edge[i] = uint8_t((me > 0 && l == slabLo_ ? 1 : 0) | (me + 1 < ranks && l == slabHi_ - 1 ? 2 : 0));
+        }
+    });
     std::vector<uint32_t> down, up;
-    if (me > 0) down = rowsWhere(p_.size(), [&](std::size_t i) { return layerOf(i) == slabLo_; });
-    if (me + 1 < ranks) up = rowsWhere(p_.size(), [&](std::size_t i) { return layerOf(i) == slabHi_ - 1; });
+    if (me > 0) down = rowsWhere(p_.size(), [&](std::size_t i) { return (edge[i] & 1) != 0; });
+    if (me + 1 < ranks) up = rowsWhere(p_.size(), [&](std::size_t i) { return (edge[i] & 2) != 0; });
     std::vector<Bytes> send(static_cast<std::size_t>(ranks));
     if (me > 0) send[std::size_t(me - 1)] = packRows(p_, down);
     if (me + 1 < ranks) send[std::size_t(me + 1)] = packRows(p_, up);
