@@ -161,7 +161,15 @@ TEST(Cli, ALongFrameShowsProgressWithinIt) {
     int within = 0;
     double lastPercent = -1;
     bool rising = true;
+    bool firstFrameLine = false;
     for (std::string line; std::getline(out, line);) {
+        // frame 1 is the initial state (no substep): not the pace of the
+        // frames after it, so no ETA yet (it printed one from a frame that
+        // took only its write; the 10M shot's read 0:57 with 9 min left)
+        if (line.find("1/2 frame 1 | 0 substeps") != std::string::npos) {
+            firstFrameLine = true;
+            EXPECT_NE(line.find("ETA --:--"), std::string::npos) << line;
+        }
         const auto at = line.find("% of the next) frame 2 | substep ");
         if (at == std::string::npos) continue;
         ++within;
@@ -174,6 +182,7 @@ TEST(Cli, ALongFrameShowsProgressWithinIt) {
     EXPECT_GT(within, 10) << t.r.out;
     EXPECT_TRUE(rising) << t.r.out;
     EXPECT_EQ(lastPercent, 100.0) << t.r.out;
+    EXPECT_TRUE(firstFrameLine) << t.r.out;
     // without the variable a frame this short prints none
     const CmdResult quiet = run("sim " + (d / "shot.yaml").string() + " --threads 1 --force");
     ASSERT_EQ(quiet.code, 0) << quiet.out;
