@@ -17,6 +17,7 @@
 #include "shot_keys.h"
 #include "peak_rss.h"
 #include "preview_stage.h"
+#include "scene.h"
 #include "sim_stage.h"
 #include "study.h"
 #include "surface_stage.h"
@@ -84,10 +85,29 @@ int runCheck(const Common& c) {
     // (a 10M-particle flood) keeps the summary's count.
     std::size_t sources = 0;
     for (const auto& f : shot.sim.fluids) sources += f.boxSources.size() + f.fills.size();
+    // Fluid filled inside a collider is removed when the run starts
+    // (SphCore): count it the same way, so that check's particle count is
+    // the run's and the TD learns which collider took how much.
+    const bool colliders = std::any_of(shot.sim.scene.colliders.begin(), shot.sim.scene.colliders.end(),
+                                       [](const ColliderParams& c) { return c.shape != nullptr; });
     std::vector<std::string> overlapWarnings;
-    if (sources > 1) {
+    std::size_t filled = 0;
+    if (sources > 1 || (colliders && s.particles > 0)) {
         uint32_t nextId = 0;
-        const ParticleFrame init = initialParticles(shot, nextId, overlapWarnings);
+        ParticleFrame init = initialParticles(shot, nextId, overlapWarnings);
+        filled = init.size();
+        if (colliders) {
+            const SceneDynamics scene(shot.sim);
+            const std::vector<uint64_t> inside = scene.countInsideColliders(init, 0.0);
+            for (std::size_t i = 0; i < inside.size(); ++i)
+                if (inside[i])
+                    overlapWarnings.push_back(fmt::format(
+                        "{}: collider '{}': {} of the {} particles the sources fill ({:.1f} %) start inside it and are "
+                        "removed when the simulation starts (the first frame's log: removed_inside_collider)",
+                        shot.file.string(), shot.sim.scene.colliders[i].name, inside[i], filled,
+                        100.0 * double(inside[i]) / double(filled)));
+            scene.removeInsideColliders(init, 0.0);
+        }
         s.particles = init.size();
         std::fill(s.particlesPerFluid.begin(), s.particlesPerFluid.end(), 0);
         for (std::size_t i = 0; i < init.size(); ++i) ++s.particlesPerFluid[init.fluid.empty() ? 0 : init.fluid[i]];
@@ -96,7 +116,9 @@ int runCheck(const Common& c) {
     fmt::print("frames          {} ({} frames at {} fps, {:.4g} s)\n", shot.framesText, shot.frames.size(),
                shot.sim.fps, shot.frameTime(shot.lastFrame()));
     fmt::print("output          {}\n", shot.outputDir.string());
-    fmt::print("particles       {}\n", s.particles);
+    fmt::print("particles       {}{}\n", s.particles,
+               filled > s.particles ? fmt::format(" ({} filled, {} inside colliders removed)", filled, filled - s.particles)
+                                    : "");
     for (std::size_t i = 0; i < shot.sim.fluids.size(); ++i) {
         const auto& f = shot.sim.fluids[i];
         fmt::print("  fluid '{}'    {} particles, mass {:.6g} kg, rest density {} kg/m^3, viscosity {} Pa s{}\n", f.name,

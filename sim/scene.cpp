@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <numbers>
 
 namespace sphfx {
@@ -200,9 +201,11 @@ SceneDynamics::SceneDynamics(const SimParams& params)
       // over rho0 g d (README, Colliders).
       margin_(0.25f * params.particleSpacing),
       multiFluid_(params.fluids.size() > 1) {
-    for (const auto& c : params.scene.colliders) {
+    colliderCount_ = params.scene.colliders.size();
+    for (std::size_t ci = 0; ci < params.scene.colliders.size(); ++ci) {
+        const ColliderParams& c = params.scene.colliders[ci];
         if (!c.shape) continue;
-        Collider k{c, c.shape->bounds()};
+        Collider k{c, c.shape->bounds(), ci};
         for (int a = 0; a < 3; ++a) {
             k.bounds.min[a] -= margin_;
             k.bounds.max[a] += margin_;
@@ -390,29 +393,47 @@ uint64_t SceneDynamics::collide(ParticleFrame& p, double t0, double t1) const {
     return hits;
 }
 
-uint64_t SceneDynamics::removeInsideColliders(ParticleFrame& p, double t) const {
-    if (colliders_.empty() || p.empty()) return 0;
+std::vector<uint8_t> SceneDynamics::outsideColliders(const ParticleFrame& p, double t,
+                                                     std::vector<uint64_t>* counts) const {
     std::vector<uint8_t> keep(p.size(), 1);
+    if (counts) counts->assign(colliderCount_, 0);
     for (const Collider& c : colliders_) {
         const Pose pose = c.params.motion.at(t);
         const Box3 wb = worldBounds(c.bounds, pose, pose, 0.f);
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p.size(), kGrain), [&](const auto& r) {
-            std::unique_ptr<ShapeQuery> q;
-            for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                const float x[3] = {p.px[i], p.py[i], p.pz[i]};
-                bool in = true;
-                for (int a = 0; a < 3; ++a) in = in && x[a] >= wb.min[a] && x[a] <= wb.max[a];
-                if (!in) continue;
-                if (!q) q = c.params.shape->query();
-                float l[3];
-                pose.toLocal(x, l);
-                if (q->distance(l) < 0.f) keep[i] = 0;
-            }
-        });
+        const uint64_t inside = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, p.size(), kGrain), uint64_t(0),
+            [&](const auto& r, uint64_t n) {
+                std::unique_ptr<ShapeQuery> q;
+                for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                    const float x[3] = {p.px[i], p.py[i], p.pz[i]};
+                    bool in = true;
+                    for (int a = 0; a < 3; ++a) in = in && x[a] >= wb.min[a] && x[a] <= wb.max[a];
+                    if (!in) continue;
+                    if (!q) q = c.params.shape->query();
+                    float l[3];
+                    pose.toLocal(x, l);
+                    if (q->distance(l) < 0.f) keep[i] = 0, ++n;
+                }
+                return n;
+            },
+            std::plus<>());
+        if (counts) (*counts)[c.index] = inside;
     }
+    return keep;
+}
+
+uint64_t SceneDynamics::removeInsideColliders(ParticleFrame& p, double t) const {
+    if (colliders_.empty() || p.empty()) return 0;
+    const std::vector<uint8_t> keep = outsideColliders(p, t, nullptr);
     const uint64_t removed = uint64_t(std::count(keep.begin(), keep.end(), uint8_t(0)));
     if (removed) compactParticles(p, [&](std::size_t i) { return keep[i] != 0; });
     return removed;
+}
+
+std::vector<uint64_t> SceneDynamics::countInsideColliders(const ParticleFrame& p, double t) const {
+    std::vector<uint64_t> counts;
+    outsideColliders(p, t, &counts);
+    return counts;
 }
 
 std::vector<std::array<float, 2>> emitterLattice(const EmitterParams& e, float s) {

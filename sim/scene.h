@@ -255,6 +255,10 @@ public:
     uint64_t collide(ParticleFrame& p, double t0, double t1) const;
     /// Remove particles inside a collider at time t (fill boxes that overlap one).
     uint64_t removeInsideColliders(ParticleFrame& p, double t) const;
+    /// Per collider of SimParams::scene (0 for one out of reach), the
+    /// particles inside it at time t, those removeInsideColliders removes
+    /// (one inside two counts for both): `check` names them.
+    std::vector<uint64_t> countInsideColliders(const ParticleFrame& p, double t) const;
 
     /// Append the particles emitters release in (t0, t1], advanced ballistically
     /// from their birth time to t1. Ids from nextId.
@@ -265,9 +269,13 @@ public:
 private:
     struct Collider {
         ColliderParams params;
-        Box3 bounds;  ///< rest-frame shape bounds grown by the band
+        Box3 bounds;        ///< rest-frame shape bounds grown by the band
+        std::size_t index;  ///< in SimParams::scene.colliders
     };
+    /// 0 for each particle inside some collider at t; per collider the count.
+    std::vector<uint8_t> outsideColliders(const ParticleFrame& p, double t, std::vector<uint64_t>* counts) const;
     std::vector<Collider> colliders_;
+    std::size_t colliderCount_ = 0;  ///< SimParams::scene.colliders, those out of reach included
     std::vector<EmitterParams> emitters_;
     std::vector<std::vector<double>> emitterCdf_;  ///< per mesh emitter: cumulative triangle areas
     /// Per disc emitter whose velocity leaves the disc: the points of a

@@ -326,6 +326,55 @@ TEST(Cli, OverlappingSourcesAreCountedOnceByCheckAndSim) {
     fs::remove_all(d);
 }
 
+// Fluid filled inside a collider is removed when the run starts; check
+// said 384 particles (the fill) where the run started with 288, and named
+// no collider.
+TEST(Cli, CheckCountsTheFluidAColliderRemovesAtTheStartAndNamesIt) {
+    const fs::path d = makeShot("inside", "colliders:\n  - name: block\n    mesh: block.obj\n");
+    // a box x 0.02-0.05, y -0.01-0.03, z -0.01-0.03: 4 x 6 x 4 of the fill's sites
+    // (each 2.5 mm from a face), outward faces
+    std::ofstream(d / "block.obj") << R"(v 0.02 -0.01 -0.01
+v 0.05 -0.01 -0.01
+v 0.05 0.03 -0.01
+v 0.02 0.03 -0.01
+v 0.02 -0.01 0.03
+v 0.05 -0.01 0.03
+v 0.05 0.03 0.03
+v 0.02 0.03 0.03
+f 1 3 2
+f 1 4 3
+f 5 6 7
+f 5 7 8
+f 1 2 6
+f 1 6 5
+f 4 8 7
+f 4 7 3
+f 1 5 8
+f 1 8 4
+f 2 3 7
+f 2 7 6
+)";
+    const std::string shot = (d / "shot.yaml").string();
+    const CmdResult c = run("check " + shot);
+    ASSERT_EQ(c.code, 0) << c.out;
+    EXPECT_NE(c.out.find("particles       288 (384 filled, 96 inside colliders removed)\n"), std::string::npos) << c.out;
+    EXPECT_NE(c.out.find("collider 'block': 96 of the 384 particles the sources fill (25.0 %) start inside it"),
+              std::string::npos)
+        << c.out;
+    const CmdResult r = run("sim " + shot + " -q --frames 1");
+    ASSERT_EQ(r.code, 0) << r.out;
+    std::ifstream log(d / "out/logs/sim.jsonl");
+    std::string first;
+    std::getline(log, first);
+    EXPECT_EQ(nlohmann::json::parse(first)["particles"], 288);
+    std::string frame;
+    std::getline(log, frame);  // frame 1's record
+    const auto j = nlohmann::json::parse(frame);
+    EXPECT_EQ(j["particles"], 288);
+    EXPECT_EQ(j["removed_inside_collider"], 96);
+    fs::remove_all(d);
+}
+
 TEST(Cli, FailedFrameExitsThreeAndKeepsEarlierFrames) {
     const fs::path d = makeShot("fail", "solver: {max_substeps: 3}\n");
     const CmdResult r = run("sim " + (d / "shot.yaml").string());
