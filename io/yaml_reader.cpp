@@ -268,12 +268,40 @@ std::string flowText(const YAML::Node& n) {
     return e.c_str();
 }
 
+namespace {
+/// YAML allows a key once per map; yaml-cpp keeps both entries and a look-up
+/// finds the first, so `fps: 30` added under an earlier `fps: 24` was
+/// silently ignored. Refused, naming both lines.
+void refuseDuplicateKeys(const YAML::Node& n, const std::string& path, const std::string& name) {
+    if (n.IsMap()) {
+        std::map<std::string, YAML::Mark> seen;
+        for (auto it = n.begin(); it != n.end(); ++it) {
+            if (!it->first.IsScalar()) continue;  // the key table's walk names it
+            const std::string p = YamlReader::join(path, it->first.Scalar());
+            const auto [first, fresh] = seen.emplace(it->first.Scalar(), it->first.Mark());
+            if (!fresh) {
+                const YAML::Mark m = it->first.Mark();
+                throw ShotError(fmt::format("{}:{}:{}: {}: duplicate key (first given at line {}; a key may appear "
+                                            "once in a map)",
+                                            name, m.line + 1, m.column + 1, p, first->second.line + 1));
+            }
+            refuseDuplicateKeys(it->second, p, name);
+        }
+    } else if (n.IsSequence()) {
+        for (std::size_t i = 0; i < n.size(); ++i) refuseDuplicateKeys(n[i], fmt::format("{}[{}]", path, i), name);
+    }
+}
+} // namespace
+
 YAML::Node parseYamlText(const std::string& text, const std::string& name) {
+    YAML::Node root;
     try {
-        return YAML::Load(text);
+        root = YAML::Load(text);
     } catch (const YAML::ParserException& e) {
         throw ShotError(fmt::format("{}:{}:{}: YAML syntax error: {}", name, e.mark.line + 1, e.mark.column + 1, e.msg));
     }
+    refuseDuplicateKeys(root, "", name);
+    return root;
 }
 
 YAML::Node readYamlFile(const fs::path& file, const char* what) {

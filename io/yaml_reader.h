@@ -99,7 +99,8 @@ private:
     std::map<std::string, std::size_t> valueIndex_;
 };
 
-/// Parse YAML text; a syntax error is a ShotError at its line and column.
+/// Parse YAML text; a syntax error, or a key given twice in one map, is a
+/// ShotError at its line and column.
 YAML::Node parseYamlText(const std::string& text, const std::string& name);
 /// Read and parse a file (ShotError if it cannot be opened).
 YAML::Node readYamlFile(const std::filesystem::path& file, const char* what);

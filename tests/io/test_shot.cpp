@@ -71,6 +71,22 @@ TEST(Shot, UnknownKeyNamesLineColumnAndKey) {
     EXPECT_NE(e.find("cfl"), std::string::npos) << e;
 }
 
+// yaml-cpp keeps both entries of a key given twice and a look-up finds the
+// first: `fps: 30` added under `fps: 24` was silently ignored (a second
+// `solver:` block dropped its method). Refused at the second, naming the first.
+TEST(Shot, AKeyGivenTwiceInOneMapIsAnErrorNamingBothLines) {
+    const std::string top = errorOf(replaced("fps: 24\n", "fps: 24\nfps: 30\n"));
+    EXPECT_NE(top.find("shot.yaml:3:1: fps: duplicate key (first given at line 2"), std::string::npos) << top;
+    const std::string nested = errorOf(replaced("    viscosity: 0.001\n", "    viscosity: 0.001\n    viscosity: 0.1\n"));
+    EXPECT_NE(nested.find("shot.yaml:13:5: fluids[0].viscosity: duplicate key (first given at line 12"),
+              std::string::npos)
+        << nested;
+    const std::string block = errorOf(std::string(kGood) + "solver: {cfl: 0.2}\n");
+    EXPECT_NE(block.find("shot.yaml:21:1: solver: duplicate key (first given at line 16"), std::string::npos) << block;
+    // the same key in two maps is not a duplicate
+    EXPECT_EQ(errorOf(replaced("particles: cache/p.$F4.vdb", "particles: cache/p.$F4.vdb\n  mesh: m.$F4.obj")), "");
+}
+
 TEST(Shot, WrongTypeSaysWhatWasGotAndExpected) {
     const std::string e = errorOf(replaced("particle_spacing: 0.02", "particle_spacing: fine"));
     EXPECT_NE(e.find("shot.yaml:8:19: particle_spacing: wrong type (got 'fine', expected a number)"), std::string::npos)
