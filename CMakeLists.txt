@@ -11,7 +11,9 @@ cmake_minimum_required(VERSION 3.25)
 #        the spacing (was: random points on the disc).
 # 0.3.4: DFSPH's divergence solve leaves particles next to collider samples
 #        uncorrected (as at a free surface).
-project(sphfx VERSION 0.3.4 LANGUAGES CXX)
+# 0.3.5: a disc emitter's lattice point moves all its particles along the
+#        stream by one phase of its own (was: a phase per particle).
+project(sphfx VERSION 0.3.5 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -484,14 +484,21 @@ uint64_t SceneDynamics::emit(ParticleFrame& p, double t0, double t1, uint32_t& n
             case EmitterParams::Shape::Disc: {
                 const auto& lattice = emitterLattice_[e];
                 if (!lattice.empty()) {
-                    const auto& uv = lattice[std::size_t(k % lattice.size())];
-                    // up to a quarter of the point's emission period earlier
-                    // or later along the stream (never within half a
-                    // spacing of the point's previous particle at the rate
-                    // the disc holds): particles born together stay level,
-                    // and a falling stream, which stretches, parted into
-                    // flat plates
-                    const float shift = (unit(s) - 0.5f) * 0.5f * float(double(lattice.size()) / em.rate);
+                    const uint64_t point = k % lattice.size();
+                    const auto& uv = lattice[std::size_t(point)];
+                    // Each point's particles are moved along the stream by
+                    // the point's own phase (up to half its emission period
+                    // earlier or later, the same for all of them): without
+                    // it particles born together stay level and a falling
+                    // stream, which stretches, parted into flat plates. A
+                    // phase per particle (0.3.3-0.3.4: up to a quarter
+                    // period) put one point's consecutive particles as
+                    // close as half a spacing at the rate the disc holds;
+                    // in a 5 m/s horizontal jet (no stretching) DFSPH flung
+                    // those pairs apart at 120 m/s (README, Emitters).
+                    uint64_t ps = splitmix64(em.seed ^ (uint64_t(e + 1) << 48) ^ 0x9e3779b97f4a7c15ull) ^
+                                  (point * 0xd1342543de82ef95ull);
+                    const float shift = (unit(ps) - 0.5f) * float(double(lattice.size()) / em.rate);
                     for (int c = 0; c < 3; ++c)
                         x[c] = em.center[c] + uv[0] * t1v[c] + uv[1] * t2v[c] + shift * em.velocity[c];
                     break;

@@ -340,8 +340,47 @@ TEST(Emitter, DiscStreamStartsOnTheSpacingAndFallsFreely) {
         }
         std::printf("%s: closest pair of the first frame %.2f spacings, fastest particle %.3f x free fall\n", method,
                     closest / p.particleSpacing, worst);
-        EXPECT_GE(closest, 0.5f * p.particleSpacing) << method;
+        // each lattice point's particles 0.98 spacings apart (49 points at
+        // 2,500/s and 1 m/s), the points a spacing apart: with a phase per
+        // particle (0.3.3-0.3.4) consecutive ones came as close as half that
+        EXPECT_GE(closest, 0.9f * p.particleSpacing) << method;
         EXPECT_LE(worst, 1.05) << method;
+    }
+}
+
+// A fast horizontal jet at the rate its disc holds does not stretch as a
+// falling stream does, so pairs that start close stay close. With a random
+// phase per particle (0.3.3-0.3.4) one point's consecutive particles started
+// as close as half a spacing: DFSPH flung them apart at 120 m/s within a
+// frame (478 substeps where 47 do), WCSPH at 12 m/s with 14 % compression.
+TEST(Emitter, FastHorizontalJetAtTheDiscsRateStaysAJet) {
+    for (const char* method : {"wcsph", "dfsph"}) {
+        SimParams p = water(box(0, 0, 0, 1.2f, 1, 0.4f), 0.02f, 1000.f);
+        p.solver.method = method;
+        if (p.solver.method == "dfsph") p.fluids[0].stiffness = 0;
+        p.scene.openFaces = 1 << 1;  // x+
+        EmitterParams e;
+        e.shape = EmitterParams::Shape::Disc;
+        e.center = {0.1f, 0.8f, 0.2f};
+        e.normal = {1, 0, 0};
+        e.radius = 0.1f;
+        e.rate = 20000;  // 81 points: 81 x 5 / 0.02 = 20,250/s at 5 m/s
+        e.velocity = {5, 0, 0};
+        p.scene.emitters.push_back(e);
+        auto solver = makeSolver(p, ParticleFrame{});
+        double worst = 0, largest = 0;
+        int substeps = 0;
+        for (int k = 1; k <= 3; ++k) {
+            const double t = k / 24.0;
+            const FrameStats st = solver->advanceTo(t, k);
+            worst = std::max(worst, st.maxSpeed / std::hypot(5.0, 9.81 * t));  // over the ballistic speed
+            largest = std::max(largest, st.maxDensityError);
+            substeps += st.substeps;
+        }
+        std::printf("%s jet: fastest particle %.3f x ballistic, largest compression %.3f %%, %d substeps, %zu particles\n",
+                    method, worst, 100 * largest, substeps, solver->particles().size());
+        EXPECT_LE(worst, 1.05) << method;
+        EXPECT_LE(largest, 0.01) << method;
     }
 }
 
