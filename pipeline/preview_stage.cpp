@@ -155,12 +155,16 @@ Drawn drawFrame(const Shot& shot, int f, Source src, const std::vector<ColliderM
     const ShotPreview& pv = shot.preview;
     Rasterizer r(pv.width, pv.height, cam);
     r.background({96, 106, 120}, {34, 37, 43});
-    const Box3& dom = shot.sim.domain;
+    // the floor under the part of the domain the camera frames; the domain's
+    // edges only when it frames the whole domain (a staged camera may sit
+    // inside it)
+    const Box3 stage = previewStage(shot);
+    const bool staged = stagedInDomain(shot, stage);
     const Vec3f up = shotUp(shot);
     float extent = 0;
-    for (int a = 0; a < 3; ++a) extent = std::max(extent, dom.max[a] - dom.min[a]);
+    for (int a = 0; a < 3; ++a) extent = std::max(extent, stage.max[a] - stage.min[a]);
     const float check = niceCheckSize(extent);
-    r.drawFloor(dom, up, check);
+    r.drawFloor(stage, up, check);
     const double t = shot.frameTime(f);
     for (const auto& c : colliders) r.drawMesh(posed(c, t), {176, 164, 150}, 0.15f);
     if (src == Source::Surface) {
@@ -176,7 +180,7 @@ Drawn drawFrame(const Shot& shot, int f, Source src, const std::vector<ColliderM
         r.drawSpheres(particles, colour, 0.5f * shot.sim.particleSpacing);
         d.count = particles.size();
     }
-    r.drawBoxEdges(dom, {225, 225, 225});
+    if (!staged) r.drawBoxEdges(stage, {225, 225, 225});
     Image& img = r.image();
     const int s = std::max(1, pv.height / 270), pad = 4 * s;
     caption(img, pad, pad, fmt::format("FRAME {:04d}   T {:.3f} S", f, t), s);
@@ -248,9 +252,104 @@ Vec3f shotUp(const Shot& shot) {
     return l > 0 ? Vec3f{-g[0] / l, -g[1] / l, -g[2] / l} : Vec3f{0, 1, 0};
 }
 
+Box3 previewStage(const Shot& shot) {
+    const SimParams& sim = shot.sim;
+    const Box3& dom = sim.domain;
+    Box3 b{{HUGE_VALF, HUGE_VALF, HUGE_VALF}, {-HUGE_VALF, -HUGE_VALF, -HUGE_VALF}};
+    bool any = false;
+    auto addPoint = [&](const float* x) {
+        for (int a = 0; a < 3; ++a) b.min[a] = std::min(b.min[a], x[a]), b.max[a] = std::max(b.max[a], x[a]);
+        any = true;
+    };
+    auto addBox = [&](const Box3& x) {
+        addPoint(x.min);
+        addPoint(x.max);
+    };
+    for (const auto& f : sim.fluids) {
+        for (const Box3& x : f.boxSources) addBox(x);
+        for (const FillSource& x : f.fills)
+            if (x.shape) addBox(x.shape->bounds());
+    }
+    const double first = shot.frameTime(shot.firstFrame()), last = shot.frameTime(shot.lastFrame());
+    for (const EmitterParams& e : sim.scene.emitters) {
+        if (!(e.rate > 0)) continue;
+        std::array<float, 3> c = e.center;
+        if (e.shape == EmitterParams::Shape::Box) {
+            addBox(e.box);
+            for (int a = 0; a < 3; ++a) c[a] = 0.5f * (e.box.min[a] + e.box.max[a]);
+        } else if (e.shape == EmitterParams::Shape::Disc) {
+            const float lo[3] = {c[0] - e.radius, c[1] - e.radius, c[2] - e.radius};
+            const float hi[3] = {c[0] + e.radius, c[1] + e.radius, c[2] + e.radius};
+            addPoint(lo), addPoint(hi);
+        } else if (e.mesh && !e.mesh->vertices.empty()) {
+            Box3 m{{HUGE_VALF, HUGE_VALF, HUGE_VALF}, {-HUGE_VALF, -HUGE_VALF, -HUGE_VALF}};
+            for (const auto& v : e.mesh->vertices)
+                for (int a = 0; a < 3; ++a) m.min[a] = std::min(m.min[a], v[a]), m.max[a] = std::max(m.max[a], v[a]);
+            addBox(m);
+            for (int a = 0; a < 3; ++a) c[a] = 0.5f * (m.min[a] + m.max[a]);
+        }
+        // the stream's ballistic path from the emitter's centre, while it
+        // lives and stays in the domain (fluid it meets bends it; this is
+        // where a free stream goes)
+        const double span = std::max(0.0, std::min(last, e.endSeconds) - std::max(first, e.startSeconds));
+        const double life = e.lifetime > 0 ? std::min(e.lifetime, span) : span;
+        for (int k = 1; k <= 32; ++k) {
+            const float t = float(life * k / 32);
+            float x[3];
+            bool inside = true;
+            for (int a = 0; a < 3; ++a) {
+                x[a] = c[a] + e.velocity[a] * t + 0.5f * sim.gravity[a] * t * t;
+                inside = inside && x[a] >= dom.min[a] && x[a] <= dom.max[a];
+            }
+            if (!inside) break;
+            addPoint(x);
+        }
+    }
+    for (const ColliderParams& c : sim.scene.colliders) {
+        if (!c.shape) continue;
+        const Box3 r = c.shape->bounds();
+        for (int k = 0; k <= 8; ++k) {  // poses over the shot
+            const Pose pose = c.motion.at(first + (last - first) * k / 8);
+            for (int q = 0; q < 8; ++q) {
+                const float l[3] = {q & 1 ? r.max[0] : r.min[0], q & 2 ? r.max[1] : r.min[1], q & 4 ? r.max[2] : r.min[2]};
+                float w[3];
+                pose.toWorld(l, w);
+                addPoint(w);
+            }
+            if (!c.motion.animated()) break;
+        }
+    }
+    if (!any) return dom;
+    for (int a = 0; a < 3; ++a) b.min[a] = std::max(b.min[a], dom.min[a]), b.max[a] = std::min(b.max[a], dom.max[a]);
+    // fluid falls: down along gravity to the domain's wall there
+    const Vec3f up = shotUp(shot);
+    for (int a = 0; a < 3; ++a) {
+        if (up[std::size_t(a)] > 0.5f) b.min[a] = dom.min[a];
+        if (up[std::size_t(a)] < -0.5f) b.max[a] = dom.max[a];
+    }
+    float extent = 0;
+    for (int a = 0; a < 3; ++a) extent = std::max(extent, b.max[a] - b.min[a]);
+    const float margin = std::max(0.25f * extent, 4.f * sim.particleSpacing);
+    for (int a = 0; a < 3; ++a)
+        b.min[a] = std::max(b.min[a] - margin, dom.min[a]), b.max[a] = std::min(b.max[a] + margin, dom.max[a]);
+    auto diagonal = [](const Box3& x) {
+        double d2 = 0;
+        for (int a = 0; a < 3; ++a) d2 += double(x.max[a] - x.min[a]) * (x.max[a] - x.min[a]);
+        return std::sqrt(d2);
+    };
+    return 3.0 * diagonal(b) < diagonal(dom) ? b : dom;
+}
+
+bool stagedInDomain(const Shot& shot, const Box3& stage) {
+    const Box3& d = shot.sim.domain;
+    for (int a = 0; a < 3; ++a)
+        if (stage.min[a] != d.min[a] || stage.max[a] != d.max[a]) return true;
+    return false;
+}
+
 Camera previewCamera(const Shot& shot) {
     const ShotPreview& pv = shot.preview;
-    const Box3& d = shot.sim.domain;
+    const Box3 d = previewStage(shot);
     const Vec3f centre{0.5f * (d.min[0] + d.max[0]), 0.5f * (d.min[1] + d.max[1]), 0.5f * (d.min[2] + d.max[2])};
     const Vec3f target = pv.hasTarget ? pv.target : centre;
     if (!pv.hasPosition) return frameBox(d, shotUp(shot), pv.fovDegrees, double(pv.width) / pv.height, &target);
@@ -266,7 +365,12 @@ fs::path contactSheetPath(const Shot& shot) { return shot.previewPath(shot.first
 fs::path moviePath(const Shot& shot) { return shot.previewPath(shot.firstFrame()).parent_path() / "preview.mp4"; }
 
 uint64_t previewParamsHash(const Shot& shot) {
-    return hashString(fmt::format("{}|{}|{}", hex64(surfaceParamsHash(shot)), shot.keysText(Affects::Preview), kSphfxVersion));
+    // the stage the default camera and the floor follow (previewStage): a
+    // change of it redraws the previews
+    const Box3 st = previewStage(shot);
+    return hashString(fmt::format("{}|{}|{}|stage {} {} {} {} {} {}", hex64(surfaceParamsHash(shot)),
+                                  shot.keysText(Affects::Preview), kSphfxVersion, st.min[0], st.min[1], st.min[2],
+                                  st.max[0], st.max[1], st.max[2]));
 }
 
 bool previewFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {

@@ -494,6 +494,51 @@ TEST(Cli, PreviewDrawsEveryFrameSkipsThemAndRedrawsFromTheSurface) {
     fs::remove_all(d);
 }
 
+// A splash in a large open domain: the default camera framed the 20 m
+// domain and the 0.2 m ball of water was a dot of a few pixels. Now it
+// frames what the shot puts in the domain (previewStage); a tank shot keeps
+// the domain.
+TEST(Cli, PreviewFramesTheFluidInALargeOpenDomain) {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_cli_stage_" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    std::ofstream(d / "shot.yaml") << R"(frames: 1-1
+fps: 24
+output: out
+domain: {min: [-10, 0, -10], max: [10, 10, 10], open: [x-, x+, z-, z+]}
+particle_spacing: 0.02
+preview: {resolution: [320, 180]}
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 1000
+    sources:
+      - sphere: {center: [0, 1, 0], radius: 0.2}
+)";
+    const std::string shot = (d / "shot.yaml").string();
+    ASSERT_EQ(run("sim " + shot + " -q").code, 0);
+    ASSERT_EQ(run("preview " + shot + " -q --no-movie").code, 0);
+    const sphfx::Shot s = sphfx::loadShot(shot);
+    const sphfx::Box3 stage = sphfx::previewStage(s);
+    EXPECT_TRUE(sphfx::stagedInDomain(s, stage));
+    EXPECT_FLOAT_EQ(stage.min[1], 0.f);  // down to the floor the ball falls to
+    sphfx::Rasterizer view(320, 180, sphfx::previewCamera(s));
+    float cx, cy, tx, ty, depth;
+    ASSERT_TRUE(view.project({0.f, 1.f, 0.f}, cx, cy, depth));
+    ASSERT_TRUE(view.project({0.f, 1.2f, 0.f}, tx, ty, depth));
+    EXPECT_GT(2 * std::hypot(tx - cx, ty - cy), 0.1 * 180) << "the ball's diameter in pixels (a tenth of the image at least)";
+    const sphfx::Image img = sphfx::readPng(d / "out/preview/preview.0001.png");
+    const sphfx::Rgb water = img.at(int(cx), int(cy));
+    EXPECT_GT(int(water[2]) - int(water[0]), 60) << "at " << cx << ", " << cy;
+    // a tank the fluid fills a part of keeps the domain's framing
+    const fs::path tank = makeShot("stage_tank");
+    const sphfx::Shot ts = sphfx::loadShot((tank / "shot.yaml").string());
+    EXPECT_FALSE(sphfx::stagedInDomain(ts, sphfx::previewStage(ts)));
+    fs::remove_all(tank);
+    fs::remove_all(d);
+}
+
 TEST(Cli, PreviewMovieHasEveryFrameWhenFfmpegIsInstalled) {
     if (std::system("command -v ffmpeg >/dev/null 2>&1 && command -v ffprobe >/dev/null 2>&1") != 0)
         GTEST_SKIP() << "ffmpeg is not installed: previews make no mp4 (the message is tested below)";
