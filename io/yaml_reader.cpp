@@ -317,11 +317,29 @@ std::string applyOverride(YAML::Node root, const std::string& text, const std::s
     if (eq == std::string::npos || eq == 0)
         throw ShotError(fmt::format("{} (--set {}): expected key.path=value", file, text));
     const std::string key = text.substr(0, eq), value = text.substr(eq + 1);
+    // Components split at dots; a list item also as the messages and `check`
+    // print it, `fluids[0].emitters[1].rate` (= fluids.0.emitters.1.rate),
+    // or by name, `fluids[water]`.
     std::vector<std::string> parts;
     std::stringstream ss(key);
     for (std::string p; std::getline(ss, p, '.');) {
-        if (p.empty()) throw ShotError(fmt::format("{} (--set {}): empty component in key path", file, text));
-        parts.push_back(p);
+        const auto bad = [&](const char* what) {
+            return ShotError(fmt::format("{} (--set {}): {} in key path", file, text, what));
+        };
+        if (p.empty()) throw bad("empty component");
+        const auto open = p.find('[');
+        if (open == 0) throw bad("'[' without a key before it");
+        if (p.find(']') != std::string::npos && open == std::string::npos) throw bad("']' without '['");
+        parts.push_back(p.substr(0, open));
+        for (std::size_t at = open; at != std::string::npos;) {
+            const auto close = p.find(']', at);
+            if (close == std::string::npos) throw bad("'[' without ']'");
+            if (close == at + 1) throw bad("empty '[]'");
+            parts.push_back(p.substr(at + 1, close - at - 1));
+            if (close + 1 == p.size()) break;
+            if (p[close + 1] != '[') throw bad("text after ']' (a dot must follow it)");
+            at = close + 1;
+        }
     }
     YAML::Node parsed;
     try {

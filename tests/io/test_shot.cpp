@@ -180,6 +180,23 @@ TEST(Shot, SetOverridesWithTheSameValidation) {
     EXPECT_NE(errorOf(kGood, {"nonsense"}).find("expected key.path=value"), std::string::npos);
 }
 
+// The key paths messages and `check` print, fluids[0].viscosity, work in
+// --set too: `fluids[0].emitters[0].rate=…` made a key "emitters[0]" and
+// failed as "fluids[0].emitters[0]: unknown key".
+TEST(Shot, SetTakesTheKeyPathsMessagesPrint) {
+    const Shot s = loadShotFromString(kGood, "shot.yaml", "/base",
+                                      {"fluids[0].viscosity=0.5", "fluids[water].stiffness=900",
+                                       "fluids[0].sources[0].box.max=[0.2,0.3,0.5]"});
+    EXPECT_FLOAT_EQ(s.sim.fluids[0].viscosity, 0.5f);
+    EXPECT_FLOAT_EQ(s.sim.fluids[0].stiffness, 900.f);
+    EXPECT_FLOAT_EQ(s.sim.fluids[0].boxSources[0].max[1], 0.3f);
+    EXPECT_NE(errorOf(kGood, {"fluids[1].viscosity=1"}).find("fluids: no list item '1' (the list has 1 item(s))"),
+              std::string::npos);
+    EXPECT_NE(errorOf(kGood, {"fluids[0.viscosity=1"}).find("'[' without ']' in key path"), std::string::npos);
+    EXPECT_NE(errorOf(kGood, {"fluids[0]viscosity=1"}).find("text after ']'"), std::string::npos);
+    EXPECT_NE(errorOf(kGood, {"fluids[].viscosity=1"}).find("empty '[]'"), std::string::npos);
+}
+
 TEST(Shot, MissingFileAndSyntaxError) {
     try {
         loadShot("/nonexistent/shot.yaml");
