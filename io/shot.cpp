@@ -554,11 +554,30 @@ private:
         }
     }
 
-    /// A disc stream holds area x normal speed / s^3 particles per second at
-    /// rest density; much more packs them too densely.
+    /// A disc whose velocity leaves it emits on its lattice (sim/scene.h):
+    /// N points, each point's particles |v.n| N / rate apart along the
+    /// stream, so it holds N |v.n| / s particles per second at the spacing.
+    /// Measured (a 3 cm disc at 1.5 m/s and 1 cm, 29 points, both solvers,
+    /// fastest particle at 0.125 s against free fall's 2.73 m/s): 0.98
+    /// spacings apart 2.68 / 2.72 m/s, 0.95 2.68 / 3.51, 0.92 6.9 / 3.9,
+    /// 0.87 5.7 / 4.0, 0.67 22 / 6.7 (DFSPH / WCSPH). Until 0.3.5 the warning
+    /// came at 1.5x the disc's area x speed / s^3 (the 0.67 case passed).
+    /// A disc without normal speed (random points) keeps that measure.
     void warnDiscPacking(const EmitterParams& e, const YAML::Node& en, const std::string& q) {
         const double vn = std::fabs(double(e.normalSpeed()));
         const double s = spacing();
+        const std::size_t points = emitterLattice(e, float(s)).size();
+        if (points > 0) {
+            const double holds = double(points) * vn / s;
+            const double apart = holds / e.rate;  // spacings between one point's particles
+            if (apart < 0.97)
+                shot_.warnings.push_back(fmt::format(
+                    "{}: {}.rate: {} particles/s from a disc whose {} lattice points hold {:.0f}/s at this speed: "
+                    "each point's particles start {:.2f} spacings apart along the stream and are pushed apart "
+                    "violently (the stream sprays); at most {:.0f}/s at this speed, or raise the velocity along the normal",
+                    r_.where(en["rate"], q + ".rate"), q, e.rate, points, holds, apart, holds));
+            return;
+        }
         const double holds = kPi * double(e.radius) * e.radius * vn / (s * s * s);
         if (e.rate > 1.5 * holds)
             shot_.warnings.push_back(fmt::format(

@@ -354,12 +354,19 @@ TEST(ShotScene, OverpackedDiscEmitterIsAWarning) {
         x.replace(x.find("RATE"), 4, rate);
         return loadShotFromString(sceneShot("", x), "shot.yaml", sceneDir());
     };
-    // pi 0.05^2 m^2 x 1 m/s / 0.02^3 m^3 = 982 particles/s
+    // 21 lattice points (radius 2.5 spacings) x 1 m/s / 0.02 m = 1,050 particles/s
     EXPECT_TRUE(shot("900").warnings.empty());
+    EXPECT_TRUE(shot("1050").warnings.empty());
     const Shot over = shot("5000");
     ASSERT_EQ(over.warnings.size(), 1u);
-    EXPECT_NE(over.warnings[0].find("holds 982/s"), std::string::npos) << over.warnings[0];
-    EXPECT_NE(over.warnings[0].find("5.1x too densely packed"), std::string::npos) << over.warnings[0];
+    EXPECT_NE(over.warnings[0].find("whose 21 lattice points hold 1050/s"), std::string::npos) << over.warnings[0];
+    EXPECT_NE(over.warnings[0].find("start 0.21 spacings apart"), std::string::npos) << over.warnings[0];
+    // 0.95 spacings apart: a stream that sprays (a probe: WCSPH 1.3x free
+    // fall); until 0.3.5 the warning came only at 1.5x 982/s = 1,473/s
+    const Shot slightly = shot("1105");
+    ASSERT_EQ(slightly.warnings.size(), 1u);
+    EXPECT_NE(slightly.warnings[0].find("start 0.95 spacings apart"), std::string::npos) << slightly.warnings[0];
+    EXPECT_NE(slightly.warnings[0].find("at most 1050/s at this speed"), std::string::npos) << slightly.warnings[0];
 }
 
 TEST(ShotScene, AnEmitterInsideTheFluidIsAWarningNamingItsLine) {
