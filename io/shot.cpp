@@ -725,6 +725,21 @@ private:
         sf.minComponentVolume = r_.number(n, "surface", "min_component_volume", 0.0, 0.0, HUGE_VAL, false);
         sf.offset = float(r_.number(n, "surface", "offset", 0.0, -4.0 * R, 4.0 * R, false));
         sf.velocity = r_.boolean(n, "surface", "velocity", false);
+        sf.separateFluids = r_.boolean(n, "surface", "separate_fluids", true);
+        if (sf.separateFluids && sim().fluids.size() > 1)  // the names go into file names
+            for (std::size_t i = 0; i < sim().fluids.size(); ++i) {
+                const std::string& name = sim().fluids[i].name;
+                const bool plain = !name.empty() && std::all_of(name.begin(), name.end(), [](unsigned char c) {
+                    return std::isalnum(c) || c == '_' || c == '-';
+                });
+                if (!plain) {
+                    const YAML::Node fn = root_["fluids"][i]["name"];
+                    r_.fail(fn.IsDefined() ? fn : root_["fluids"][i], fmt::format("fluids[{}].name", i),
+                            fmt::format("'{}' goes into the surface files' names (surface.separate_fluids): "
+                                        "letters, digits, _ and - only",
+                                        name));
+                }
+            }
         sf.anisotropic = r_.choice(n, "surface", "method", "metaball", {"metaball", "anisotropic"}, "surfacing method") ==
                          "anisotropic";
         refuseOtherMethodsKeys(n, "surface");  // the anisotropic kernels' keys under the metaball
@@ -894,8 +909,32 @@ Shot load(YAML::Node root, const std::string& name, const fs::path& baseDir, con
 
 fs::path Shot::particlePath(int frame) const { return outputDir / expandFramePattern(outputs.particles, frame); }
 fs::path Shot::logPath() const { return outputDir / outputs.log; }
-fs::path Shot::meshPath(int frame) const { return outputDir / expandFramePattern(outputs.mesh, frame); }
-fs::path Shot::volumePath(int frame) const { return outputDir / expandFramePattern(outputs.volume, frame); }
+std::vector<std::string> Shot::surfaceParts() const {
+    if (sim.fluids.size() < 2 || !surface.separateFluids) return {""};
+    std::vector<std::string> parts;
+    for (const auto& f : sim.fluids) parts.push_back(f.name);
+    return parts;
+}
+
+namespace {
+/// "dir/name.$F4.ext" with "part." before the file name's frame token.
+std::string withPart(const std::string& pattern, const std::string& part) {
+    if (part.empty()) return pattern;
+    const std::size_t slash = pattern.find_last_of('/');
+    const std::size_t from = slash == std::string::npos ? 0 : slash + 1;
+    std::size_t at = std::min(pattern.find("$F", from), pattern.find('#', from));
+    if (at == std::string::npos) at = pattern.find_last_of('.');  // (patterns are checked to have a token)
+    if (at == std::string::npos || at < from) return pattern + "." + part;
+    return pattern.substr(0, at) + part + "." + pattern.substr(at);
+}
+} // namespace
+
+fs::path Shot::meshPath(int frame, const std::string& part) const {
+    return outputDir / expandFramePattern(withPart(outputs.mesh, part), frame);
+}
+fs::path Shot::volumePath(int frame, const std::string& part) const {
+    return outputDir / expandFramePattern(withPart(outputs.volume, part), frame);
+}
 fs::path Shot::surfaceLogPath() const { return outputDir / outputs.surfaceLog; }
 fs::path Shot::previewPath(int frame) const { return outputDir / expandFramePattern(outputs.preview, frame); }
 fs::path Shot::previewLogPath() const { return outputDir / outputs.previewLog; }

@@ -50,6 +50,7 @@ struct ShotSurface {
     float offset = 0;         ///< [m] grow (> 0) or shrink (< 0) the surface
     double minComponentVolume = 0;  ///< [m^3] drop closed pieces enclosing less
     bool velocity = false;    ///< write a `vel` grid
+    bool separateFluids = true;  ///< several fluids: a mesh and a volume per fluid
     float anisotropySmoothing = 0;     ///< lambda (anisotropic only)
     float anisotropyMaxStretch = 4;    ///< k_r (anisotropic only)
     int anisotropyMinNeighbours = 6;   ///< N_eps (anisotropic only)
@@ -102,8 +103,16 @@ struct Shot {
     double frameTime(int frame) const { return (frame - firstFrame()) / sim.fps; }
     std::filesystem::path particlePath(int frame) const;
     std::filesystem::path logPath() const;
-    std::filesystem::path meshPath(int frame) const;
-    std::filesystem::path volumePath(int frame) const;
+    /// What the surfacing stage writes a mesh and a volume for, per frame:
+    /// one part ("") for the whole fluid, or with several fluids and
+    /// surface.separate_fluids one per fluid, named after it.
+    std::vector<std::string> surfaceParts() const;
+    /// A part's file: `outputs.mesh` / `outputs.volume` with the part's name
+    /// and a dot put before the frame token (surface.$F4.obj ->
+    /// surface.oil.0007.obj: the frame number stays last, as sequence
+    /// loaders want).
+    std::filesystem::path meshPath(int frame, const std::string& part = "") const;
+    std::filesystem::path volumePath(int frame, const std::string& part = "") const;
     std::filesystem::path surfaceLogPath() const;
     std::filesystem::path previewPath(int frame) const;
     std::filesystem::path previewLogPath() const;

@@ -211,6 +211,9 @@ std::vector<KeySpec> buildShotKeys() {
         "then drop every closed piece of surface enclosing less (stray drops) [m^3]; 0 keeps all");
     add("surface.velocity", V, "boolean", "", "false", Surf, "true",
         "write a `vel` grid and, with a .ply mesh, every vertex's velocity (vx vy vz)");
+    add("surface.separate_fluids", V, "boolean", "", "true", Surf, "false",
+        "several fluids: a mesh and a volume per fluid, its name before the frame number "
+        "(surface.oil.0007.obj); false: one surface of all");
 
     block("preview", B, "`sphfx preview`: one PNG per frame, a contact sheet, an mp4 with ffmpeg");
     add("preview.resolution", V, "[width, height]", "even, 64-8192", "[960, 540]", Prev, "[640, 360]",

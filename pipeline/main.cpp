@@ -188,8 +188,10 @@ int runCheck(const Common& c) {
                    shot.previewPath(shot.firstFrame()).string());
     }
     fmt::print("particle cache  {}\n", shot.particlePath(shot.firstFrame()).string());
-    fmt::print("mesh / volume   {} / {}\n", shot.meshPath(shot.firstFrame()).string(),
-               shot.volumePath(shot.firstFrame()).string());
+    for (const std::string& part : shot.surfaceParts())
+        fmt::print("mesh / volume   {} / {}{}\n", shot.meshPath(shot.firstFrame(), part).string(),
+                   shot.volumePath(shot.firstFrame(), part).string(),
+                   part.empty() ? "" : fmt::format(" (fluid '{}')", part));
     fmt::print("log             {}\n", shot.logPath().string());
     if (s.particles == 0 && s.emittedMax == 0) fmt::print("warning: the shot has no particles\n");
     for (const auto& w : shot.warnings) fmt::print("warning: {}\n", w);
@@ -304,7 +306,8 @@ int runStatus(const Common& c, bool asJson) {
             } else if (stage == "surface") {
                 ok = surfaceFrameUpToDate(shot, f, surfHash);
                 bad = surfaceFrameFailed(shot, f);
-                exists = fs::exists(shot.meshPath(f)) || fs::exists(shot.volumePath(f));
+                for (const std::string& part : shot.surfaceParts())
+                    exists = exists || fs::exists(shot.meshPath(f, part)) || fs::exists(shot.volumePath(f, part));
             } else {
                 ok = previewFrameUpToDate(shot, f, prevHash);
                 exists = fs::exists(shot.previewPath(f));

@@ -71,8 +71,17 @@ struct FrameInput {
 };
 FrameInput inputFor(const Shot& shot, int f) {
     const Source s = chooseSource(shot, f);
-    const fs::path path = s == Source::Surface ? shot.meshPath(f) : shot.particlePath(f);
-    return {s, path, hashFile(path)};
+    if (s == Source::Particles) return {s, shot.particlePath(f), hashFile(shot.particlePath(f))};
+    // the surface: every part's mesh (one per fluid with surface.separate_fluids)
+    std::string hashes;
+    for (const std::string& part : shot.surfaceParts()) hashes += hex64(hashFile(shot.meshPath(f, part))) + "|";
+    return {s, shot.meshPath(f, shot.surfaceParts()[0]), hashString(hashes)};
+}
+
+/// A surface colour per fluid: water blue first, then oil amber, green, red, violet.
+Rgb fluidColour(std::size_t k) {
+    static const Rgb palette[] = {{60, 130, 205}, {215, 160, 50}, {80, 170, 90}, {200, 70, 60}, {150, 100, 200}};
+    return palette[k % std::size(palette)];
 }
 
 bool upToDate(const Shot& shot, int f, uint64_t paramsHash, const FrameInput& in) {
@@ -146,9 +155,10 @@ struct Drawn {
 Drawn drawFrame(const Shot& shot, int f, Source src, const std::vector<ColliderMesh>& colliders, const Camera& cam) {
     Drawn d;
     const auto tr = Clock::now();
-    TriangleMesh surface;
+    std::vector<TriangleMesh> surfaces;  // one per part (Shot::surfaceParts)
     ParticleFrame particles;
-    if (src == Source::Surface) surface = readMesh(shot.meshPath(f));
+    if (src == Source::Surface)
+        for (const std::string& part : shot.surfaceParts()) surfaces.push_back(readMesh(shot.meshPath(f, part)));
     else particles = readParticleCache(shot.particlePath(f));
     d.readSeconds = since(tr);
     const auto t0 = Clock::now();
@@ -168,8 +178,10 @@ Drawn drawFrame(const Shot& shot, int f, Source src, const std::vector<ColliderM
     const double t = shot.frameTime(f);
     for (const auto& c : colliders) r.drawMesh(posed(c, t), {176, 164, 150}, 0.15f);
     if (src == Source::Surface) {
-        r.drawMesh(surface, {60, 130, 205}, 0.5f);
-        d.count = surface.triangles.size();
+        for (std::size_t k = 0; k < surfaces.size(); ++k) {
+            r.drawMesh(surfaces[k], fluidColour(k), 0.5f);
+            d.count += surfaces[k].triangles.size();
+        }
     } else {
         std::vector<Rgb> colour(particles.size());
         for (std::size_t i = 0; i < particles.size(); ++i) {

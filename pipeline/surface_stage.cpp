@@ -1,5 +1,7 @@
 #include "surface_stage.h"
 
+#include "neighbor_grid.h"
+
 #include "huge_pages.h"
 #include "peak_rss.h"
 #include "sim_stage.h"
@@ -65,20 +67,38 @@ bool surfaceFrameFailed(const Shot& shot, int f) { return fs::exists(failedPath(
 
 bool surfaceFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
     const fs::path m = manifestPath(shot, f);
-    if (!fs::exists(m) || !fs::exists(shot.particlePath(f)) || !fs::exists(shot.meshPath(f)) ||
-        !fs::exists(shot.volumePath(f)))
-        return false;
+    if (!fs::exists(m) || !fs::exists(shot.particlePath(f))) return false;
+    const std::vector<std::string> parts = shot.surfaceParts();
+    for (const std::string& part : parts)
+        if (!fs::exists(shot.meshPath(f, part)) || !fs::exists(shot.volumePath(f, part))) return false;
     try {
         std::ifstream in(m);
         const json j = json::parse(in);
-        return j.at("params_hash").get<std::string>() == hex64(paramsHash) &&
-               j.at("input_hash").get<std::string>() == hex64(hashFile(shot.particlePath(f))) &&
-               j.at("mesh_hash").get<std::string>() == hex64(hashFile(shot.meshPath(f))) &&
-               j.at("volume_hash").get<std::string>() == hex64(hashFile(shot.volumePath(f)));
+        if (j.at("params_hash").get<std::string>() != hex64(paramsHash) ||
+            j.at("input_hash").get<std::string>() != hex64(hashFile(shot.particlePath(f))))
+            return false;
+        const json& written = j.at("parts");
+        if (written.size() != parts.size()) return false;
+        for (std::size_t k = 0; k < parts.size(); ++k)
+            if (written[k].at("name").get<std::string>() != parts[k] ||
+                written[k].at("mesh_hash").get<std::string>() != hex64(hashFile(shot.meshPath(f, parts[k]))) ||
+                written[k].at("volume_hash").get<std::string>() != hex64(hashFile(shot.volumePath(f, parts[k]))))
+                return false;
+        return true;
     } catch (const std::exception&) {
         return false;
     }
 }
+
+namespace {
+/// The particles of one fluid (every array, in order).
+ParticleFrame fluidOnly(const ParticleFrame& p, uint8_t fluid) {
+    ParticleFrame q = p;
+    if (q.fluid.empty()) return fluid == 0 ? q : ParticleFrame{};
+    compactParticles(q, [&](std::size_t i) { return p.fluid[i] == fluid; });
+    return q;
+}
+} // namespace
 
 SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& opt) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -132,15 +152,45 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         CacheMetadata cm;
         const ParticleFrame p = readParticleCache(cache, &cm);
         const double readSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
-        const SurfaceResult r = surfaceParticles(p, sp);
-        const auto tw = std::chrono::steady_clock::now();
-        SurfaceMetadata meta{f, cm.timeSeconds, cache.string()};
-        try {
-            writeMesh(shot.meshPath(f), r.mesh, meta);
-            writeSurfaceVdb(shot.volumePath(f), r, meta);
-        } catch (const IoError& e) {
-            writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
-            throw;
+        // One surface of all the fluid, or with several fluids one per fluid
+        // (Shot::surfaceParts): each from its own particles only, so oil and
+        // water meet at an interface each mesh has.
+        const std::vector<std::string> parts = shot.surfaceParts();
+        json partsWritten = json::array(), partRecords = json::array();
+        SurfaceResult r;  // the last part's (the log's filter figures; one part: the surface)
+        std::size_t triangles = 0, densityVoxels = 0;
+        double writeSeconds = 0;
+        SurfaceTimings timings;
+        for (std::size_t k = 0; k < parts.size(); ++k) {
+            const ParticleFrame q = parts.size() > 1 ? fluidOnly(p, uint8_t(k)) : ParticleFrame{};
+            const ParticleFrame& in = parts.size() > 1 ? q : p;
+            r = surfaceParticles(in, sp);
+            const auto tw = std::chrono::steady_clock::now();
+            SurfaceMetadata meta{f, cm.timeSeconds, cache.string()};
+            const fs::path mesh = shot.meshPath(f, parts[k]), volume = shot.volumePath(f, parts[k]);
+            try {
+                writeMesh(mesh, r.mesh, meta);
+                writeSurfaceVdb(volume, r, meta);
+            } catch (const IoError& e) {
+                writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
+                throw;
+            }
+            writeSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
+            partsWritten.push_back({{"name", parts[k]},
+                                    {"mesh", mesh.string()},
+                                    {"mesh_hash", hex64(hashFile(mesh))},
+                                    {"volume", volume.string()},
+                                    {"volume_hash", hex64(hashFile(volume))}});
+            partRecords.push_back({{"fluid", parts[k]},
+                                   {"particles", in.size()},
+                                   {"triangles", r.mesh.triangles.size()},
+                                   {"mesh", mesh.string()},
+                                   {"volume", volume.string()}});
+            triangles += r.mesh.triangles.size();
+            densityVoxels += r.density->activeVoxelCount();
+            timings.field += r.timings.field;
+            timings.levelSet += r.timings.levelSet;
+            timings.mesh += r.timings.mesh;
         }
         writeTextAtomically(manifestPath(shot, f), json{{"stage", "surface"},
                                                         {"frame", f},
@@ -148,27 +198,26 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                                                         {"params_hash", hex64(paramsHash)},
                                                         {"input", cache.string()},
                                                         {"input_hash", hex64(hashFile(cache))},
-                                                        {"mesh_hash", hex64(hashFile(shot.meshPath(f)))},
-                                                        {"volume_hash", hex64(hashFile(shot.volumePath(f)))}}
+                                                        {"parts", partsWritten}}
                                                        .dump(2));
         std::error_code ec;
         fs::remove(failedPath(shot, f), ec);
-        const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
         ++res.framesWritten;
         json rec = json{{"type", "frame"},
                     {"frame", f},
                     {"particles", p.size()},
-                    {"triangles", r.mesh.triangles.size()},
-                    {"density_voxels", r.density->activeVoxelCount()},
+                    {"triangles", triangles},
+                    {"density_voxels", densityVoxels},
                     {"seconds",
                      {{"read", readSeconds},
-                      {"field", r.timings.field},
-                      {"level_set", r.timings.levelSet},
-                      {"mesh", r.timings.mesh},
+                      {"field", timings.field},
+                      {"level_set", timings.levelSet},
+                      {"mesh", timings.mesh},
                       {"write", writeSeconds}}},
                     {"peak_rss_mib", peakRssBytes() / kMiB},
-                    {"mesh", shot.meshPath(f).string()},
-                    {"volume", shot.volumePath(f).string()}};
+                    {"mesh", shot.meshPath(f, parts[0]).string()},
+                    {"volume", shot.volumePath(f, parts[0]).string()}};
+        if (parts.size() > 1) rec["fluids"] = partRecords;  // the filter figures below: the last fluid's
         if (sp.smoothingIterations > 0 || sp.offset != 0.f)  // what the filters did to the volume
             rec["filtering"] = {{"volume_before_m3", r.filtering.volumeBefore},
                                 {"volume_smoothed_m3", r.filtering.volumeSmoothed},
@@ -182,7 +231,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         const std::string record = rec.dump();
         appendFrameRecord(log, shot.surfaceLogPath(), f, record, opt.verbose);
         progress.update(res.framesWritten, fmt::format("frame {} | {} particles | {} triangles", f, p.size(),
-                                                       r.mesh.triangles.size()));
+                                                       triangles));
     }
     progress.finish();
     res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

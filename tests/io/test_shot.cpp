@@ -197,6 +197,27 @@ TEST(Shot, SetTakesTheKeyPathsMessagesPrint) {
     EXPECT_NE(errorOf(kGood, {"fluids[].viscosity=1"}).find("empty '[]'"), std::string::npos);
 }
 
+TEST(Shot, SeveralFluidsAreSurfacedAsPartsNamedBeforeTheFrameNumber) {
+    const Shot one = loadShotFromString(kGood, "shot.yaml", "/base");
+    EXPECT_EQ(one.surfaceParts(), std::vector<std::string>{""});
+    EXPECT_EQ(one.meshPath(7), std::filesystem::path("/base/out/test/surface/surface.0007.obj"));
+    const std::string oil = "  - name: oil\n    rest_density: 800\n    viscosity: 0.05\n    stiffness: 400\n"
+                            "    sources:\n      - box: {min: [0.5, 0, 0], max: [0.7, 0.4, 0.5]}\n";
+    const std::string two = replaced("solver:\n", oil + "solver:\n");
+    const Shot s = loadShotFromString(two, "shot.yaml", "/base", {"outputs.volume=vol/####.vdb"});
+    EXPECT_EQ(s.surfaceParts(), (std::vector<std::string>{"water", "oil"}));
+    EXPECT_EQ(s.meshPath(7, "oil"), std::filesystem::path("/base/out/test/surface/surface.oil.0007.obj"));
+    EXPECT_EQ(s.volumePath(12, "water"), std::filesystem::path("/base/out/test/vol/water.0012.vdb"));
+    const Shot together = loadShotFromString(two, "shot.yaml", "/base", {"surface.separate_fluids=false"});
+    EXPECT_EQ(together.surfaceParts(), std::vector<std::string>{""});
+    // the names go into file names
+    std::string spaced = two;
+    spaced.replace(spaced.find("name: oil"), 9, "name: 'light oil'");
+    const std::string e = errorOf(spaced);
+    EXPECT_NE(e.find("fluids[1].name: 'light oil' goes into the surface files' names"), std::string::npos) << e;
+    EXPECT_EQ(errorOf(spaced, {"surface.separate_fluids=false"}), "");
+}
+
 TEST(Shot, MissingFileAndSyntaxError) {
     try {
         loadShot("/nonexistent/shot.yaml");

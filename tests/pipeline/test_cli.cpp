@@ -6,10 +6,12 @@
 #include "shot.h"
 #include "solver.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include <signal.h>
+#include <tuple>
 #include <sys/mount.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -536,6 +538,93 @@ fluids:
     const sphfx::Shot ts = sphfx::loadShot((tank / "shot.yaml").string());
     EXPECT_FALSE(sphfx::stagedInDomain(ts, sphfx::previewStage(ts)));
     fs::remove_all(tank);
+    fs::remove_all(d);
+}
+
+// Oil and water: a mesh and a volume per fluid (a renderer shades them
+// apart; one surface of both had no interface between them), named with the
+// fluid before the frame number; the preview draws each in its colour.
+TEST(Cli, SeveralFluidsAreSurfacedOneMeshPerFluid) {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_cli_fluids_" + std::to_string(::getpid()));
+    fs::remove_all(d);
+    fs::create_directories(d);
+    std::ofstream(d / "shot.yaml") << R"(frames: 1-2
+fps: 60
+output: out
+domain: {min: [0, 0, 0], max: [0.1, 0.1, 0.02]}
+particle_spacing: 0.005
+preview: {resolution: [320, 180]}
+surface: {voxel_size: 0.0025}
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 200
+    sources:
+      - box: {min: [0, 0, 0], max: [0.04, 0.06, 0.02]}
+  - name: oil
+    rest_density: 800
+    viscosity: 0.05
+    stiffness: 200
+    sources:
+      - box: {min: [0.06, 0, 0], max: [0.1, 0.06, 0.02]}
+)";
+    const std::string shot = (d / "shot.yaml").string();
+    const CmdResult c = run("check " + shot);
+    EXPECT_NE(c.out.find("out/surface/surface.oil.0001.obj / " + (d / "out/surface/surface.oil.0001.vdb").string() +
+                         " (fluid 'oil')"),
+              std::string::npos)
+        << c.out;
+    ASSERT_EQ(run("run " + shot + " -q").code, 0);
+    for (const char* name : {"water", "oil"})
+        for (const char* ext : {"obj", "vdb"})
+            for (int f : {1, 2})
+                EXPECT_TRUE(fs::exists(d / fmt::format("out/surface/surface.{}.000{}.{}", name, f, ext))) << name << f << ext;
+    EXPECT_FALSE(fs::exists(d / "out/surface/surface.0001.obj"));
+    // frame 1 (the initial state): each mesh around its own block only
+    // (water x < 0.04, oil x > 0.06; the gap's middle at 0.05)
+    for (const auto& [name, waterSide] : {std::tuple{"water", true}, std::tuple{"oil", false}}) {
+        std::ifstream obj(d / fmt::format("out/surface/surface.{}.0001.obj", name));
+        int vertices = 0, across = 0;
+        for (std::string l; std::getline(obj, l);)
+            if (l.rfind("v ", 0) == 0) {
+                ++vertices;
+                const float x = std::stof(l.substr(2));
+                across += (x < 0.05f) != waterSide;
+            }
+        EXPECT_GT(vertices, 100) << name;
+        EXPECT_EQ(across, 0) << name << ": vertices on the other fluid's side";
+    }
+    std::ifstream log(d / "out/logs/surface.jsonl");
+    int records = 0;
+    for (std::string l; std::getline(log, l);) {
+        const auto j = nlohmann::json::parse(l);
+        if (j["type"] != "frame") continue;
+        ++records;
+        ASSERT_EQ(j["fluids"].size(), 2u);
+        EXPECT_EQ(j["fluids"][0]["fluid"], "water");
+        EXPECT_EQ(j["fluids"][0]["particles"], 384);
+        EXPECT_EQ(j["fluids"][1]["particles"], 384);
+    }
+    EXPECT_EQ(records, 2);
+    EXPECT_NE(run("status " + shot).out.find("surface  done     2 [1-2]"), std::string::npos);
+    // the preview: each block in its fluid's colour
+    ASSERT_EQ(run("preview " + shot + " -q --no-movie").code, 0);
+    const sphfx::Shot s = sphfx::loadShot(shot);
+    sphfx::Rasterizer view(320, 180, sphfx::previewCamera(s));
+    const sphfx::Image img = sphfx::readPng(d / "out/preview/preview.0001.png");
+    float sx, sy, depth;
+    ASSERT_TRUE(view.project({0.02f, 0.03f, 0.02f}, sx, sy, depth));
+    const sphfx::Rgb water = img.at(int(sx), int(sy));
+    EXPECT_GT(int(water[2]) - int(water[0]), 60) << "water at " << sx << ", " << sy;
+    ASSERT_TRUE(view.project({0.08f, 0.03f, 0.02f}, sx, sy, depth));
+    const sphfx::Rgb oil = img.at(int(sx), int(sy));
+    EXPECT_GT(int(oil[0]) - int(oil[2]), 60) << "oil at " << sx << ", " << sy;
+    // one surface of both on request: surface.0001.obj, and the surfaces are stale until then
+    EXPECT_NE(run("status " + shot + " --set surface.separate_fluids=false").out.find("surface  done     0 []"),
+              std::string::npos);
+    ASSERT_EQ(run("surface " + shot + " -q --set surface.separate_fluids=false").code, 0);
+    EXPECT_TRUE(fs::exists(d / "out/surface/surface.0001.obj"));
     fs::remove_all(d);
 }
 
