@@ -46,11 +46,23 @@ Timed timedRun(const std::string& env, const std::string& args) {
 }
 CmdResult run(const std::string& args) { return timedRun("", args).r; }
 
-fs::path makeShot(const std::string& name, const std::string& extra = "", const std::string& frames = "1-3") {
+/// A fresh folder with `yaml` as its shot.yaml.
+fs::path writeShot(const std::string& name, const std::string& yaml) {
     const fs::path dir = fs::temp_directory_path() / ("sphfx_cli_" + name + "_" + std::to_string(::getpid()));
     fs::remove_all(dir);
     fs::create_directories(dir);
-    std::ofstream(dir / "shot.yaml") << "frames: " << frames << R"(
+    std::ofstream(dir / "shot.yaml") << yaml;
+    return dir;
+}
+/// The simulation log's records in order (the run record first).
+std::vector<nlohmann::json> simLog(const fs::path& dir) {
+    std::ifstream log(dir / "out/logs/sim.jsonl");
+    std::vector<nlohmann::json> records;
+    for (std::string l; std::getline(log, l);) records.push_back(nlohmann::json::parse(l));
+    return records;
+}
+fs::path makeShot(const std::string& name, const std::string& extra = "", const std::string& frames = "1-3") {
+    return writeShot(name, "frames: " + frames + R"(
 fps: 60
 output: out
 domain: {min: [0, 0, 0], max: [0.1, 0.1, 0.02]}
@@ -62,8 +74,7 @@ fluids:
     stiffness: 200
     sources:
       - box: {min: [0, 0, 0], max: [0.04, 0.06, 0.02]}
-)" << extra;
-    return dir;
+)" + extra);
 }
 std::size_t lines(const fs::path& f) {
     std::ifstream in(f);
@@ -319,10 +330,7 @@ TEST(Cli, OverlappingSourcesAreCountedOnceByCheckAndSim) {
         << c.out;
     const CmdResult r = run("sim " + shot + " -q");
     ASSERT_EQ(r.code, 0) << r.out;
-    std::ifstream log(d / "out/logs/sim.jsonl");
-    std::string first;
-    std::getline(log, first);
-    const auto j = nlohmann::json::parse(first);
+    const auto j = simLog(d).at(0);
     EXPECT_EQ(j["particles"], 576);
     EXPECT_EQ(j["source_overlaps"].size(), 1u);
     fs::remove_all(d);
@@ -365,13 +373,10 @@ f 2 7 6
         << c.out;
     const CmdResult r = run("sim " + shot + " -q --frames 1");
     ASSERT_EQ(r.code, 0) << r.out;
-    std::ifstream log(d / "out/logs/sim.jsonl");
-    std::string first;
-    std::getline(log, first);
-    EXPECT_EQ(nlohmann::json::parse(first)["particles"], 288);
-    std::string frame;
-    std::getline(log, frame);  // frame 1's record
-    const auto j = nlohmann::json::parse(frame);
+    const std::vector<nlohmann::json> log = simLog(d);
+    ASSERT_EQ(log.size(), 2u);  // the run, frame 1
+    EXPECT_EQ(log[0]["particles"], 288);
+    const auto& j = log[1];
     EXPECT_EQ(j["particles"], 288);
     EXPECT_EQ(j["removed_inside_collider"], 96);
     fs::remove_all(d);
@@ -501,10 +506,7 @@ TEST(Cli, PreviewDrawsEveryFrameSkipsThemAndRedrawsFromTheSurface) {
 // frames what the shot puts in the domain (previewStage); a tank shot keeps
 // the domain.
 TEST(Cli, PreviewFramesTheFluidInALargeOpenDomain) {
-    const fs::path d = fs::temp_directory_path() / ("sphfx_cli_stage_" + std::to_string(::getpid()));
-    fs::remove_all(d);
-    fs::create_directories(d);
-    std::ofstream(d / "shot.yaml") << R"(frames: 1-1
+    const fs::path d = writeShot("stage", R"(frames: 1-1
 fps: 24
 output: out
 domain: {min: [-10, 0, -10], max: [10, 10, 10], open: [x-, x+, z-, z+]}
@@ -517,7 +519,7 @@ fluids:
     stiffness: 1000
     sources:
       - sphere: {center: [0, 1, 0], radius: 0.2}
-)";
+)");
     const std::string shot = (d / "shot.yaml").string();
     ASSERT_EQ(run("sim " + shot + " -q").code, 0);
     ASSERT_EQ(run("preview " + shot + " -q --no-movie").code, 0);
@@ -545,10 +547,7 @@ fluids:
 // apart; one surface of both had no interface between them), named with the
 // fluid before the frame number; the preview draws each in its colour.
 TEST(Cli, SeveralFluidsAreSurfacedOneMeshPerFluid) {
-    const fs::path d = fs::temp_directory_path() / ("sphfx_cli_fluids_" + std::to_string(::getpid()));
-    fs::remove_all(d);
-    fs::create_directories(d);
-    std::ofstream(d / "shot.yaml") << R"(frames: 1-2
+    const fs::path d = writeShot("fluids", R"(frames: 1-2
 fps: 60
 output: out
 domain: {min: [0, 0, 0], max: [0.1, 0.1, 0.02]}
@@ -568,7 +567,7 @@ fluids:
     stiffness: 200
     sources:
       - box: {min: [0.06, 0, 0], max: [0.1, 0.06, 0.02]}
-)";
+)");
     const std::string shot = (d / "shot.yaml").string();
     const CmdResult c = run("check " + shot);
     EXPECT_NE(c.out.find("out/surface/surface.oil.0001.obj / " + (d / "out/surface/surface.oil.0001.vdb").string() +
