@@ -186,6 +186,11 @@ int runCheck(const Common& c) {
                    shot.preview.width, shot.preview.height, cam.eye[0], cam.eye[1], cam.eye[2], cam.target[0],
                    cam.target[1], cam.target[2], cam.fovDegrees, shot.preview.speedMax,
                    shot.previewPath(shot.firstFrame()).string());
+        const Box3 st = previewStage(shot);
+        if (stagedInDomain(shot, st) && !shot.preview.hasPosition)
+            fmt::print("                framed on the shot's stage [{:.4g}, {:.4g}, {:.4g}] to [{:.4g}, {:.4g}, {:.4g}], "
+                       "not the whole domain (what the shot puts in it reaches across less than a third of it)\n",
+                       st.min[0], st.min[1], st.min[2], st.max[0], st.max[1], st.max[2]);
     }
     fmt::print("particle cache  {}\n", shot.particlePath(shot.firstFrame()).string());
     for (const std::string& part : shot.surfaceParts())

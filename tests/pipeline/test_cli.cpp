@@ -521,6 +521,10 @@ fluids:
       - sphere: {center: [0, 1, 0], radius: 0.2}
 )");
     const std::string shot = (d / "shot.yaml").string();
+    const CmdResult c = run("check " + shot);
+    EXPECT_NE(c.out.find("framed on the shot's stage [-0.5, 0, -0.5] to [0.5, 1.5, 0.5], not the whole domain"),
+              std::string::npos)
+        << c.out;
     ASSERT_EQ(run("sim " + shot + " -q").code, 0);
     ASSERT_EQ(run("preview " + shot + " -q --no-movie").code, 0);
     const sphfx::Shot s = sphfx::loadShot(shot);
