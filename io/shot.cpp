@@ -922,10 +922,12 @@ std::string withPart(const std::string& pattern, const std::string& part) {
     if (part.empty()) return pattern;
     const std::size_t slash = pattern.find_last_of('/');
     const std::size_t from = slash == std::string::npos ? 0 : slash + 1;
-    std::size_t at = std::min(pattern.find("$F", from), pattern.find('#', from));
-    if (at == std::string::npos) at = pattern.find_last_of('.');  // (patterns are checked to have a token)
-    if (at == std::string::npos || at < from) return pattern + "." + part;
-    return pattern.substr(0, at) + part + "." + pattern.substr(at);
+    const std::size_t at = std::min(pattern.find("$F", from), pattern.find('#', from));
+    if (at != std::string::npos) return pattern.substr(0, at) + part + "." + pattern.substr(at);
+    // the frame token is in a folder's name: "part" before the extension
+    const std::size_t dot = pattern.find_last_of('.');
+    if (dot == std::string::npos || dot < from) return pattern + "." + part;
+    return pattern.substr(0, dot) + "." + part + pattern.substr(dot);
 }
 } // namespace
 

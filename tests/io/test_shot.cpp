@@ -208,6 +208,9 @@ TEST(Shot, SeveralFluidsAreSurfacedAsPartsNamedBeforeTheFrameNumber) {
     EXPECT_EQ(s.surfaceParts(), (std::vector<std::string>{"water", "oil"}));
     EXPECT_EQ(s.meshPath(7, "oil"), std::filesystem::path("/base/out/test/surface/surface.oil.0007.obj"));
     EXPECT_EQ(s.volumePath(12, "water"), std::filesystem::path("/base/out/test/vol/water.0012.vdb"));
+    // the frame token in a folder's name: the fluid before the extension
+    const Shot folders = loadShotFromString(two, "shot.yaml", "/base", {"outputs.mesh=$F4/surface.obj"});
+    EXPECT_EQ(folders.meshPath(3, "oil"), std::filesystem::path("/base/out/test/0003/surface.oil.obj"));
     const Shot together = loadShotFromString(two, "shot.yaml", "/base", {"surface.separate_fluids=false"});
     EXPECT_EQ(together.surfaceParts(), std::vector<std::string>{""});
     // the names go into file names
