@@ -792,10 +792,12 @@ private:
         const std::string src = r_.choice(n, "preview", "source", "auto", {"auto", "surface", "particles"}, "source");
         pv.source = src == "surface" ? ShotPreview::Source::Surface
                     : src == "particles" ? ShotPreview::Source::Particles : ShotPreview::Source::Auto;
-        const Box3& d = sim().domain;
+        // the free fall over the height the preview frames: the domain's, or
+        // the shot's stage in a much larger domain (previewStage)
+        const Box3 d = previewStage(shot_);
         const float g = std::sqrt(sim().gravity[0] * sim().gravity[0] + sim().gravity[1] * sim().gravity[1] +
                                   sim().gravity[2] * sim().gravity[2]);
-        float height = 0;  // the domain's extent along gravity
+        float height = 0;  // the stage's extent along gravity
         for (int a = 0; a < 3; ++a)
             if (g > 0) height += std::fabs(sim().gravity[a] / g) * (d.max[a] - d.min[a]);
         const double freeFall = g > 0 ? std::sqrt(2.0 * g * height) : 1.0;  // no gravity: 1 m/s
@@ -906,6 +908,103 @@ Shot load(YAML::Node root, const std::string& name, const fs::path& baseDir, con
 }
 
 } // namespace
+
+Box3 previewStage(const Shot& shot) {
+    const SimParams& sim = shot.sim;
+    const Box3& dom = sim.domain;
+    Box3 b{{HUGE_VALF, HUGE_VALF, HUGE_VALF}, {-HUGE_VALF, -HUGE_VALF, -HUGE_VALF}};
+    bool any = false;
+    auto addPoint = [&](const float* x) {
+        for (int a = 0; a < 3; ++a) b.min[a] = std::min(b.min[a], x[a]), b.max[a] = std::max(b.max[a], x[a]);
+        any = true;
+    };
+    auto addBox = [&](const Box3& x) {
+        addPoint(x.min);
+        addPoint(x.max);
+    };
+    for (const auto& f : sim.fluids) {
+        for (const Box3& x : f.boxSources) addBox(x);
+        for (const FillSource& x : f.fills)
+            if (x.shape) addBox(x.shape->bounds());
+    }
+    const double first = shot.frameTime(shot.firstFrame()), last = shot.frameTime(shot.lastFrame());
+    for (const EmitterParams& e : sim.scene.emitters) {
+        if (!(e.rate > 0)) continue;
+        std::array<float, 3> c = e.center;
+        if (e.shape == EmitterParams::Shape::Box) {
+            addBox(e.box);
+            for (int a = 0; a < 3; ++a) c[a] = 0.5f * (e.box.min[a] + e.box.max[a]);
+        } else if (e.shape == EmitterParams::Shape::Disc) {
+            const float lo[3] = {c[0] - e.radius, c[1] - e.radius, c[2] - e.radius};
+            const float hi[3] = {c[0] + e.radius, c[1] + e.radius, c[2] + e.radius};
+            addPoint(lo), addPoint(hi);
+        } else if (e.mesh && !e.mesh->vertices.empty()) {
+            Box3 m{{HUGE_VALF, HUGE_VALF, HUGE_VALF}, {-HUGE_VALF, -HUGE_VALF, -HUGE_VALF}};
+            for (const auto& v : e.mesh->vertices)
+                for (int a = 0; a < 3; ++a) m.min[a] = std::min(m.min[a], v[a]), m.max[a] = std::max(m.max[a], v[a]);
+            addBox(m);
+            for (int a = 0; a < 3; ++a) c[a] = 0.5f * (m.min[a] + m.max[a]);
+        }
+        // the stream's ballistic path from the emitter's centre, while it
+        // lives and stays in the domain (fluid it meets bends it; this is
+        // where a free stream goes)
+        const double span = std::max(0.0, std::min(last, e.endSeconds) - std::max(first, e.startSeconds));
+        const double life = e.lifetime > 0 ? std::min(e.lifetime, span) : span;
+        for (int k = 1; k <= 32; ++k) {
+            const float t = float(life * k / 32);
+            float x[3];
+            bool inside = true;
+            for (int a = 0; a < 3; ++a) {
+                x[a] = c[a] + e.velocity[a] * t + 0.5f * sim.gravity[a] * t * t;
+                inside = inside && x[a] >= dom.min[a] && x[a] <= dom.max[a];
+            }
+            if (!inside) break;
+            addPoint(x);
+        }
+    }
+    for (const ColliderParams& c : sim.scene.colliders) {
+        if (!c.shape) continue;
+        const Box3 r = c.shape->bounds();
+        for (int k = 0; k <= 8; ++k) {  // poses over the shot
+            const Pose pose = c.motion.at(first + (last - first) * k / 8);
+            for (int q = 0; q < 8; ++q) {
+                const float l[3] = {q & 1 ? r.max[0] : r.min[0], q & 2 ? r.max[1] : r.min[1], q & 4 ? r.max[2] : r.min[2]};
+                float w[3];
+                pose.toWorld(l, w);
+                addPoint(w);
+            }
+            if (!c.motion.animated()) break;
+        }
+    }
+    if (!any) return dom;
+    for (int a = 0; a < 3; ++a) b.min[a] = std::max(b.min[a], dom.min[a]), b.max[a] = std::min(b.max[a], dom.max[a]);
+    // fluid falls: down along gravity to the domain's wall there
+    const float gl = std::sqrt(sim.gravity[0] * sim.gravity[0] + sim.gravity[1] * sim.gravity[1] +
+                               sim.gravity[2] * sim.gravity[2]);
+    for (int a = 0; a < 3; ++a) {
+        const float up = gl > 0 ? -sim.gravity[a] / gl : 0.f;
+        if (up > 0.5f) b.min[a] = dom.min[a];
+        if (up < -0.5f) b.max[a] = dom.max[a];
+    }
+    float extent = 0;
+    for (int a = 0; a < 3; ++a) extent = std::max(extent, b.max[a] - b.min[a]);
+    const float margin = std::max(0.25f * extent, 4.f * sim.particleSpacing);
+    for (int a = 0; a < 3; ++a)
+        b.min[a] = std::max(b.min[a] - margin, dom.min[a]), b.max[a] = std::min(b.max[a] + margin, dom.max[a]);
+    auto diagonal = [](const Box3& x) {
+        double d2 = 0;
+        for (int a = 0; a < 3; ++a) d2 += double(x.max[a] - x.min[a]) * (x.max[a] - x.min[a]);
+        return std::sqrt(d2);
+    };
+    return 3.0 * diagonal(b) < diagonal(dom) ? b : dom;
+}
+
+bool stagedInDomain(const Shot& shot, const Box3& stage) {
+    const Box3& d = shot.sim.domain;
+    for (int a = 0; a < 3; ++a)
+        if (stage.min[a] != d.min[a] || stage.max[a] != d.max[a]) return true;
+    return false;
+}
 
 fs::path Shot::particlePath(int frame) const { return outputDir / expandFramePattern(outputs.particles, frame); }
 fs::path Shot::logPath() const { return outputDir / outputs.log; }

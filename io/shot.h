@@ -118,6 +118,19 @@ struct Shot {
     std::filesystem::path previewLogPath() const;
 };
 
+/// The part of the domain the default preview camera frames, the floor
+/// covers and preview.speed_max's default falls over: the domain, unless
+/// what the shot puts in it reaches across less than a third of its
+/// diagonal (a splash in a large open domain) — fluid sources, emitters with
+/// the ballistic paths of their streams, colliders over the shot: then the
+/// bounds of those, extended along gravity to the domain's wall (fluid
+/// falls), grown by a quarter of their largest extent (at least 4
+/// spacings), within the domain. Needs the frames and the simulation
+/// parameters only (the shot reader calls it for the speed default).
+Box3 previewStage(const Shot& shot);
+/// previewStage is not the whole domain.
+bool stagedInDomain(const Shot& shot, const Box3& stage);
+
 /// Load and validate. `overrides` are "key.path=value" strings; a path
 /// component may be a list index or, for `fluids`, a fluid name.
 Shot loadShot(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});

@@ -221,10 +221,10 @@ std::vector<KeySpec> buildShotKeys() {
     add("preview.source", V, "name", "auto, surface, particles", "auto", Prev, "particles",
         "auto: the surface where it is up to date, else the particles (coloured by speed)");
     add("preview.speed_max", V, "number", "> 0", "sqrt(2 g H)", Prev, "3",
-        "speed drawn red [m/s]; default: free fall over the domain height H");
-    block("preview.camera", B, "default: framed on the domain from the front, above");
-    add("preview.camera.position", V, "[x, y, z]", "", "framed on the domain", Prev, "[2, 1, 3]", "eye [m]");
-    add("preview.camera.target", V, "[x, y, z]", "", "domain centre", Prev, "[0.3, 0.1, 0]", "looked at [m]");
+        "speed drawn red [m/s]; default: free fall over the height H the preview frames (the domain's, or the shot's stage in a much larger domain)");
+    block("preview.camera", B, "default: framed on the domain (or the shot's stage in a much larger domain: README, Previews) from the front, above");
+    add("preview.camera.position", V, "[x, y, z]", "", "framed on the stage", Prev, "[2, 1, 3]", "eye [m]");
+    add("preview.camera.target", V, "[x, y, z]", "", "the stage's centre", Prev, "[0.3, 0.1, 0]", "looked at [m]");
     add("preview.camera.fov", V, "number", "(1, 170)", "40", Prev, "60", "vertical field of view [degrees]");
 
     block("outputs", B, "file names, relative to output; $F4, $F, #### are the frame");

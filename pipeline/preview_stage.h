@@ -44,16 +44,6 @@ struct PreviewStageResult {
 uint64_t previewParamsHash(const Shot& shot);
 bool previewFrameUpToDate(const Shot& shot, int frame, uint64_t paramsHash);
 
-/// The part of the domain the default camera frames and the floor covers:
-/// the domain, unless what the shot puts in it reaches across less than a
-/// third of its diagonal (a splash in a large open domain) — fluid sources,
-/// emitters with the ballistic paths of their streams, colliders over the
-/// shot: then the bounds of those, extended along gravity to the domain's
-/// wall (fluid falls), grown by a quarter of their largest extent (at least
-/// 4 spacings), within the domain.
-Box3 previewStage(const Shot& shot);
-/// previewStage is not the whole domain.
-bool stagedInDomain(const Shot& shot, const Box3& stage);
 /// The camera the shot's preview block gives (default: framed on previewStage).
 Camera previewCamera(const Shot& shot);
 /// "Up" for the shot: against gravity, +y without gravity.

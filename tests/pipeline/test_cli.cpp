@@ -531,6 +531,8 @@ fluids:
     const sphfx::Box3 stage = sphfx::previewStage(s);
     EXPECT_TRUE(sphfx::stagedInDomain(s, stage));
     EXPECT_FLOAT_EQ(stage.min[1], 0.f);  // down to the floor the ball falls to
+    // red at the free fall over the stage's 1.5 m, not the domain's 10 m
+    EXPECT_NEAR(s.preview.speedMax, std::sqrt(2 * 9.81 * 1.5), 1e-3);
     sphfx::Rasterizer view(320, 180, sphfx::previewCamera(s));
     float cx, cy, tx, ty, depth;
     ASSERT_TRUE(view.project({0.f, 1.f, 0.f}, cx, cy, depth));
