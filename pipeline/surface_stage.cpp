@@ -21,6 +21,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <tbb/parallel_for.h>
+
 #include <chrono>
 #include <fstream>
 
@@ -91,11 +93,18 @@ bool surfaceFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
 }
 
 namespace {
-/// The particles of one fluid (every array, in order).
+/// The positions and velocities (what the surfacer reads) of one fluid's
+/// particles, in order: a gather of the rows, not a copy of the frame per
+/// fluid.
 ParticleFrame fluidOnly(const ParticleFrame& p, uint8_t fluid) {
-    ParticleFrame q = p;
-    if (q.fluid.empty()) return fluid == 0 ? q : ParticleFrame{};
-    compactParticles(q, [&](std::size_t i) { return p.fluid[i] == fluid; });
+    ParticleFrame q;
+    const std::vector<uint32_t> rows =
+        rowsWhere(p.size(), [&](std::size_t i) { return (p.fluid.empty() ? 0 : p.fluid[i]) == fluid; });
+    for (auto [from, to] : {std::pair{&p.px, &q.px}, {&p.py, &q.py}, {&p.pz, &q.pz}, {&p.vx, &q.vx}, {&p.vy, &q.vy},
+                            {&p.vz, &q.vz}}) {
+        to->resize(rows.size());
+        tbb::parallel_for(std::size_t(0), rows.size(), [&](std::size_t k) { (*to)[k] = (*from)[rows[k]]; });
+    }
     return q;
 }
 } // namespace
