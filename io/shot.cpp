@@ -518,6 +518,7 @@ private:
             }
             e.seed = uint64_t(r_.integer(en, q, "seed", 1, 0, std::numeric_limits<int>::max()));
             if (e.shape == EmitterParams::Shape::Disc && e.rate > 0) warnDiscPacking(e, en, q);
+            refuseEmitterOutsideDomain(e, en, q);
             sim().scene.emitters.push_back(e);
             emitterWhere_.push_back({r_.where(en, q), q});
         }
@@ -552,6 +553,37 @@ private:
                         x.min[1], x.min[2], x.max[0], x.max[1], x.max[2]));
                 }
         }
+    }
+
+    /// An emitter's particles are born on its disc, in its box or on its
+    /// mesh: all of it inside the domain (a box emitter 10 m outside a closed
+    /// domain made the state non-finite in the second frame, and the error
+    /// advised a smaller cfl).
+    void refuseEmitterOutsideDomain(const EmitterParams& e, const YAML::Node& en, const std::string& q) {
+        const Box3& dom = sim().domain;
+        Box3 b{};
+        std::string what = "box";
+        if (e.shape == EmitterParams::Shape::Box) {
+            b = e.box;
+        } else if (e.shape == EmitterParams::Shape::Disc) {
+            what = "disc";
+            for (int a = 0; a < 3; ++a) {  // the disc's extent along each axis: r sqrt(1 - n_a^2)
+                const float ext = e.radius * std::sqrt(std::max(0.f, 1.f - e.normal[a] * e.normal[a]));
+                b.min[a] = e.center[a] - ext, b.max[a] = e.center[a] + ext;
+            }
+        } else {
+            what = "mesh";
+            for (int a = 0; a < 3; ++a) b.min[a] = HUGE_VALF, b.max[a] = -HUGE_VALF;
+            for (const auto& v : e.mesh->vertices)
+                for (int a = 0; a < 3; ++a) b.min[a] = std::min(b.min[a], v[a]), b.max[a] = std::max(b.max[a], v[a]);
+        }
+        const char* key = e.shape == EmitterParams::Shape::Box ? "box" : e.shape == EmitterParams::Shape::Disc ? "center" : "mesh";
+        for (int a = 0; a < 3; ++a)
+            if (b.min[a] < dom.min[a] || b.max[a] > dom.max[a])
+                r_.fail(en[key].IsDefined() ? en[key] : en, q + "." + key,
+                        fmt::format("the emitter's {} reaches outside the domain along {} (got [{}, {}], expected "
+                                    "within [{}, {}]): its particles would be born outside",
+                                    what, "xyz"[a], b.min[a], b.max[a], dom.min[a], dom.max[a]));
     }
 
     /// A disc whose velocity leaves it emits on its lattice (sim/scene.h):
@@ -978,6 +1010,8 @@ Box3 previewStage(const Shot& shot) {
     }
     if (!any) return dom;
     for (int a = 0; a < 3; ++a) b.min[a] = std::max(b.min[a], dom.min[a]), b.max[a] = std::min(b.max[a], dom.max[a]);
+    for (int a = 0; a < 3; ++a)
+        if (b.min[a] > b.max[a]) return dom;  // nothing of it inside the domain (an emitter outside, say)
     // fluid falls: down along gravity to the domain's wall there
     const float gl = std::sqrt(sim.gravity[0] * sim.gravity[0] + sim.gravity[1] * sim.gravity[1] +
                                sim.gravity[2] * sim.gravity[2]);

@@ -393,6 +393,28 @@ TEST(ShotScene, OverpackedDiscEmitterIsAWarning) {
     EXPECT_NE(slightly.warnings[0].find("at most 1050/s at this speed"), std::string::npos) << slightly.warnings[0];
 }
 
+// An emitter outside a closed domain made the state non-finite in the second
+// frame (the error advised a smaller cfl); refused up front, naming the key.
+// The domain is [0, 1] x [0, 1] x [0, 0.5].
+TEST(ShotScene, AnEmitterReachingOutsideTheDomainIsAnError) {
+    auto emitter = [](const std::string& e) { return sceneShot("", "    emitters:\n      - " + e + "\n"); };
+    const std::string box = sceneError(emitter("{shape: box, box: {min: [3, 0.5, 0.1], max: [3.1, 0.6, 0.2]}, rate: 100}"));
+    EXPECT_NE(box.find("fluids[0].emitters[0].box: the emitter's box reaches outside the domain along x (got [3, 3.1], "
+                       "expected within [0, 1])"),
+              std::string::npos)
+        << box;
+    // a disc whose rim crosses the wall (its centre inside): z 0.45 +- 0.1
+    const std::string disc = sceneError(emitter("{shape: disc, center: [0.5, 0.9, 0.45], normal: [0, -1, 0], radius: 0.1, "
+                                                "velocity: [0, -1, 0], rate: 100}"));
+    EXPECT_NE(disc.find("fluids[0].emitters[0].center: the emitter's disc reaches outside the domain along z"),
+              std::string::npos)
+        << disc;
+    // the same disc facing along z stays within the domain's z (its extent there is 0)
+    EXPECT_EQ(sceneError(emitter("{shape: disc, center: [0.5, 0.9, 0.45], normal: [0, 0, 1], radius: 0.1, "
+                                 "velocity: [0, 0, -1], rate: 100}")),
+              "");
+}
+
 TEST(ShotScene, AnEmitterInsideTheFluidIsAWarningNamingItsLine) {
     // An emitter in the pool emits where water already is: a 1 m/s jet
     // reached 11 m/s (WCSPH) and 38 m/s (DFSPH) in a probe (README). The
