@@ -573,9 +573,7 @@ private:
             }
         } else {
             what = "mesh";
-            for (int a = 0; a < 3; ++a) b.min[a] = HUGE_VALF, b.max[a] = -HUGE_VALF;
-            for (const auto& v : e.mesh->vertices)
-                for (int a = 0; a < 3; ++a) b.min[a] = std::min(b.min[a], v[a]), b.max[a] = std::max(b.max[a], v[a]);
+            b = boundsOf(*e.mesh);
         }
         const char* key = e.shape == EmitterParams::Shape::Box ? "box" : e.shape == EmitterParams::Shape::Disc ? "center" : "mesh";
         for (int a = 0; a < 3; ++a)
@@ -971,9 +969,7 @@ Box3 previewStage(const Shot& shot) {
             const float hi[3] = {c[0] + e.radius, c[1] + e.radius, c[2] + e.radius};
             addPoint(lo), addPoint(hi);
         } else if (e.mesh && !e.mesh->vertices.empty()) {
-            Box3 m{{HUGE_VALF, HUGE_VALF, HUGE_VALF}, {-HUGE_VALF, -HUGE_VALF, -HUGE_VALF}};
-            for (const auto& v : e.mesh->vertices)
-                for (int a = 0; a < 3; ++a) m.min[a] = std::min(m.min[a], v[a]), m.max[a] = std::max(m.max[a], v[a]);
+            const Box3 m = boundsOf(*e.mesh);
             addBox(m);
             for (int a = 0; a < 3; ++a) c[a] = 0.5f * (m.min[a] + m.max[a]);
         }
