@@ -424,7 +424,6 @@ private:
     void parseSources(const YAML::Node& f, const std::string& p, FluidParams& fp) {
         const YAML::Node src = r_.list(f, p, "sources");
         if (!src.IsDefined()) return;
-        const Box3& dom = sim().domain;
         for (std::size_t k = 0; k < src.size(); ++k) {
             const std::string sp = fmt::format("{}.sources[{}]", p, k);
             const YAML::Node sn = item(src, k, sp);
@@ -442,11 +441,7 @@ private:
                 fp.fills.push_back(meshFill(r_.block(sn, sp, "mesh"), sp + ".mesh"));
             } else {
                 const Box3 b = box(sn, sp, "box");
-                for (int a = 0; a < 3; ++a)
-                    if (b.min[a] < dom.min[a] || b.max[a] > dom.max[a])
-                        r_.fail(sn["box"], sp + ".box",
-                                fmt::format("box reaches outside the domain along {} (got [{}, {}], expected within [{}, {}])",
-                                            "xyz"[a], b.min[a], b.max[a], dom.min[a], dom.max[a]));
+                refuseOutsideDomain(b, sn["box"], sp + ".box", "box", "");
                 fp.boxSources.push_back(b);
             }
         }
@@ -560,7 +555,6 @@ private:
     /// domain made the state non-finite in the second frame, and the error
     /// advised a smaller cfl).
     void refuseEmitterOutsideDomain(const EmitterParams& e, const YAML::Node& en, const std::string& q) {
-        const Box3& dom = sim().domain;
         Box3 b{};
         std::string what = "box";
         if (e.shape == EmitterParams::Shape::Box) {
@@ -576,12 +570,20 @@ private:
             b = boundsOf(*e.mesh);
         }
         const char* key = e.shape == EmitterParams::Shape::Box ? "box" : e.shape == EmitterParams::Shape::Disc ? "center" : "mesh";
+        refuseOutsideDomain(b, en[key].IsDefined() ? en[key] : en, q + "." + key, "the emitter's " + what,
+                            ": its particles would be born outside");
+    }
+
+    /// `b` within the domain, else an error at `n`: "<what> reaches outside
+    /// the domain along x (got [..], expected within [..])<why>".
+    void refuseOutsideDomain(const Box3& b, const YAML::Node& n, const std::string& path, const std::string& what,
+                             const char* why) {
+        const Box3& dom = sim().domain;
         for (int a = 0; a < 3; ++a)
             if (b.min[a] < dom.min[a] || b.max[a] > dom.max[a])
-                r_.fail(en[key].IsDefined() ? en[key] : en, q + "." + key,
-                        fmt::format("the emitter's {} reaches outside the domain along {} (got [{}, {}], expected "
-                                    "within [{}, {}]): its particles would be born outside",
-                                    what, "xyz"[a], b.min[a], b.max[a], dom.min[a], dom.max[a]));
+                r_.fail(n, path,
+                        fmt::format("{} reaches outside the domain along {} (got [{}, {}], expected within [{}, {}]){}",
+                                    what, "xyz"[a], b.min[a], b.max[a], dom.min[a], dom.max[a], why));
     }
 
     /// A disc whose velocity leaves it emits on its lattice (sim/scene.h):
