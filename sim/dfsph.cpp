@@ -91,13 +91,14 @@ inline void forNear(const float* X, const float* Y, const float* Z, std::size_t 
     }
 }
 /// The candidates j < n (a multiple of 16) with keep[j] = 1 as entries
-/// {id[j], g[j]} in candidate order into out (room for n); returns how
+/// {id[j], g[j]} in candidate order into out and their r[j] into outR
+/// (room for n each); returns how
 /// many, and sets `images` if one of them is an image (kImage). With
 /// AVX-512 16 at a time (compress): read one by one right after the vector
 /// loop's stores, the flags stalled on store forwarding (a third of the
 /// density pass); else one at a time.
-inline std::size_t compactNear(const uint32_t* id, const float* g, const uint32_t* keep, std::size_t n, Near* out,
-                               bool& images) {
+inline std::size_t compactNear(const uint32_t* id, const float* g, const float* r, const uint32_t* keep,
+                               std::size_t n, Near* out, float* outR, bool& images) {
     std::size_t kept = 0;
 #if defined(__AVX512F__)
     static_assert(sizeof(Near) == 8);
@@ -113,6 +114,7 @@ inline std::size_t compactNear(const uint32_t* id, const float* g, const uint32_
         const __m512i gv = _mm512_maskz_compress_epi32(k, _mm512_castps_si512(_mm512_loadu_ps(g + j)));
         _mm512_storeu_si512(out + kept, _mm512_permutex2var_epi32(iv, lo, gv));
         _mm512_storeu_si512(out + kept + 8, _mm512_permutex2var_epi32(iv, hi, gv));
+        _mm512_storeu_ps(outR + kept, _mm512_maskz_compress_ps(k, _mm512_loadu_ps(r + j)));
         kept += std::size_t(std::popcount(unsigned(k)));
     }
     images = images || any != 0;
@@ -120,6 +122,7 @@ inline std::size_t compactNear(const uint32_t* id, const float* g, const uint32_
     uint32_t ids = 0;
     for (std::size_t j = 0; j < n; ++j) {
         out[kept] = {id[j], g[j]};
+        outR[kept] = r[j];
         ids |= id[j] & (0u - keep[j]);
         kept += keep[j];
     }
@@ -159,9 +162,13 @@ double DfsphSolver::solverBytes() const {
     std::size_t f = 0;
     for (const auto* a : {&alpha_, &rate_, &source_, &change_, &kappa_, &kappaV_, &anx_, &any_, &anz_}) f += a->capacity();
     std::size_t entries = 0;  // the recorded neighbours
-    for (const NearArena& a : arenas_) entries += a.fluid.capacity() + a.solid.capacity();
-    return f * 4.0 + near_.capacity() * double(sizeof(NearRange)) +
-           entries * double(sizeof(Near));
+    std::size_t distances = 0;
+    for (const NearArena& a : arenas_) {
+        entries += a.fluid.capacity() + a.solid.capacity();
+        distances += a.fluidR.capacity() + a.solidR.capacity();
+    }
+    return f * 4.0 + near_.capacity() * double(sizeof(NearRange)) + entries * double(sizeof(Near)) +
+           distances * 4.0;
 }
 
 template <class Body>
@@ -277,8 +284,10 @@ void DfsphSolver::forEachNear(Body&& body) {
             const NearArena& a = *arenaOf_[q.arena];
             const Near* f = a.fluid.data() + q.fluidBegin;
             const Near* b = a.solid.data() + q.solidBegin;
-            if (q.plain) body(std::true_type{}, uint32_t(i), f, uint32_t(q.fluidCount), b, q.solidCount);
-            else body(std::false_type{}, uint32_t(i), f, uint32_t(q.fluidCount), b, q.solidCount);
+            const float* fr = a.fluidR.data() + q.fluidBegin;
+            const float* br = a.solidR.data() + q.solidBegin;
+            if (q.plain) body(std::true_type{}, uint32_t(i), f, uint32_t(q.fluidCount), b, q.solidCount, fr, br);
+            else body(std::false_type{}, uint32_t(i), f, uint32_t(q.fluidCount), b, q.solidCount, fr, br);
         }
     });
 }
@@ -288,7 +297,7 @@ void DfsphSolver::densityPass() {
     for (auto* a : {&alpha_, &rate_}) a->resize(n);
     // Record every neighbour (the later passes of the substep and every
     // Jacobi iteration read these instead of gathering again).
-    for (NearArena& a : arenas_) a.fluid.clear(), a.solid.clear();
+    for (NearArena& a : arenas_) a.fluid.clear(), a.solid.clear(), a.fluidR.clear(), a.solidR.clear();
     near_.assign(n, NearRange{});
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const CubicKernel k = kern_;
@@ -297,11 +306,13 @@ void DfsphSolver::densityPass() {
         if (arena.id == UINT32_MAX) arena.id = arenaCount_++;
         // Room for every candidate, grown by an eighth (not doubled: the
         // lists are most of DFSPH's memory, and capacity is kept).
-        auto room = [](std::vector<Near>& v, std::size_t more) {
+        auto room = [](auto& v, std::size_t more) {
             if (v.capacity() - v.size() < more) v.reserve(v.size() + std::max(more, v.size() / 8));
         };
         room(arena.fluid, c.n);
         room(arena.solid, c.nb);
+        room(arena.fluidR, c.n);
+        room(arena.solidR, c.nb);
         NearRange& range = near_[i];
         range.arena = arena.id;
         range.fluidBegin = uint32_t(arena.fluid.size());
@@ -318,6 +329,7 @@ void DfsphSolver::densityPass() {
             const float *X = c.x.data(), *Y = c.y.data(), *Z = c.z.data(), *M = c.m.data();
             const float *U = c.q0.data(), *V = c.q1.data(), *W = c.q2.data();
             float* G = c.g.data();  // the cell's scratch (this thread's)
+            float* R = c.r.data();
             uint32_t* in = c.keep.data();
             const float h2 = k.h2, invH = k.invH, coef = k.coef, gradCoef = k.gradCoef;
 #pragma omp simd reduction(+ : rho, gx, gy, gz, g2, div)
@@ -335,6 +347,7 @@ void DfsphSolver::densityPass() {
                 const float dq = q <= 0.5f ? q * (3.f * q - 2.f) : -(1.f - q) * (1.f - q);
                 const float d = support && r > 0.f ? gradCoef * dq / r : 0.f;
                 G[j] = d;
+                R[j] = r;
                 in[j] = within ? 1u : 0u;
                 const float m = M[j];
                 rho += m * w;
@@ -347,8 +360,10 @@ void DfsphSolver::densityPass() {
             }
         }
         bool images = false;
-        const std::size_t kept = compactNear(c.id.data(), c.g.data(), c.keep.data(), c.n, c.near.data(), images);
+        const std::size_t kept =
+            compactNear(c.id.data(), c.g.data(), c.r.data(), c.keep.data(), c.n, c.near.data(), c.nearR.data(), images);
         arena.fluid.insert(arena.fluid.end(), c.near.begin(), c.near.begin() + std::ptrdiff_t(kept));
+        arena.fluidR.insert(arena.fluidR.end(), c.nearR.begin(), c.nearR.begin() + std::ptrdiff_t(kept));
         const float rho0 = restDensity_[fi];
         float bx = 0, by = 0, bz = 0;
         solidNear(c, xi, yi, zi, k.h2, [&](std::size_t j, float dx, float dy, float dz, float r) {
@@ -356,6 +371,7 @@ void DfsphSolver::densityPass() {
             rho += V * k.W(r);
             const float d = k.dWdrOverR(r);
             arena.solid.push_back({c.bid[j], d});
+            arena.solidR.push_back(r);
             const float wx = d * dx, wy = d * dy, wz = d * dz;
             bx += V * wx;
             by += V * wy;
@@ -387,6 +403,8 @@ void DfsphSolver::densityPass() {
         // is given back.
         for (auto* v : {&a.fluid, &a.solid})
             if (v->capacity() > v->size() + v->size() / 4 + 4096) v->shrink_to_fit();
+        for (auto* v : {&a.fluidR, &a.solidR})
+            if (v->capacity() > v->size() + v->size() / 4 + 4096) v->shrink_to_fit();
         arenaOf_[a.id] = &a;
     }
     exchangeHalo({&p_.density});  // several ranks: neighbours read it (viscosity, XSPH)
@@ -408,7 +426,8 @@ void DfsphSolver::computeDensity() {
 void DfsphSolver::ratePass() {
     const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     const Neighbour nb(*this);
-    forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+    forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns, const float*,
+                    const float*) {
         constexpr bool kPlain = decltype(plain)::value;
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
@@ -446,18 +465,17 @@ void DfsphSolver::nonPressurePass() {
         // (The same kernel radius as the cubic spline's: the recorded neighbours.)
         const float h = visc_.h, cV = visc_.viscLapCoef;
         const Neighbour nb(*this);
-        forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+        forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns,
+                        const float* fr, const float* br) {
             constexpr bool kPlain = decltype(plain)::value;
             const int fi = fl ? fl[i] : 0;
             const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
-            const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
             const float mui = viscosity_[fi];
             const Sum3 sum = interleavedSum<Sum3>(nf, [&](uint32_t u) {
                 const Near& e = f[u];
                 const Neighbour::At j = nb.template at<kPlain>(e.j);
-                const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
                 const int fj = kPlain ? 0 : nb.fluid(j);
-                const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
+                const float r = fr[u];
                 const float muij = multi ? 0.5f * (mui + viscosity_[fj]) : mui;
                 const float fv = muij * (mass_[fj] / p_.density[j.s]) * cV * (h - r);
                 return Sum3{fv * (j.f->vx[j.q] - vxi), fv * (j.f->vy[j.q] - vyi), fv * (j.f->vz[j.q] - vzi)};
@@ -465,8 +483,7 @@ void DfsphSolver::nonPressurePass() {
             float sx = sum.x, sy = sum.y, sz = sum.z;
             for (uint32_t u = 0; u < ns; ++u) {
                 const Near& e = b[u];
-                const auto [dx, dy, dz] = nb.solidOffset(e.j, xi, yi, zi);
-                const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
+                const float r = br[u];
                 const float fv = mui * nb.volume(e.j) * cV * (h - r);
                 sx += fv * (b_.vx[e.j] - vxi);
                 sy += fv * (b_.vy[e.j] - vyi);
@@ -491,17 +508,16 @@ void DfsphSolver::xsphPass(float eps) {
     // of m v holds. Increments into anx_ (consumed) first: a Jacobi update.
     const CubicKernel k = kern_;
     const Neighbour nb(*this);
-    forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near*, uint32_t) {
+    forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near*, uint32_t, const float* fr,
+                    const float*) {
         constexpr bool kPlain = decltype(plain)::value;
         const float vxi = p_.vx[i], vyi = p_.vy[i], vzi = p_.vz[i];
-        const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
         const float rhoi = p_.density[i];
         const Sum3 sum = interleavedSum<Sum3>(nf, [&](uint32_t u) {
             const Near& e = f[u];
             const Neighbour::At j = nb.template at<kPlain>(e.j);
-            const auto [dx, dy, dz] = nb.offset(j, xi, yi, zi);
             const float m = nb.template mass<kPlain>(j);
-            const float r = std::sqrt(dx * dx + dy * dy + dz * dz);
+            const float r = fr[u];
             const float w = 2.f * m / (rhoi + p_.density[j.s]) * k.W(r);
             return Sum3{w * (j.f->vx[j.q] - vxi), w * (j.f->vy[j.q] - vyi), w * (j.f->vz[j.q] - vzi)};
         });
@@ -547,7 +563,8 @@ void DfsphSolver::accelPass(std::vector<float>& kappa, bool densitySolve) {
     }
     const Neighbour nb(*this);
     const float* bp = b_.p.empty() ? nullptr : b_.p.data();
-    forEachNear([&](auto plain, uint32_t i, const Near* fn, uint32_t nf, const Near* b, uint32_t ns) {
+    forEachNear([&](auto plain, uint32_t i, const Near* fn, uint32_t nf, const Near* b, uint32_t ns, const float*,
+                    const float*) {
         constexpr bool kPlain = decltype(plain)::value;
         const float ki = kappa[i];
         const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];
@@ -622,7 +639,8 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
             });
         } else {
             accelPass(kappa, densitySolve);
-            forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns) {
+            forEachNear([&](auto plain, uint32_t i, const Near* f, uint32_t nf, const Near* b, uint32_t ns,
+                            const float*, const float*) {
                 constexpr bool kPlain = decltype(plain)::value;
                 const float axi = ax_[i], ayi = ay_[i], azi = az_[i];
                 const float xi = p_.px[i], yi = p_.py[i], zi = p_.pz[i];

@@ -134,9 +134,10 @@ struct Cand {
     std::vector<uint32_t> id;  // the candidate: a particle's index, or kImage | an image's
     // Per candidate, the density pass's scratch (written while the cell's
     // candidates are read as const): dW/dr / r (0 beyond h), 1 if within h.
-    mutable std::vector<float> g;
+    mutable std::vector<float> g, r;  // r: |x_i - x_j| (any value beyond h)
     mutable std::vector<uint32_t> keep;
     mutable std::vector<Near> near;  // one particle's entries before they are appended to its arena
+    mutable std::vector<float> nearR;  // and their distances
     std::size_t n = 0;
     std::vector<float> bx, by, bz, bv, bq0, bq1, bq2;
     std::vector<uint32_t> bid;  // the sample's index
@@ -144,7 +145,7 @@ struct Cand {
     void clear() { n = nb = 0; }
     void reserve(std::size_t c) {
         if (x.size() < c) {
-            for (auto* a : {&x, &y, &z, &m, &q0, &q1, &q2, &g}) a->resize(2 * c);
+            for (auto* a : {&x, &y, &z, &m, &q0, &q1, &q2, &g, &r, &nearR}) a->resize(2 * c);
             id.resize(2 * c);
             keep.resize(2 * c);
             near.resize(2 * c);
@@ -180,6 +181,7 @@ constexpr uint32_t kImage = 0x80000000u;
 /// The neighbours one thread recorded in a density pass, particle after particle.
 struct NearArena {
     std::vector<Near> fluid, solid;
+    std::vector<float> fluidR, solidR;  // |x_i - x_j| of each entry (the viscosity and XSPH kernels)
     uint32_t id = UINT32_MAX;  // index into DfsphSolver::arenaOf_
 };
 /// Where a particle's neighbours are: arena, first entries and counts
