@@ -72,8 +72,9 @@
 ///
 /// Neighbour lists. Positions do not move between the sort and the end of
 /// the density solve, so the density pass records each particle's
-/// neighbours within h (who and dW/dr / r; 8 bytes each, ~35 per
-/// particle: ~0.3 KB) and every later pass of the substep and every Jacobi
+/// neighbours within h (who and dW/dr / r, 8 bytes each, and the
+/// distance in an array of its own, which the viscosity and XSPH read
+/// instead of a square root; ~35 per particle: ~0.4 KB) and every later pass of the substep and every Jacobi
 /// iteration reads them instead of gathering the ~27 cells again. The
 /// density pass itself runs one vector loop over all of a cell's ~125
 /// fluid candidates (padded to whole vectors, a term beyond h an exact

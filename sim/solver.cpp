@@ -35,15 +35,16 @@ const std::vector<SolverMethod>& solverMethods() {
         // 16k particles: 75.6; the benches 67-81).
         {"wcsph", "weakly compressible SPH (Mueller et al. 2003): p = k (rho - rho0), explicit", &create<WcsphSolver>,
          85, 0.4, true, &WcsphSolver::restStep, &wcsphDescribe},
-        // ... --method dfsph (10k, 60k, 1M particles): 408-421 bytes, most of
-        // it the recorded neighbours (~40 of 8 bytes each, dfsph.h); the
-        // test's 16k-particle dam break 402.
+        // ... --method dfsph (10k, 60k, 1M particles): 519-547 bytes, most of
+        // it the recorded neighbours (~40 of 12 bytes each: who, dW/dr / r
+        // and the distance, dfsph.h); the test's 16k-particle dam break 505
+        // (408-421 and 402 with 8-byte entries, counted as 460).
         {"dfsph",
          "divergence-free SPH (Bender & Koschier 2015): pressure solved to max_density_error, steps from the flow "
          "speed",
          // cfl 0.1, measured against 0.2 in configs/studies/solvers_*.yaml
          // (README): its largest compression 1.4-5.7x lower in all 8 pairs.
-         &create<DfsphSolver>, 460, 0.1, false, &DfsphSolver::restStep, &dfsphDescribe},
+         &create<DfsphSolver>, 600, 0.1, false, &DfsphSolver::restStep, &dfsphDescribe},
     };
     return methods;
 }
