@@ -856,6 +856,7 @@ private:
         out.surfaceLog = r_.string(o, "outputs", "surface_log", out.surfaceLog);
         out.preview = r_.string(o, "outputs", "preview", out.preview);
         out.previewLog = r_.string(o, "outputs", "preview_log", out.previewLog);
+        out.points = r_.string(o, "outputs", "points", out.points);
         for (const char* key : {"particles", "mesh", "volume", "preview"}) {
             const std::string k = key;
             const std::string& pat =
@@ -865,6 +866,13 @@ private:
                         fmt::format("pattern has no frame token, every frame would overwrite one file (got '{}', expected "
                                     "e.g. name.$F4.ext or name.####.ext)", pat));
         }
+        if (o["points"] && !hasFrameToken(out.points))
+            r_.fail(o["points"], "outputs.points",
+                    fmt::format("pattern has no frame token, every frame would overwrite one file (got '{}', expected "
+                                "e.g. points/points.$F4.ply)", out.points));
+        if (o["points"] && fs::path(out.points).extension() != ".ply")
+            r_.fail(o["points"], "outputs.points",
+                    fmt::format("point clouds are PLY files (got '{}', expected a name ending in .ply)", out.points));
         if (fs::path(out.preview).extension() != ".png")
             r_.fail(o["preview"] ? o["preview"] : o, "outputs.preview",
                     fmt::format("previews are PNG images (got '{}', expected a name ending in .png)", out.preview));
@@ -1071,6 +1079,9 @@ fs::path Shot::volumePath(int frame, const std::string& part) const {
 fs::path Shot::surfaceLogPath() const { return outputDir / outputs.surfaceLog; }
 fs::path Shot::previewPath(int frame) const { return outputDir / expandFramePattern(outputs.preview, frame); }
 fs::path Shot::previewLogPath() const { return outputDir / outputs.previewLog; }
+fs::path Shot::pointsPath(int frame) const {
+    return outputs.points.empty() ? fs::path() : outputDir / expandFramePattern(outputs.points, frame);
+}
 
 std::string Shot::keysText(Affects a) const {
     std::string s;

@@ -27,6 +27,7 @@ struct ShotOutputs {
     std::string surfaceLog = "logs/surface.jsonl";
     std::string preview = "preview/preview.$F4.png";    ///< per-frame preview image
     std::string previewLog = "logs/preview.jsonl";
+    std::string points;  ///< per-frame PLY point cloud pattern; empty: none
 };
 
 /// The `preview:` block, resolved.
@@ -115,6 +116,9 @@ struct Shot {
     std::filesystem::path volumePath(int frame, const std::string& part = "") const;
     std::filesystem::path surfaceLogPath() const;
     std::filesystem::path previewPath(int frame) const;
+    /// The frame's PLY point cloud (`outputs.points`), or empty when the
+    /// shot asks for none.
+    std::filesystem::path pointsPath(int frame) const;
     std::filesystem::path previewLogPath() const;
 };
 

@@ -236,6 +236,9 @@ std::vector<KeySpec> buildShotKeys() {
         "density fog and level set per frame");
     add("outputs.preview", V, "pattern", "with a frame token; .png", "preview/preview.$F4.png", Names,
         "preview/p.$F4.png", "preview image per frame (contact sheet and mp4 beside it)");
+    add("outputs.points", V, "pattern", "with a frame token; .ply", "none", Names, "points/points.$F4.ply",
+        "every particle per frame as a PLY point cloud (x y z vx vy vz density pressure id ...), written by the "
+        "surfacing stage: Blender imports it, where it cannot read the cache's VDB points");
     add("outputs.log", V, "path", "", "logs/sim.jsonl", None, "logs/other.jsonl", "simulation log (JSON lines)");
     add("outputs.surface_log", V, "path", "", "logs/surface.jsonl", None, "logs/s2.jsonl", "surfacing log");
     add("outputs.preview_log", V, "path", "", "logs/preview.jsonl", None, "logs/p2.jsonl", "preview log");

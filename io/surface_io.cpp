@@ -5,7 +5,10 @@
 #include "vdb_uuid.h"
 #include "surfacer.h"
 
+#include <algorithm>
 #include <bit>
+#include <cmath>
+#include <cstring>
 #include <cstdint>
 #include <cstdio>
 #include <charconv>
@@ -268,6 +271,145 @@ void writeSurfaceVdb(const fs::path& path, const SurfaceResult& r, const Surface
         file.close();
         stampContentUuid(tmp);
     });
+}
+
+
+namespace {
+/// One per-vertex property of the points PLY.
+struct PointColumn {
+    const char* name;
+    const char* type;  // PLY type: float, int, uchar
+    std::size_t bytes;
+};
+/// The columns of a frame, in file order (writePointsPly).
+std::vector<PointColumn> pointColumns(const ParticleFrame& p) {
+    std::vector<PointColumn> c;
+    for (const char* n : {"x", "y", "z", "vx", "vy", "vz", "density"}) c.push_back({n, "float", 4});
+    if (!p.pressure.empty()) c.push_back({"pressure", "float", 4});
+    c.push_back({"id", "int", 4});
+    if (!p.fluid.empty()) c.push_back({"fluid", "uchar", 1});
+    if (!p.death.empty()) c.push_back({"life_left", "float", 4});
+    return c;
+}
+} // namespace
+
+void writePointsPly(const fs::path& path, const ParticleFrame& p, const SurfaceMetadata& meta) {
+    static_assert(std::endian::native == std::endian::little, "writePointsPly writes the host's float and int bytes");
+    if (p.size() > std::size_t(std::numeric_limits<int32_t>::max()))
+        throw IoError(fmt::format("{}: {} particles, more than a PLY vertex count holds here", path.string(), p.size()));
+    const std::vector<PointColumn> cols = pointColumns(p);
+    std::string header = fmt::format("ply\nformat binary_little_endian 1.0\ncomment sphfx points: frame {} time {} source {}\n"
+                                     "element vertex {}\n",
+                                     meta.frame, meta.timeSeconds, meta.sourceCache, p.size());
+    std::size_t row = 0;
+    for (const PointColumn& c : cols) {
+        header += fmt::format("property {} {}\n", c.type, c.name);
+        row += c.bytes;
+    }
+    header += "end_header\n";
+    const double t = meta.timeSeconds;  // life_left as the cache computes it
+    writeFileAtomically(path, [&](const fs::path& tmp) {
+        std::FILE* f = std::fopen(tmp.c_str(), "wb");
+        if (!f) throw IoError(fmt::format("{}: cannot create", tmp.string()));
+        auto write = [&](const void* data, std::size_t n) {
+            if (std::fwrite(data, 1, n, f) != n) {
+                std::fclose(f);
+                throw IoError(fmt::format("{}: write failed (disk full?)", tmp.string()));
+            }
+        };
+        write(header.data(), header.size());
+        // Rows in blocks of 64k particles, each block filled in parallel.
+        constexpr std::size_t kBlock = 1 << 16;
+        std::vector<char> buf(kBlock * row);
+        for (std::size_t b = 0; b < p.size(); b += kBlock) {
+            const std::size_t e = std::min(p.size(), b + kBlock);
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(b, e, 4096), [&](const auto& r) {
+                for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                    char* o = buf.data() + (i - b) * row;
+                    auto put = [&](const auto v) {
+                        std::memcpy(o, &v, sizeof v);
+                        o += sizeof v;
+                    };
+                    for (const float v : {p.px[i], p.py[i], p.pz[i], p.vx[i], p.vy[i], p.vz[i], p.density[i]}) put(v);
+                    if (!p.pressure.empty()) put(p.pressure[i]);
+                    put(int32_t(p.id[i]));
+                    if (!p.fluid.empty()) put(p.fluid[i]);
+                    if (!p.death.empty()) put(std::isinf(p.death[i]) ? -1.f : float(p.death[i] - t));
+                }
+            });
+            write(buf.data(), (e - b) * row);
+        }
+        if (std::fclose(f) != 0) throw IoError(fmt::format("{}: close failed", tmp.string()));
+    });
+}
+
+ParticleFrame readPointsPly(const fs::path& path, double* timeSeconds) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw IoError(fmt::format("{}: cannot open points", path.string()));
+    auto bad = [&](const std::string& what) {
+        throw IoError(fmt::format("{}: not an sphfx PLY point file ({})", path.string(), what));
+    };
+    std::string line;
+    std::size_t n = 0;
+    bool binary = false, vertex = false;
+    double time = 0;
+    std::vector<std::pair<std::string, std::string>> props;  // type, name
+    while (std::getline(in, line) && line != "end_header") {
+        if (line == "format binary_little_endian 1.0") binary = true;
+        else if (line.rfind("comment sphfx points: ", 0) == 0) {
+            const auto at = line.find(" time ");
+            if (at != std::string::npos) time = std::strtod(line.c_str() + at + 6, nullptr);
+        } else if (line.rfind("element vertex ", 0) == 0) n = std::stoul(line.substr(15)), vertex = true;
+        else if (line.rfind("element ", 0) == 0) bad("an element other than vertex");
+        else if (line.rfind("property ", 0) == 0) {
+            const auto sp = line.find(' ', 9);
+            if (sp == std::string::npos) bad("header");
+            props.emplace_back(line.substr(9, sp - 9), line.substr(sp + 1));
+        }
+    }
+    if (!in || !binary || !vertex) bad("header");
+    ParticleFrame p;
+    if (!props.empty() && std::any_of(props.begin(), props.end(), [](const auto& q) { return q.second == "pressure"; }))
+        p.pressure.resize(n);
+    const bool fluid = std::any_of(props.begin(), props.end(), [](const auto& q) { return q.second == "fluid"; });
+    const bool life = std::any_of(props.begin(), props.end(), [](const auto& q) { return q.second == "life_left"; });
+    if (fluid) p.fluid.resize(n);
+    if (life) p.death.resize(n);
+    for (auto* a : {&p.px, &p.py, &p.pz, &p.vx, &p.vy, &p.vz, &p.density}) a->resize(n);
+    p.id.resize(n);
+    const std::vector<PointColumn> want = pointColumns(p);
+    if (want.size() != props.size()) bad("properties");
+    std::size_t row = 0;
+    for (std::size_t k = 0; k < want.size(); ++k) {
+        if (props[k].first != want[k].type || props[k].second != want[k].name) bad("property " + props[k].second);
+        row += want[k].bytes;
+    }
+    const auto body = std::uintmax_t(fs::file_size(path)) - std::uintmax_t(in.tellg());
+    if (double(n) * double(row) != double(body)) bad(fmt::format("{} bytes of rows, expected {}", body, n * row));
+    std::vector<char> r(row);
+    for (std::size_t i = 0; i < n; ++i) {
+        in.read(r.data(), std::streamsize(row));
+        const char* o = r.data();
+        auto get = [&](auto& v) {
+            std::memcpy(&v, o, sizeof v);
+            o += sizeof v;
+        };
+        for (auto* a : {&p.px, &p.py, &p.pz, &p.vx, &p.vy, &p.vz, &p.density}) get((*a)[i]);
+        if (!p.pressure.empty()) get(p.pressure[i]);
+        int32_t id;
+        get(id);
+        p.id[i] = uint32_t(id);
+        if (fluid) get(p.fluid[i]);
+        if (life) {
+            float left;
+            get(left);
+            p.death[i] = left < 0.f ? std::numeric_limits<float>::infinity() : float(time + left);
+        }
+    }
+    if (!in) bad("truncated");
+    if (timeSeconds) *timeSeconds = time;
+    p.timeSeconds = time;
+    return p;
 }
 
 } // namespace sphfx

@@ -5,6 +5,7 @@
 #pragma once
 
 #include "mesh.h"
+#include "particles.h"
 
 #include <filesystem>
 #include <string>
@@ -33,5 +34,17 @@ TriangleMesh readMesh(const std::filesystem::path& path);
 /// Mesh file formats writeMesh knows, by extension.
 bool isMeshExtension(const std::string& ext);
 void writeSurfaceVdb(const std::filesystem::path& path, const SurfaceResult& r, const SurfaceMetadata& meta);
+
+/// Every particle of a frame as a binary little-endian PLY point cloud (a
+/// vertex element, no faces: Blender imports it as points with attributes,
+/// where it cannot read the cache's VDB points), in the frame's order:
+/// float x y z, vx vy vz [m/s], density [kg/m^3], pressure [Pa] (when the
+/// frame has it), int id, then uchar fluid (several fluids) and float
+/// life_left [s, -1 never] (an emitter with a lifetime) when the frame has
+/// them; meta.timeSeconds is the frame's time (life_left = death - t).
+void writePointsPly(const std::filesystem::path& path, const ParticleFrame& p, const SurfaceMetadata& meta);
+/// Read back what writePointsPly wrote (death from life_left and the time in
+/// its header); IoError naming the file when it is not in that form.
+ParticleFrame readPointsPly(const std::filesystem::path& path, double* timeSeconds = nullptr);
 
 } // namespace sphfx

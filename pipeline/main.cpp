@@ -197,6 +197,8 @@ int runCheck(const Common& c) {
         fmt::print("mesh / volume   {} / {}{}\n", shot.meshPath(shot.firstFrame(), part).string(),
                    shot.volumePath(shot.firstFrame(), part).string(),
                    part.empty() ? "" : fmt::format(" (fluid '{}')", part));
+    if (!shot.outputs.points.empty())
+        fmt::print("points          {} (PLY, written with the surfaces)\n", shot.pointsPath(shot.firstFrame()).string());
     fmt::print("log             {}\n", shot.logPath().string());
     if (s.particles == 0 && s.emittedMax == 0) fmt::print("warning: the shot has no particles\n");
     for (const auto& w : shot.warnings) fmt::print("warning: {}\n", w);
@@ -313,6 +315,7 @@ int runStatus(const Common& c, bool asJson) {
                 bad = surfaceFrameFailed(shot, f);
                 for (const std::string& part : shot.surfaceParts())
                     exists = exists || fs::exists(shot.meshPath(f, part)) || fs::exists(shot.volumePath(f, part));
+                exists = exists || (!shot.outputs.points.empty() && fs::exists(shot.pointsPath(f)));
             } else {
                 ok = previewFrameUpToDate(shot, f, prevHash);
                 exists = fs::exists(shot.previewPath(f));

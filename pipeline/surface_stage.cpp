@@ -67,29 +67,49 @@ uint64_t surfaceParamsHash(const Shot& shot) {
 
 bool surfaceFrameFailed(const Shot& shot, int f) { return fs::exists(failedPath(shot, f)); }
 
-bool surfaceFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
+namespace {
+/// What of a frame's surfacing outputs is up to date: the meshes and volumes
+/// (from this cache with these parameters), and the point cloud
+/// (outputs.points: from this cache; true when the shot asks for none).
+/// `manifest` gets the frame's manifest when it could be read.
+struct SurfaceFrameState {
+    bool surfaces = false, points = false;
+};
+SurfaceFrameState surfaceFrameState(const Shot& shot, int f, uint64_t paramsHash, json* manifest = nullptr) {
+    SurfaceFrameState st;
     const fs::path m = manifestPath(shot, f);
-    if (!fs::exists(m) || !fs::exists(shot.particlePath(f))) return false;
-    const std::vector<std::string> parts = shot.surfaceParts();
-    for (const std::string& part : parts)
-        if (!fs::exists(shot.meshPath(f, part)) || !fs::exists(shot.volumePath(f, part))) return false;
+    if (!fs::exists(m) || !fs::exists(shot.particlePath(f))) return st;
     try {
         std::ifstream in(m);
         const json j = json::parse(in);
-        if (j.at("params_hash").get<std::string>() != hex64(paramsHash) ||
-            j.at("input_hash").get<std::string>() != hex64(hashFile(shot.particlePath(f))))
-            return false;
+        if (j.at("input_hash").get<std::string>() != hex64(hashFile(shot.particlePath(f)))) return st;
+        const fs::path points = shot.pointsPath(f);
+        st.points = points.empty() || (j.contains("points") && fs::exists(points) &&
+                                       j["points"].at("file").get<std::string>() == points.string() &&
+                                       j["points"].at("hash").get<std::string>() == hex64(hashFile(points)));
+        if (manifest) *manifest = j;
+        const std::vector<std::string> parts = shot.surfaceParts();
+        for (const std::string& part : parts)
+            if (!fs::exists(shot.meshPath(f, part)) || !fs::exists(shot.volumePath(f, part))) return st;
+        if (j.at("params_hash").get<std::string>() != hex64(paramsHash)) return st;
         const json& written = j.at("parts");
-        if (written.size() != parts.size()) return false;
+        if (written.size() != parts.size()) return st;
         for (std::size_t k = 0; k < parts.size(); ++k)
             if (written[k].at("name").get<std::string>() != parts[k] ||
                 written[k].at("mesh_hash").get<std::string>() != hex64(hashFile(shot.meshPath(f, parts[k]))) ||
                 written[k].at("volume_hash").get<std::string>() != hex64(hashFile(shot.volumePath(f, parts[k]))))
-                return false;
-        return true;
+                return st;
+        st.surfaces = true;
     } catch (const std::exception&) {
-        return false;
+        st = {};
     }
+    return st;
+}
+} // namespace
+
+bool surfaceFrameUpToDate(const Shot& shot, int f, uint64_t paramsHash) {
+    const SurfaceFrameState st = surfaceFrameState(shot, f, paramsHash);
+    return st.surfaces && st.points;
 }
 
 namespace {
@@ -118,6 +138,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
     for (const fs::path& dir : {shot.meshPath(shot.firstFrame()).parent_path(),
                                 shot.volumePath(shot.firstFrame()).parent_path(), manifestPath(shot, 0).parent_path()})
         removeStaleTemporaries(dir);
+    if (!shot.outputs.points.empty()) removeStaleTemporaries(shot.pointsPath(shot.firstFrame()).parent_path());
 
     fs::create_directories(shot.surfaceLogPath().parent_path());
     std::ofstream log(shot.surfaceLogPath(), std::ios::app);
@@ -144,9 +165,14 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
     SurfaceStageResult res;
     for (int f : frames) {
         throwIfInterrupted(f);
-        if (!opt.force && surfaceFrameUpToDate(shot, f, paramsHash)) {
-            ++res.framesUpToDate;
-            continue;
+        SurfaceFrameState st;
+        json previous;  // the frame's manifest, when only its point cloud is to be written
+        if (!opt.force) {
+            st = surfaceFrameState(shot, f, paramsHash, &previous);
+            if (st.surfaces && st.points) {
+                ++res.framesUpToDate;
+                continue;
+            }
         }
         const FileLock lock(manifestPath(shot, f).string() + ".lock");
         if (!lock.held()) {
@@ -161,6 +187,41 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         CacheMetadata cm;
         const ParticleFrame p = readParticleCache(cache, &cm);
         const double readSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
+        const fs::path points = shot.pointsPath(f);
+        auto writePoints = [&]() -> json {
+            const auto tw = std::chrono::steady_clock::now();
+            try {
+                writePointsPly(points, p, SurfaceMetadata{f, cm.timeSeconds, cache.string()});
+            } catch (const IoError& e) {
+                writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
+                throw;
+            }
+            return {{"file", points.string()},
+                    {"hash", hex64(hashFile(points))},
+                    {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count()}};
+        };
+        if (st.surfaces) {
+            // Meshes and volumes are up to date (outputs.points added to a
+            // surfaced shot, or its file removed): only the point cloud.
+            json written = writePoints();
+            const double seconds = written["seconds"].get<double>();
+            written.erase("seconds");
+            previous["points"] = written;
+            writeTextAtomically(manifestPath(shot, f), previous.dump(2));
+            ++res.framesWritten;
+            appendFrameRecord(log, shot.surfaceLogPath(), f,
+                              json{{"type", "frame"},
+                                   {"frame", f},
+                                   {"particles", p.size()},
+                                   {"points_only", true},
+                                   {"points", points.string()},
+                                   {"seconds", {{"read", readSeconds}, {"write", seconds}}},
+                                   {"peak_rss_mib", peakRssBytes() / kMiB}}
+                                  .dump(),
+                              opt.verbose);
+            progress.update(res.framesWritten, fmt::format("frame {} | {} particles | points only", f, p.size()));
+            continue;
+        }
         // One surface of all the fluid, or with several fluids one per fluid
         // (Shot::surfaceParts): each from its own particles only, so oil and
         // water meet at an interface each mesh has.
@@ -201,14 +262,20 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
             timings.levelSet += r.timings.levelSet;
             timings.mesh += r.timings.mesh;
         }
-        writeTextAtomically(manifestPath(shot, f), json{{"stage", "surface"},
-                                                        {"frame", f},
-                                                        {"version", kSphfxVersion},
-                                                        {"params_hash", hex64(paramsHash)},
-                                                        {"input", cache.string()},
-                                                        {"input_hash", hex64(hashFile(cache))},
-                                                        {"parts", partsWritten}}
-                                                       .dump(2));
+        json manifest = {{"stage", "surface"},
+                         {"frame", f},
+                         {"version", kSphfxVersion},
+                         {"params_hash", hex64(paramsHash)},
+                         {"input", cache.string()},
+                         {"input_hash", hex64(hashFile(cache))},
+                         {"parts", partsWritten}};
+        if (!points.empty()) {
+            json written = writePoints();
+            writeSeconds += written["seconds"].get<double>();
+            written.erase("seconds");
+            manifest["points"] = written;
+        }
+        writeTextAtomically(manifestPath(shot, f), manifest.dump(2));
         std::error_code ec;
         fs::remove(failedPath(shot, f), ec);
         ++res.framesWritten;
@@ -226,6 +293,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                     {"peak_rss_mib", peakRssBytes() / kMiB},
                     {"mesh", shot.meshPath(f, parts[0]).string()},
                     {"volume", shot.volumePath(f, parts[0]).string()}};
+        if (!points.empty()) rec["points"] = points.string();
         if (parts.size() > 1) rec["fluids"] = partRecords;  // the filter figures below: the last fluid's
         if (sp.smoothingIterations > 0 || sp.offset != 0.f)  // what the filters did to the volume
             rec["filtering"] = {{"volume_before_m3", r.filtering.volumeBefore},

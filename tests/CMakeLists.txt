@@ -43,7 +43,7 @@ find_package(CGAL REQUIRED)
 sphfx_test(test_surface surface/test_surface.cpp)
 target_link_libraries(test_surface PRIVATE sphfx_surface CGAL::CGAL)
 sphfx_test(test_surface_io surface/test_surface_io.cpp)
-target_link_libraries(test_surface_io PRIVATE sphfx_surface OpenVDB::openvdb)
+target_link_libraries(test_surface_io PRIVATE sphfx_surface OpenVDB::openvdb assimp::assimp)
 if(SPHFX_SANITIZE)
   # OpenVDB templates instantiated in the test itself: 110 s to compile at
   # -O1 under the sanitizers; it runs in ~1 s. (test_surface.cpp at -O0 was

@@ -174,7 +174,8 @@ TEST(ShotKeys, WalkingTheTableEveryKeyInvalidatesExactlyItsStages) {
         const bool prevStale = previewParamsHash(changed) != prevRef;
         const bool namesMoved = changed.particlePath(2) != ref.particlePath(2) ||
                                 changed.meshPath(2) != ref.meshPath(2) || changed.volumePath(2) != ref.volumePath(2) ||
-                                changed.previewPath(2) != ref.previewPath(2);
+                                changed.previewPath(2) != ref.previewPath(2) ||
+                                changed.pointsPath(2) != ref.pointsPath(2);
         switch (k.affects) {
         case Affects::Simulation:
             EXPECT_TRUE(simStale) << k.path << ": a simulation key left the caches valid";

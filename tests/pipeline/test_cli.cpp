@@ -1,10 +1,12 @@
 // The sphfx binary end to end: exit codes, what is (not) written, logs.
 #include "image.h"
+#include "particle_cache.h"
 #include "preview_stage.h"
 #include "progress.h"
 #include "render.h"
 #include "shot.h"
 #include "solver.h"
+#include "surface_io.h"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -630,6 +632,53 @@ fluids:
               std::string::npos);
     ASSERT_EQ(run("surface " + shot + " -q --set surface.separate_fluids=false").code, 0);
     EXPECT_TRUE(fs::exists(d / "out/surface/surface.0001.obj"));
+    fs::remove_all(d);
+}
+
+TEST(Cli, PointCloudsArePlyPerFrameAndAddingThemLaterWritesOnlyThem) {
+    const fs::path d = makeShot("points");
+    const std::string shot = (d / "shot.yaml").string();
+    ASSERT_EQ(run("run " + shot + " -q").code, 0);
+    EXPECT_FALSE(fs::exists(d / "out/points"));  // none unless asked for
+    // added to a surfaced shot: the surfaces stay, only the point clouds are written
+    const std::string set = " --set outputs.points=points/p.####.ply";
+    EXPECT_NE(run("status " + shot + set).out.find("surface  done     0 []"), std::string::npos);
+    const CmdResult c = run("check " + shot + set);
+    EXPECT_NE(c.out.find("points          " + (d / "out/points/p.0001.ply").string()), std::string::npos) << c.out;
+    ASSERT_EQ(run("surface " + shot + " -q" + set).code, 0);
+    std::ifstream log(d / "out/logs/surface.jsonl");
+    int pointsOnly = 0, surfaced = 0;
+    for (std::string l; std::getline(log, l);) {
+        const auto j = nlohmann::json::parse(l);
+        if (j["type"] != "frame") continue;
+        if (j.value("points_only", false)) ++pointsOnly;
+        else ++surfaced;
+    }
+    EXPECT_EQ(pointsOnly, 3);
+    EXPECT_EQ(surfaced, 3);  // the first run's
+    EXPECT_NE(run("status " + shot + set).out.find("surface  done     3 [1-3]"), std::string::npos);
+    // each is the frame's cache, particle for particle
+    for (int f : {1, 3}) {
+        const sphfx::ParticleFrame cache = sphfx::readParticleCache(d / fmt::format("out/cache/particles.000{}.vdb", f));
+        const sphfx::ParticleFrame pts = sphfx::readPointsPly(d / fmt::format("out/points/p.000{}.ply", f));
+        ASSERT_EQ(pts.size(), cache.size()) << f;
+        EXPECT_EQ(pts.px, cache.px) << f;
+        EXPECT_EQ(pts.vy, cache.vy) << f;
+        EXPECT_EQ(pts.density, cache.density) << f;
+        EXPECT_EQ(pts.id, cache.id) << f;
+    }
+    // removed: status says stale, the next surface writes it again (and only it)
+    fs::remove(d / "out/points/p.0002.ply");
+    EXPECT_NE(run("status " + shot + set).out.find("stale     1 [2]"), std::string::npos);
+    ASSERT_EQ(run("surface " + shot + " -q" + set).code, 0);
+    EXPECT_TRUE(fs::exists(d / "out/points/p.0002.ply"));
+    // a pattern without a frame token or not .ply is refused up front
+    const CmdResult noToken = run("surface " + shot + " --set outputs.points=points.ply");
+    EXPECT_EQ(noToken.code, 2);
+    EXPECT_NE(noToken.out.find("outputs.points: pattern has no frame token"), std::string::npos) << noToken.out;
+    const CmdResult notPly = run("surface " + shot + " --set outputs.points=p.####.csv");
+    EXPECT_EQ(notPly.code, 2);
+    EXPECT_NE(notPly.out.find("outputs.points: point clouds are PLY files"), std::string::npos) << notPly.out;
     fs::remove_all(d);
 }
 

@@ -5,6 +5,8 @@
 #include "surface_io.h"
 #include "surfacer.h"
 
+#include <assimp/Importer.hpp>
+#include <assimp/scene.h>
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
 #include <openvdb/points/PointConversion.h>
@@ -15,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <sstream>
 
 using namespace sphfx;
@@ -247,6 +250,83 @@ TEST(ParticleCacheRead, OpenVdbFailuresAreIoErrorsNamingTheFile) {
         FAIL() << "read an incomplete cache";
     } catch (const IoError& e) {
         EXPECT_NE(std::string(e.what()).find(path.string() + ": not a complete sphfx particle cache"), std::string::npos)
+            << e.what();
+    }
+    fs::remove(path);
+}
+
+// outputs.points: every particle of a frame as a PLY point cloud, for
+// renderers that cannot read the cache's VDB points (Blender). Read back by
+// our reader (every array) and by assimp's PLY loader, which knows nothing
+// of sphfx: a third-party reader sees the same particles.
+TEST(SurfaceIo, PointsPlyCarriesEveryParticleAndAnotherReaderOpensIt) {
+    ParticleFrame p = ball(0.01f, 0.05f);
+    const std::size_t n = p.size();
+    p.pressure.resize(n);
+    p.fluid.resize(n);
+    p.death.resize(n);
+    const double t = 0.75;
+    for (std::size_t i = 0; i < n; ++i) {
+        p.vx[i] = 0.1f * float(i % 7);
+        p.pressure[i] = 3.5f * float(i);
+        p.fluid[i] = uint8_t(i % 2);
+        p.death[i] = i % 3 ? float(t + 0.01 * double(i)) : std::numeric_limits<float>::infinity();
+        p.id[i] = uint32_t(1000 + 3 * i);
+    }
+    const fs::path path = fs::temp_directory_path() / ("sphfx_points_" + std::to_string(::getpid()) + ".ply");
+    writePointsPly(path, p, SurfaceMetadata{7, t, "cache/particles.0007.vdb"});
+    {
+        std::ifstream in(path, std::ios::binary);
+        std::string header, l;
+        while (std::getline(in, l) && l != "end_header") header += l + "\n";
+        EXPECT_NE(header.find("element vertex " + std::to_string(n) + "\n"), std::string::npos) << header;
+        EXPECT_NE(header.find("property float vx\nproperty float vy\nproperty float vz\nproperty float density\n"
+                              "property float pressure\nproperty int id\nproperty uchar fluid\nproperty float life_left\n"),
+                  std::string::npos)
+            << header;
+        EXPECT_EQ(header.find("element face"), std::string::npos);
+    }
+    double time = 0;
+    const ParticleFrame q = readPointsPly(path, &time);
+    EXPECT_EQ(time, t);
+    ASSERT_EQ(q.size(), n);
+    EXPECT_EQ(q.px, p.px);
+    EXPECT_EQ(q.py, p.py);
+    EXPECT_EQ(q.pz, p.pz);
+    EXPECT_EQ(q.vx, p.vx);
+    EXPECT_EQ(q.vy, p.vy);
+    EXPECT_EQ(q.vz, p.vz);
+    EXPECT_EQ(q.density, p.density);
+    EXPECT_EQ(q.pressure, p.pressure);
+    EXPECT_EQ(q.id, p.id);
+    EXPECT_EQ(q.fluid, p.fluid);
+    for (std::size_t i = 0; i < n; ++i) {
+        if (std::isinf(p.death[i])) EXPECT_TRUE(std::isinf(q.death[i])) << i;
+        else EXPECT_NEAR(q.death[i], p.death[i], 1e-6) << i;
+    }
+    Assimp::Importer importer;
+    const aiScene* scene = importer.ReadFile(path.string(), 0);
+    ASSERT_NE(scene, nullptr) << importer.GetErrorString();
+    ASSERT_EQ(scene->mNumMeshes, 1u);
+    const aiMesh* m = scene->mMeshes[0];
+    ASSERT_EQ(m->mNumVertices, n);
+    std::size_t same = 0;
+    for (std::size_t i = 0; i < n; ++i)
+        same += m->mVertices[i].x == p.px[i] && m->mVertices[i].y == p.py[i] && m->mVertices[i].z == p.pz[i];
+    EXPECT_EQ(same, n);
+    // without the optional arrays: only the properties the frame has
+    ParticleFrame plain = ball(0.01f, 0.03f);
+    writePointsPly(path, plain, SurfaceMetadata{1, 0.0, "c.vdb"});
+    const ParticleFrame r = readPointsPly(path);
+    EXPECT_EQ(r.px, plain.px);
+    EXPECT_TRUE(r.pressure.empty() && r.fluid.empty() && r.death.empty());
+    // a cut file is an error naming it
+    fs::resize_file(path, fs::file_size(path) - 5);
+    try {
+        readPointsPly(path);
+        ADD_FAILURE() << "a truncated point file was read";
+    } catch (const IoError& e) {
+        EXPECT_NE(std::string(e.what()).find(path.string() + ": not an sphfx PLY point file"), std::string::npos)
             << e.what();
     }
     fs::remove(path);
