@@ -96,14 +96,13 @@
 /// (tests/sim/test_dfsph.cpp: 1.7 % in the domain box, 1.9 % in a
 /// collider tank, 1.7 % since 0.3.4; the sanitized build's box 2.06 %). Short of issue 11
 /// (README): rest in the issue's sense (16-21 mm/s largest speed after 1 s
-/// in the box and in the tank), and speed: ~50 Jacobi iterations per step
-/// at rest and ~6-8 in a dam break; WCSPH at k = 2000 is still 1.26x
-/// faster on the 60k dam break at less compression, and DFSPH 1.23-1.45x
-/// faster than WCSPH at k = 20000 on issue 11's 1 m^3 block (bench_solver
-/// --scene block; the issue asks 2.4x; 1.33x in the twentieth session;
-/// against the WCSPH build the peer was measured with, 2.14x, i.e. 1.79x
-/// the peer where the issue asks 2x: scripts/peer_reference; 1.95-1.96x
-/// since the divergence solve's pass-free first iteration). In
+/// in the box and in the tank; 1-3.5 mm/s after 3 s), and the 60k dam
+/// break's speed (~50 Jacobi iterations per step at rest and ~6-8 in a dam
+/// break; WCSPH at k = 2000 is still 1.26x faster there at less
+/// compression). The peer target is met: on issue 11's 1 m^3 block
+/// DFSPH runs 2.59x the WCSPH build the peer was measured with, 2.16x the
+/// peer where the issue asks 2x (scripts/peer_reference, two series of
+/// three rounds; 1.52-1.57x today's WCSPH at k = 20000). In
 /// a collider tank the divergence solve's sample term kept the column
 /// moving (3-10x faster than without that solve: README, Rest); since
 /// 0.3.4 it corrects no particle next to samples, and the tank's largest
