@@ -24,6 +24,16 @@ using namespace sphfx;
 namespace fs = std::filesystem;
 
 namespace {
+/// f() throws an IoError whose message contains `text`.
+template <class F>
+void expectIoError(F&& f, const std::string& text) {
+    try {
+        f();
+        ADD_FAILURE() << "no IoError (expected one with: " << text << ")";
+    } catch (const IoError& e) {
+        EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+    }
+}
 ParticleFrame ball(float s, float radius) {
     ParticleFrame p;
     const int n = int(radius / s) + 1;
@@ -245,13 +255,7 @@ TEST(ParticleCacheRead, OpenVdbFailuresAreIoErrorsNamingTheFile) {
         *index, wrapper, *transform);
     grid->setName("points");
     openvdb::io::File(path.string()).write({grid});
-    try {
-        readParticleCache(path);
-        FAIL() << "read an incomplete cache";
-    } catch (const IoError& e) {
-        EXPECT_NE(std::string(e.what()).find(path.string() + ": not a complete sphfx particle cache"), std::string::npos)
-            << e.what();
-    }
+    expectIoError([&] { readParticleCache(path); }, path.string() + ": not a complete sphfx particle cache");
     fs::remove(path);
 }
 
@@ -322,12 +326,6 @@ TEST(SurfaceIo, PointsPlyCarriesEveryParticleAndAnotherReaderOpensIt) {
     EXPECT_TRUE(r.pressure.empty() && r.fluid.empty() && r.death.empty());
     // a cut file is an error naming it
     fs::resize_file(path, fs::file_size(path) - 5);
-    try {
-        readPointsPly(path);
-        ADD_FAILURE() << "a truncated point file was read";
-    } catch (const IoError& e) {
-        EXPECT_NE(std::string(e.what()).find(path.string() + ": not an sphfx PLY point file"), std::string::npos)
-            << e.what();
-    }
+    expectIoError([&] { readPointsPly(path); }, path.string() + ": not an sphfx PLY point file");
     fs::remove(path);
 }
