@@ -273,7 +273,6 @@ void writeSurfaceVdb(const fs::path& path, const SurfaceResult& r, const Surface
     });
 }
 
-
 namespace {
 /// One per-vertex property of the points PLY.
 struct PointColumn {
@@ -368,11 +367,12 @@ ParticleFrame readPointsPly(const fs::path& path, double* timeSeconds) {
         }
     }
     if (!in || !binary || !vertex) bad("header");
+    auto has = [&](const char* name) {
+        return std::any_of(props.begin(), props.end(), [&](const auto& q) { return q.second == name; });
+    };
+    const bool fluid = has("fluid"), life = has("life_left");
     ParticleFrame p;
-    if (!props.empty() && std::any_of(props.begin(), props.end(), [](const auto& q) { return q.second == "pressure"; }))
-        p.pressure.resize(n);
-    const bool fluid = std::any_of(props.begin(), props.end(), [](const auto& q) { return q.second == "fluid"; });
-    const bool life = std::any_of(props.begin(), props.end(), [](const auto& q) { return q.second == "life_left"; });
+    if (has("pressure")) p.pressure.resize(n);
     if (fluid) p.fluid.resize(n);
     if (life) p.death.resize(n);
     for (auto* a : {&p.px, &p.py, &p.pz, &p.vx, &p.vy, &p.vz, &p.density}) a->resize(n);
