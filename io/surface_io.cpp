@@ -280,17 +280,27 @@ struct PointColumn {
     const char* type;  // PLY type: float, int, uchar
     std::size_t bytes;
 };
-/// The columns of a frame, in file order (writePointsPly).
-std::vector<PointColumn> pointColumns(const ParticleFrame& p) {
+/// The columns, in file order (writePointsPly), of a frame with or without
+/// the optional arrays.
+std::vector<PointColumn> pointColumns(bool pressure, bool fluid, bool lifeLeft) {
     std::vector<PointColumn> c;
     for (const char* n : {"x", "y", "z", "vx", "vy", "vz", "density"}) c.push_back({n, "float", 4});
-    if (!p.pressure.empty()) c.push_back({"pressure", "float", 4});
+    if (pressure) c.push_back({"pressure", "float", 4});
     c.push_back({"id", "int", 4});
-    if (!p.fluid.empty()) c.push_back({"fluid", "uchar", 1});
-    if (!p.death.empty()) c.push_back({"life_left", "float", 4});
+    if (fluid) c.push_back({"fluid", "uchar", 1});
+    if (lifeLeft) c.push_back({"life_left", "float", 4});
     return c;
 }
+std::vector<PointColumn> pointColumns(const ParticleFrame& p) {
+    return pointColumns(!p.pressure.empty(), !p.fluid.empty(), !p.death.empty());
+}
 } // namespace
+
+std::size_t pointsPlyBytesPerParticle(bool pressure, bool fluid, bool lifeLeft) {
+    std::size_t row = 0;
+    for (const PointColumn& c : pointColumns(pressure, fluid, lifeLeft)) row += c.bytes;
+    return row;
+}
 
 void writePointsPly(const fs::path& path, const ParticleFrame& p, const SurfaceMetadata& meta) {
     static_assert(std::endian::native == std::endian::little, "writePointsPly writes the host's float and int bytes");

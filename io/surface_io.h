@@ -43,6 +43,8 @@ void writeSurfaceVdb(const std::filesystem::path& path, const SurfaceResult& r, 
 /// life_left [s, -1 never] (an emitter with a lifetime) when the frame has
 /// them; meta.timeSeconds is the frame's time (life_left = death - t).
 void writePointsPly(const std::filesystem::path& path, const ParticleFrame& p, const SurfaceMetadata& meta);
+/// Bytes a particle takes in that file (its header aside).
+std::size_t pointsPlyBytesPerParticle(bool pressure, bool fluid, bool lifeLeft);
 /// Read back what writePointsPly wrote (death from life_left and the time in
 /// its header); IoError naming the file when it is not in that form.
 ParticleFrame readPointsPly(const std::filesystem::path& path, double* timeSeconds = nullptr);

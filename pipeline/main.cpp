@@ -20,6 +20,7 @@
 #include "scene.h"
 #include "sim_stage.h"
 #include "study.h"
+#include "surface_io.h"
 #include "surface_stage.h"
 #include "solver.h"
 #include "version.h"
@@ -197,8 +198,25 @@ int runCheck(const Common& c) {
         fmt::print("mesh / volume   {} / {}{}\n", shot.meshPath(shot.firstFrame(), part).string(),
                    shot.volumePath(shot.firstFrame(), part).string(),
                    part.empty() ? "" : fmt::format(" (fluid '{}')", part));
-    if (!shot.outputs.points.empty())
-        fmt::print("points          {} (PLY, written with the surfaces)\n", shot.pointsPath(shot.firstFrame()).string());
+    if (!shot.outputs.points.empty()) {
+        // Exact but for the header: a fixed row per particle. Solvers keep
+        // pressure; several fluids add `fluid`, an emitter lifetime `life_left`.
+        bool lifetime = false;
+        for (const auto& e : shot.sim.scene.emitters) lifetime = lifetime || e.lifetime > 0;
+        const std::size_t row = pointsPlyBytesPerParticle(true, shot.sim.fluids.size() > 1, lifetime);
+        auto size = [](double bytes) {
+            const char* units[] = {"KiB", "MiB", "GiB", "TiB"};
+            int u = 0;
+            for (bytes /= 1024; bytes >= 1024 && u < 3; ++u) bytes /= 1024;
+            return fmt::format("{:.3g} {}", bytes, units[u]);
+        };
+        const double first = double(s.particles) * row, most = double(s.particles + s.emittedMax) * row;
+        fmt::print("points          {} (PLY, written with the surfaces): {} bytes a particle, {} a frame at the "
+                   "start{}, at most {} for the {} frames\n",
+                   shot.pointsPath(shot.firstFrame()).string(), row, size(first),
+                   s.emittedMax ? ", up to " + size(most) + " with the emitted particles" : "",
+                   size(most * double(shot.frames.size())), shot.frames.size());
+    }
     fmt::print("log             {}\n", shot.logPath().string());
     if (s.particles == 0 && s.emittedMax == 0) fmt::print("warning: the shot has no particles\n");
     for (const auto& w : shot.warnings) fmt::print("warning: {}\n", w);

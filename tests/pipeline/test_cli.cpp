@@ -645,6 +645,10 @@ TEST(Cli, PointCloudsArePlyPerFrameAndAddingThemLaterWritesOnlyThem) {
     EXPECT_NE(run("status " + shot + set).out.find("surface  done     0 []"), std::string::npos);
     const CmdResult c = run("check " + shot + set);
     EXPECT_NE(c.out.find("points          " + (d / "out/points/p.0001.ply").string()), std::string::npos) << c.out;
+    // the size check states: a fixed row per particle (384 particles, one fluid, no lifetime)
+    EXPECT_NE(c.out.find("36 bytes a particle, 13.5 KiB a frame at the start, at most 40.5 KiB for the 3 frames"),
+              std::string::npos)
+        << c.out;
     ASSERT_EQ(run("surface " + shot + " -q" + set).code, 0);
     std::ifstream log(d / "out/logs/surface.jsonl");
     int pointsOnly = 0, surfaced = 0;
@@ -657,10 +661,14 @@ TEST(Cli, PointCloudsArePlyPerFrameAndAddingThemLaterWritesOnlyThem) {
     EXPECT_EQ(pointsOnly, 3);
     EXPECT_EQ(surfaced, 3);  // the first run's
     EXPECT_NE(run("status " + shot + set).out.find("surface  done     3 [1-3]"), std::string::npos);
-    // each is the frame's cache, particle for particle
+    // each is the frame's cache, particle for particle, 36 bytes each after the header
     for (int f : {1, 3}) {
+        const fs::path ply = d / fmt::format("out/points/p.000{}.ply", f);
+        std::ifstream in(ply, std::ios::binary);
+        for (std::string l; std::getline(in, l) && l != "end_header";) {}
+        EXPECT_EQ(fs::file_size(ply) - std::uintmax_t(in.tellg()), 384u * 36u) << f;
         const sphfx::ParticleFrame cache = sphfx::readParticleCache(d / fmt::format("out/cache/particles.000{}.vdb", f));
-        const sphfx::ParticleFrame pts = sphfx::readPointsPly(d / fmt::format("out/points/p.000{}.ply", f));
+        const sphfx::ParticleFrame pts = sphfx::readPointsPly(ply);
         ASSERT_EQ(pts.size(), cache.size()) << f;
         EXPECT_EQ(pts.px, cache.px) << f;
         EXPECT_EQ(pts.vy, cache.vy) << f;
