@@ -200,10 +200,9 @@ int runCheck(const Common& c) {
                    part.empty() ? "" : fmt::format(" (fluid '{}')", part));
     if (!shot.outputs.points.empty()) {
         // Exact but for the header: a fixed row per particle. Solvers keep
-        // pressure; several fluids add `fluid`, an emitter lifetime `life_left`.
-        bool lifetime = false;
-        for (const auto& e : shot.sim.scene.emitters) lifetime = lifetime || e.lifetime > 0;
-        const std::size_t row = pointsPlyBytesPerParticle(true, shot.sim.fluids.size() > 1, lifetime);
+        // pressure; several fluids add `fluid`, death times `life_left`.
+        const std::size_t row =
+            pointsPlyBytesPerParticle(true, shot.sim.fluids.size() > 1, carriesDeathTimes(shot.sim.scene));
         auto size = [](double bytes) {
             const char* units[] = {"KiB", "MiB", "GiB", "TiB"};
             int u = 0;

@@ -189,6 +189,11 @@ bool ForceParams::isZero() const {
 
 // ---------------------------------------------------------------- dynamics
 
+bool carriesDeathTimes(const SceneParams& scene) {
+    return std::any_of(scene.emitters.begin(), scene.emitters.end(),
+                       [](const EmitterParams& e) { return e.rate > 0 && e.lifetime > 0; });
+}
+
 SceneDynamics::SceneDynamics(const SimParams& params)
     : gravity_{params.gravity[0], params.gravity[1], params.gravity[2]},
       domain_(params.domain),
@@ -212,10 +217,10 @@ SceneDynamics::SceneDynamics(const SimParams& params)
         }
         colliders_.push_back(std::move(k));
     }
+    deathTimes_ = carriesDeathTimes(params.scene);
     for (const auto& e : params.scene.emitters) {
         if (!(e.rate > 0)) continue;  // emits nothing: costs nothing
         emitters_.push_back(e);
-        deathTimes_ = deathTimes_ || e.lifetime > 0;
         std::vector<double> cdf;
         if (e.shape == EmitterParams::Shape::Mesh && e.mesh) {
             double acc = 0;

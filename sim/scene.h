@@ -234,6 +234,11 @@ struct SimParams;
 
 /// Applies a scene to a solver's particles. Holds only configuration and
 /// scratch; the particle state stays the solver's.
+/// Some emitter that emits (rate > 0) has a lifetime: the particles carry
+/// death times (SceneDynamics::needsDeathTimes, and `check`'s size of the
+/// point clouds, whose `life_left` column follows them).
+bool carriesDeathTimes(const SceneParams& scene);
+
 class SceneDynamics {
 public:
     SceneDynamics(const SimParams& params);

@@ -16,6 +16,7 @@
 #include <cmath>
 #include <map>
 #include <set>
+#include <tuple>
 #include <numbers>
 
 using namespace sphfx;
@@ -620,4 +621,22 @@ TEST(Collider, SolidSkinCompletesTheDensityAtItsWall) {
     const auto [placed, floor3] = densities(true, 1.0f);
     EXPECT_NEAR(placed, 1000.0, 0.01);
     EXPECT_EQ(floor3, floor);
+}
+
+// Death times (and the point clouds' life_left column, whose size `check`
+// states from this rule) only when an emitter that emits has a lifetime: an
+// emitter at rate 0 is dropped by the scene and gives its particles none.
+TEST(Emitter, DeathTimesOnlyForAnEmittingEmitterWithALifetime) {
+    SimParams p = water(box(0, 0, 0, 1, 1, 1), 0.05f);
+    EmitterParams e;
+    e.shape = EmitterParams::Shape::Box;
+    e.box = box(0.4f, 0.8f, 0.4f, 0.6f, 0.9f, 0.6f);
+    for (const auto& [rate, lifetime, expected] :
+         {std::tuple{100.0, 1.0, true}, std::tuple{0.0, 1.0, false}, std::tuple{100.0, 0.0, false}}) {
+        e.rate = rate;
+        e.lifetime = lifetime;
+        p.scene.emitters = {e};
+        EXPECT_EQ(carriesDeathTimes(p.scene), expected) << rate << " " << lifetime;
+        EXPECT_EQ(SceneDynamics(p).needsDeathTimes(), expected) << rate << " " << lifetime;
+    }
 }
