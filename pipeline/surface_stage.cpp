@@ -188,6 +188,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         const ParticleFrame p = readParticleCache(cache, &cm);
         const double readSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
         const fs::path points = shot.pointsPath(f);
+        // The point cloud, its manifest entry, and the seconds its writing took.
+        double pointSeconds = 0;
         auto writePoints = [&]() -> json {
             const auto tw = std::chrono::steady_clock::now();
             try {
@@ -196,17 +198,13 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                 writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
                 throw;
             }
-            return {{"file", points.string()},
-                    {"hash", hex64(hashFile(points))},
-                    {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count()}};
+            pointSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
+            return {{"file", points.string()}, {"hash", hex64(hashFile(points))}};
         };
         if (st.surfaces) {
             // Meshes and volumes are up to date (outputs.points added to a
             // surfaced shot, or its file removed): only the point cloud.
-            json written = writePoints();
-            const double seconds = written["seconds"].get<double>();
-            written.erase("seconds");
-            previous["points"] = written;
+            previous["points"] = writePoints();
             writeTextAtomically(manifestPath(shot, f), previous.dump(2));
             ++res.framesWritten;
             appendFrameRecord(log, shot.surfaceLogPath(), f,
@@ -215,7 +213,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                                    {"particles", p.size()},
                                    {"points_only", true},
                                    {"points", points.string()},
-                                   {"seconds", {{"read", readSeconds}, {"write", seconds}}},
+                                   {"seconds", {{"read", readSeconds}, {"write", pointSeconds}}},
                                    {"peak_rss_mib", peakRssBytes() / kMiB}}
                                   .dump(),
                               opt.verbose);
@@ -270,10 +268,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                          {"input_hash", hex64(hashFile(cache))},
                          {"parts", partsWritten}};
         if (!points.empty()) {
-            json written = writePoints();
-            writeSeconds += written["seconds"].get<double>();
-            written.erase("seconds");
-            manifest["points"] = written;
+            manifest["points"] = writePoints();
+            writeSeconds += pointSeconds;
         }
         writeTextAtomically(manifestPath(shot, f), manifest.dump(2));
         std::error_code ec;

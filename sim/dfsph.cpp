@@ -401,10 +401,10 @@ void DfsphSolver::densityPass() {
         // largest share (489 bytes per particle in a loaded test run against
         // 384-399 unloaded, over the registry's 460). Room beyond a quarter
         // is given back.
-        for (auto* v : {&a.fluid, &a.solid})
-            if (v->capacity() > v->size() + v->size() / 4 + 4096) v->shrink_to_fit();
-        for (auto* v : {&a.fluidR, &a.solidR})
-            if (v->capacity() > v->size() + v->size() / 4 + 4096) v->shrink_to_fit();
+        auto giveBack = [](auto& v) {
+            if (v.capacity() > v.size() + v.size() / 4 + 4096) v.shrink_to_fit();
+        };
+        giveBack(a.fluid), giveBack(a.solid), giveBack(a.fluidR), giveBack(a.solidR);
         arenaOf_[a.id] = &a;
     }
     exchangeHalo({&p_.density});  // several ranks: neighbours read it (viscosity, XSPH)
