@@ -3,6 +3,7 @@
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 #include <limits>
 #include <fmt/format.h>
@@ -720,6 +721,52 @@ bool SphCore::integrate(float dt, const float* ax, const float* ay, const float*
     float* vel[3] = {p_.vx.data(), p_.vy.data(), p_.vz.data()};
     const float* acc[3] = {ax, ay, az};
     const bool withAcc = ax != nullptr;
+    if (halo_.empty()) {  // the same arithmetic, axis by axis over a block: loops the compiler vectorises
+        const bool ok = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, p_.size(), 1024), true,
+            [&](const tbb::blocked_range<std::size_t>& r, bool okSoFar) {
+                const std::size_t b = r.begin(), n = r.end() - r.begin();
+                int finite = 1;
+                for (int a = 0; a < 3; ++a) {
+                    float* __restrict x = pos[a] + b;
+                    float* __restrict v = vel[a] + b;
+                    const float* __restrict ac = withAcc ? acc[a] + b : nullptr;
+                    const float lo = dom.min[a], hi = dom.max[a];
+                    if (ac)
+#pragma omp simd
+                        for (std::size_t k = 0; k < n; ++k) v[k] = v[k] + dt * ac[k];
+                    if ((periodic >> a) & 1) {
+                        const float L = hi - lo;
+#pragma omp simd reduction(& : finite)
+                        for (std::size_t k = 0; k < n; ++k) {
+                            float xk = x[k] + dt * v[k];
+                            xk = xk < lo ? xk + L : (xk >= hi ? xk - L : xk);
+                            finite &= int(std::fabs(xk) <= FLT_MAX) & int(std::fabs(v[k]) <= FLT_MAX);
+                            x[k] = xk;
+                        }
+                        continue;
+                    }
+                    // A closed face clamps with the reflection; an open face lets the particle out.
+                    const float clo = wallClosed(2 * a) ? lo : -INFINITY, chi = wallClosed(2 * a + 1) ? hi : INFINITY;
+#pragma omp simd reduction(& : finite)
+                    for (std::size_t k = 0; k < n; ++k) {
+                        float xk = x[k] + dt * v[k], vk = v[k];
+                        const bool below = xk < clo, above = !below && xk > chi;
+                        xk = below ? clo : (above ? chi : xk);
+                        vk = (below && vk < 0.f) || (above && vk > 0.f) ? -e * vk : vk;
+                        finite &= int(std::fabs(xk) <= FLT_MAX) & int(std::fabs(vk) <= FLT_MAX);
+                        x[k] = xk;
+                        v[k] = vk;
+                    }
+                }
+                return okSoFar && finite != 0;
+            },
+            [](bool p, bool q) { return p && q; });
+        densityValid_ = false;
+        sorted_ = false;
+        phases_.integrate += since(t0);
+        return ok;
+    }
     const float bad = parallelMax([&](std::size_t i) {
         float nonFinite = 0.f;
         for (int a = 0; a < 3; ++a) {
