@@ -13,7 +13,9 @@ cmake_minimum_required(VERSION 3.25)
 #        uncorrected (as at a free surface).
 # 0.3.5: a disc emitter's lattice point moves all its particles along the
 #        stream by one phase of its own (was: a phase per particle).
-project(sphfx VERSION 0.3.5 LANGUAGES CXX)
+# 0.3.6: WCSPH's pair loops see only the candidates within h of the cell's
+#        box (the same non-zero terms, summed in other lanes: last bits).
+project(sphfx VERSION 0.3.6 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -6,7 +6,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <fmt/format.h>
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 namespace sphfx {
 
@@ -25,50 +29,98 @@ View viewOf(const ParticleFrame& f) {
             f.density.data(), f.pressure.data(), f.fluid.empty() ? nullptr : f.fluid.data()};
 }
 
-/// Append the candidates [b, e) of a view: a copy of the range; for the
+/// The cell's box grown by a few ulps of the coordinates and the squared
+/// reach a candidate must be within to matter to any particle of the cell.
+/// A particle's cell comes from rounded arithmetic, so it may lie a few ulps
+/// outside the box cellBounds gives; the reach has a relative margin over h^2
+/// so that a candidate dropped by the box test is beyond h of every particle
+/// of the cell also as the pair loops compute r^2 (their terms are exact zeros
+/// beyond h): the candidates dropped are ones that add zero.
+struct Reach {
+    float lo[3], hi[3], r2;
+};
+Reach reachOf(const CellBox& box, const float slack[3], float h2) {
+    Reach r;
+    for (int a = 0; a < 3; ++a) r.lo[a] = box.lo[a] - slack[a], r.hi[a] = box.hi[a] + slack[a];
+    r.r2 = h2 * (1.f + 1e-5f);
+    return r;
+}
+inline bool withinReach(const Reach& q, float x, float y, float z) {
+    const float dx = std::max(std::max(q.lo[0] - x, 0.f), x - q.hi[0]);
+    const float dy = std::max(std::max(q.lo[1] - y, 0.f), y - q.hi[1]);
+    const float dz = std::max(std::max(q.lo[2] - z, 0.f), z - q.hi[2]);
+    return std::fma(dz, dz, std::fma(dy, dy, dx * dx)) < q.r2;  // fused as the vector path
+}
+
+/// Append the candidates [b, e) of a view that are within reach of the cell
+/// (about three quarters of the 27 cells' particles: the corners of the 3x3x3
+/// block beyond h of the cell box are dropped), in their order; for the
 /// forces also each candidate's m/rho and p m/rho (one division per
 /// candidate and cell instead of one per pair). One loop over all arrays:
 /// a call to memmove per array and range (~20 candidates) took 18 % of a
-/// 10M-particle substep (perf), more than the copying.
+/// 10M-particle substep (perf), more than the copying. With AVX-512 16
+/// candidates at a time (compress in registers, then a full store: the
+/// candidate arrays keep 16 entries of room), otherwise one by one: the same
+/// candidates in the same order.
 template <bool kForces, bool kMulti>
-void gather(CellCandidates& c, const View& v, uint32_t b, uint32_t e, const float* mass, const float* mu) {
-    const std::size_t n = e - b, k = c.n;
-    c.reserve(k + n, kForces, kMulti);
-    float *X = c.x.data() + k, *Y = c.y.data() + k, *Z = c.z.data() + k;
+void gather(CellCandidates& c, const View& v, uint32_t b, uint32_t e, const float* mass, const float* mu,
+            const Reach& q) {
+    const std::size_t n = e - b;
+    std::size_t k = c.n;
+    c.reserve(k + n + 16, kForces, kMulti);
     const float *sx = v.x + b, *sy = v.y + b, *sz = v.z + b;
-    if constexpr (kForces) {
-        float *VX = c.vx.data() + k, *VY = c.vy.data() + k, *VZ = c.vz.data() + k;
-        float *R = c.rho.data() + k, *VOL = c.vol.data() + k, *PV = c.pv.data() + k;
-        const float *svx = v.vx + b, *svy = v.vy + b, *svz = v.vz + b, *sr = v.rho + b, *sp = v.p + b;
-        if constexpr (kMulti) {
-            for (std::size_t j = 0; j < n; ++j) {
-                const int f = v.fl[b + j];
-                X[j] = sx[j], Y[j] = sy[j], Z[j] = sz[j];
-                VX[j] = svx[j], VY[j] = svy[j], VZ[j] = svz[j];
-                R[j] = sr[j];
-                c.m[k + j] = mass[f];
-                c.mu[k + j] = mu[f];
-                VOL[j] = mass[f] / sr[j];
-                PV[j] = sp[j] * VOL[j];
+#if defined(__AVX512F__)
+    if constexpr (!kMulti) {
+        const __m512 lo0 = _mm512_set1_ps(q.lo[0]), lo1 = _mm512_set1_ps(q.lo[1]), lo2 = _mm512_set1_ps(q.lo[2]);
+        const __m512 hi0 = _mm512_set1_ps(q.hi[0]), hi1 = _mm512_set1_ps(q.hi[1]), hi2 = _mm512_set1_ps(q.hi[2]);
+        const __m512 r2 = _mm512_set1_ps(q.r2), zero = _mm512_setzero_ps(), m = _mm512_set1_ps(mass[0]);
+        auto put = [](float* out, __mmask16 keep, __m512 a) { _mm512_storeu_ps(out, _mm512_maskz_compress_ps(keep, a)); };
+        // (_mm512_max_ps trips GCC 12's -Wmaybe-uninitialized inside its own header)
+        auto vmax = [](__m512 a, __m512 b) { return _mm512_maskz_max_ps(__mmask16(0xFFFF), a, b); };
+        for (std::size_t j = 0; j < n; j += 16) {
+            const __mmask16 tail = n - j >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << (n - j)) - 1u);
+            const __m512 x = _mm512_maskz_loadu_ps(tail, sx + j), y = _mm512_maskz_loadu_ps(tail, sy + j),
+                         z = _mm512_maskz_loadu_ps(tail, sz + j);
+            const __m512 dx = vmax(vmax(_mm512_sub_ps(lo0, x), zero), _mm512_sub_ps(x, hi0));
+            const __m512 dy = vmax(vmax(_mm512_sub_ps(lo1, y), zero), _mm512_sub_ps(y, hi1));
+            const __m512 dz = vmax(vmax(_mm512_sub_ps(lo2, z), zero), _mm512_sub_ps(z, hi2));
+            const __m512 d2 = _mm512_fmadd_ps(dz, dz, _mm512_fmadd_ps(dy, dy, _mm512_mul_ps(dx, dx)));
+            const __mmask16 keep = _mm512_mask_cmp_ps_mask(tail, d2, r2, _CMP_LT_OQ);
+            if (!keep) continue;
+            put(c.x.data() + k, keep, x);
+            put(c.y.data() + k, keep, y);
+            put(c.z.data() + k, keep, z);
+            if constexpr (kForces) {
+                const __m512 rho = _mm512_maskz_loadu_ps(tail, v.rho + b + j);
+                const __m512 vol = _mm512_maskz_div_ps(keep, m, rho);
+                put(c.vx.data() + k, keep, _mm512_maskz_loadu_ps(tail, v.vx + b + j));
+                put(c.vy.data() + k, keep, _mm512_maskz_loadu_ps(tail, v.vy + b + j));
+                put(c.vz.data() + k, keep, _mm512_maskz_loadu_ps(tail, v.vz + b + j));
+                put(c.rho.data() + k, keep, rho);
+                put(c.vol.data() + k, keep, vol);
+                put(c.pv.data() + k, keep, _mm512_mul_ps(_mm512_maskz_loadu_ps(tail, v.p + b + j), vol));
             }
-        } else {
-            const float m = mass[0];
-#pragma omp simd
-            for (std::size_t j = 0; j < n; ++j) {
-                X[j] = sx[j], Y[j] = sy[j], Z[j] = sz[j];
-                VX[j] = svx[j], VY[j] = svy[j], VZ[j] = svz[j];
-                R[j] = sr[j];
-                VOL[j] = m / sr[j];
-                PV[j] = sp[j] * VOL[j];
-            }
+            k += std::size_t(__builtin_popcount(keep));
         }
-    } else {
-#pragma omp simd
-        for (std::size_t j = 0; j < n; ++j) X[j] = sx[j], Y[j] = sy[j], Z[j] = sz[j];
-        if constexpr (kMulti)
-            for (std::size_t j = 0; j < n; ++j) c.m[k + j] = mass[v.fl[b + j]];
+        c.n = k;
+        return;
     }
-    c.n = k + n;
+#endif
+    for (std::size_t j = 0; j < n; ++j) {
+        const bool keep = withinReach(q, sx[j], sy[j], sz[j]);
+        c.x[k] = sx[j], c.y[k] = sy[j], c.z[k] = sz[j];
+        if constexpr (kForces) {
+            const float m = mass[kMulti ? v.fl[b + j] : 0];
+            c.vx[k] = v.vx[b + j], c.vy[k] = v.vy[b + j], c.vz[k] = v.vz[b + j];
+            c.rho[k] = v.rho[b + j];
+            c.vol[k] = m / v.rho[b + j];
+            c.pv[k] = v.p[b + j] * c.vol[k];
+            if constexpr (kMulti) c.mu[k] = mu[v.fl[b + j]];
+        }
+        if constexpr (kMulti) c.m[k] = mass[v.fl[b + j]];
+        k += keep ? 1 : 0;
+    }
+    c.n = k;
 }
 
 /// Append the boundary samples [b, e) that can reach the cell box.
@@ -281,12 +333,16 @@ void WcsphSolver::forEach(Body&& body) {
     const float* mu = viscosity_.data();
     const float h2 = kern_.h2;
     const float vol = latticeVolume_;
+    float slack[3];  // a few ulps of the grid's coordinates (see Reach)
+    for (int a = 0; a < 3; ++a)
+        slack[a] = 16 * std::numeric_limits<float>::epsilon() *
+                   (std::abs(params_.domain.min[a]) + std::abs(params_.domain.max[a]) + 2 * kern_.h);
     forEachCell(
         candidates_, true, true,
         [&](CellCandidates& c, Source src, uint32_t b, uint32_t e, const CellBox& box) {
-            if (src == Source::Real) gather<kForces, kMulti>(c, real, b, e, mass, mu);
-            else if (src == Source::Image) gather<kForces, kMulti>(c, img, b, e, mass, mu);
-            else gatherBoundary(c, b_, b, e, box, h2, vol);
+            if (src == Source::Boundary) return gatherBoundary(c, b_, b, e, box, h2, vol);
+            const Reach q = reachOf(box, slack, h2);
+            gather<kForces, kMulti>(c, src == Source::Real ? real : img, b, e, mass, mu, q);
         },
         body);
 }

@@ -1,6 +1,7 @@
 // WCSPH solver behaviour: determinism, hydrostatics, conservation, walls,
 // free-surface pressure, degenerate inputs, failure reporting.
 #include "analysis.h"
+#include "kernels.h"
 #include "solver.h"
 #include "sources.h"
 
@@ -302,6 +303,50 @@ TEST(Solver, NegativePressureClampedAtTheFreeSurface) {
             EXPECT_LT(q.px[b] - q.px[a], s);
         }
     }
+}
+
+TEST(Solver, DensityIsTheSumOverEveryNeighbourWithinH) {
+    // Random points (no lattice, so pairs fall at every distance and cells
+    // hold 0 to ~10), away from the walls (no images): each density the
+    // solver computes is m sum_j W_poly6 over every j within h, summed here
+    // over all pairs in double. The pair loops see only the candidates within
+    // h of the cell's box; one neighbour closer than 0.95 h left out would
+    // move a density by >= 9e-4 of its self term, 90x the tolerance.
+    const float s = 0.02f;
+    SimParams p = waterIn(box(0, 0, 0, 1, 1, 1), s, 400.f, 0.f);
+    p.gravity[1] = 0;
+    const float h = p.kernelRadius();
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> u(0.3f, 0.7f);
+    ParticleFrame f;
+    f.resize(4000);
+    for (std::size_t i = 0; i < f.size(); ++i) {
+        f.px[i] = u(rng), f.py[i] = u(rng), f.pz[i] = u(rng);
+        f.vx[i] = f.vy[i] = f.vz[i] = 0.f;
+        f.id[i] = uint32_t(i);
+    }
+    auto solver = makeSolver(p, f);
+    solver->advanceTo(0.0, 1);  // no substep: sorted, densities for these positions
+    const ParticleFrame& q = solver->particles();
+    ASSERT_EQ(q.size(), f.size());
+    const SphKernels k(h);
+    const double m = latticeParticleMass(1000.f, s, h);
+    double worst = 0;
+    std::size_t pairsNearH = 0;
+    for (std::size_t i = 0; i < q.size(); ++i) {
+        double rho = 0, self = m * k.poly6(0.f);
+        for (std::size_t j = 0; j < q.size(); ++j) {
+            const double dx = q.px[i] - q.px[j], dy = q.py[i] - q.py[j], dz = q.pz[i] - q.pz[j];
+            const double r2 = dx * dx + dy * dy + dz * dz;
+            if (r2 >= double(h) * h) continue;
+            rho += m * k.poly6(float(r2));
+            pairsNearH += r2 > 0.9 * 0.9 * h * h;
+        }
+        worst = std::max(worst, std::fabs(q.density[i] - rho) / self);
+    }
+    std::printf("largest density difference from the sum over all pairs: %.2g of a self term\n", worst);
+    EXPECT_LT(worst, 1e-5);
+    EXPECT_GT(pairsNearH, 1000u);  // pairs near the reach were there to be missed
 }
 
 TEST(Solver, EmptyAndSingleParticleRun) {

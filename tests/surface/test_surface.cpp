@@ -17,10 +17,12 @@
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <random>
 #include <set>
+#include <vector>
 
 using namespace sphfx;
 namespace PMP = CGAL::Polygon_mesh_processing;
@@ -487,29 +489,43 @@ TEST(Surface, AnisotropicFaceOfASettledPoolIsFlatterThanTheMetaballOne) {
     // solver): its free surface is flat, but the metaball shows each surface
     // particle as a bump (what shading shows). bench/surface_quality measures
     // the larger pool of issue 14: metaball 3.6 degrees RMS, anisotropic 1.4.
+    // At 0.3 s the pool still moves at 30-40 mm/s and the figure is one draw
+    // of its particles' arrangement: over 11 fill heights 0.0496-0.0506 m the
+    // anisotropic face read 0.87-1.83 degrees (one above 1.5) before 0.3.6
+    // and 0.88-1.67 (one above 1.5) after it, where 0.3.6 changed only the
+    // last bits of WCSPH's sums. So three fills, and their median is the
+    // figure: one draw above the target no longer decides, two would.
     const float s = 0.004f, size[3] = {0.16f, 0.08f, 0.1f};
-    const SimParams sim = poolScene(size, 0.05f, s);
-    const Box3& pool = sim.domain;
-    uint32_t id = 0;
-    auto solver = makeSolver(sim, buildInitialParticles(sim, id), id);
-    solver->advanceTo(0.3, 1);
-    const ParticleFrame& p = solver->particles();
-    SurfaceParams sp;
-    sp.kernelRadius = 2 * s;
-    sp.particleSpacing = s;
-    sp.voxelSize = 0.5f * s;
-    const SurfaceResult m = surfaceParticles(p, sp);
-    const double metaball = topFaceNormalRmsDegrees(m.mesh, s, pool.max[0], pool.max[2], 6 * s);
-    sp.method = SurfaceParams::Method::Anisotropic;
-    const SurfaceResult a = surfaceParticles(p, sp);
-    expectClosedManifoldOutward(a.mesh, "settled pool, anisotropic");
-    const double aniso = topFaceNormalRmsDegrees(a.mesh, s, pool.max[0], pool.max[2], 6 * s);
-    std::printf("settled pool, top-face normals RMS from vertical: metaball %.2f deg, anisotropic %.2f deg\n",
-                metaball, aniso);
-    EXPECT_LE(aniso, 1.5);  // issue 14's target
-    EXPECT_LT(aniso, 0.6 * metaball);
-    // the face stays where the metaball's is (both isos are face-calibrated)
-    EXPECT_NEAR(boundsOf(a.mesh).max[1], boundsOf(m.mesh).max[1], 0.5f * s);
+    std::vector<double> metaball, aniso;
+    for (const float fill : {0.0498f, 0.05f, 0.0502f}) {
+        const SimParams sim = poolScene(size, fill, s);
+        const Box3& pool = sim.domain;
+        uint32_t id = 0;
+        auto solver = makeSolver(sim, buildInitialParticles(sim, id), id);
+        solver->advanceTo(0.3, 1);
+        const ParticleFrame& p = solver->particles();
+        SurfaceParams sp;
+        sp.kernelRadius = 2 * s;
+        sp.particleSpacing = s;
+        sp.voxelSize = 0.5f * s;
+        const SurfaceResult m = surfaceParticles(p, sp);
+        metaball.push_back(topFaceNormalRmsDegrees(m.mesh, s, pool.max[0], pool.max[2], 6 * s));
+        sp.method = SurfaceParams::Method::Anisotropic;
+        const SurfaceResult a = surfaceParticles(p, sp);
+        expectClosedManifoldOutward(a.mesh, "settled pool, anisotropic");
+        aniso.push_back(topFaceNormalRmsDegrees(a.mesh, s, pool.max[0], pool.max[2], 6 * s));
+        std::printf("settled pool filled to %.4f m, top-face normals RMS from vertical: metaball %.2f deg, "
+                    "anisotropic %.2f deg\n",
+                    fill, metaball.back(), aniso.back());
+        // the face stays where the metaball's is (both isos are face-calibrated)
+        EXPECT_NEAR(boundsOf(a.mesh).max[1], boundsOf(m.mesh).max[1], 0.5f * s);
+    }
+    auto median = [](std::vector<double> v) {
+        std::sort(v.begin(), v.end());
+        return v[v.size() / 2];
+    };
+    EXPECT_LE(median(aniso), 1.5);  // issue 14's target
+    EXPECT_LT(median(aniso), 0.6 * median(metaball));
 }
 
 TEST(Surface, AnisotropicKeepsASparseSheetWholeWhereTheMetaballBeadsIt) {
