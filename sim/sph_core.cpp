@@ -6,6 +6,7 @@
 #include <cfloat>
 #include <cmath>
 #include <limits>
+#include <type_traits>
 #include <fmt/format.h>
 
 namespace sphfx {
@@ -720,83 +721,70 @@ bool SphCore::integrate(float dt, const float* ax, const float* ay, const float*
     float* pos[3] = {p_.px.data(), p_.py.data(), p_.pz.data()};
     float* vel[3] = {p_.vx.data(), p_.vy.data(), p_.vz.data()};
     const float* acc[3] = {ax, ay, az};
-    const bool withAcc = ax != nullptr;
-    if (halo_.empty()) {  // the same arithmetic, axis by axis over a block: loops the compiler vectorises
-        const bool ok = tbb::parallel_reduce(
-            tbb::blocked_range<std::size_t>(0, p_.size(), 1024), true,
-            [&](const tbb::blocked_range<std::size_t>& r, bool okSoFar) {
-                const std::size_t b = r.begin(), n = r.end() - r.begin();
-                int finite = 1;
-                for (int a = 0; a < 3; ++a) {
-                    float* __restrict x = pos[a] + b;
-                    float* __restrict v = vel[a] + b;
-                    const float* __restrict ac = withAcc ? acc[a] + b : nullptr;
-                    const float lo = dom.min[a], hi = dom.max[a];
-                    if (ac)
-#pragma omp simd
-                        for (std::size_t k = 0; k < n; ++k) v[k] = v[k] + dt * ac[k];
-                    if ((periodic >> a) & 1) {
-                        const float L = hi - lo;
-#pragma omp simd reduction(& : finite)
-                        for (std::size_t k = 0; k < n; ++k) {
-                            float xk = x[k] + dt * v[k];
-                            xk = xk < lo ? xk + L : (xk >= hi ? xk - L : xk);
-                            finite &= int(std::fabs(xk) <= FLT_MAX) & int(std::fabs(v[k]) <= FLT_MAX);
-                            x[k] = xk;
-                        }
-                        continue;
-                    }
-                    // A closed face clamps with the reflection; an open face lets the particle out.
-                    const float clo = wallClosed(2 * a) ? lo : -INFINITY, chi = wallClosed(2 * a + 1) ? hi : INFINITY;
-#pragma omp simd reduction(& : finite)
-                    for (std::size_t k = 0; k < n; ++k) {
-                        float xk = x[k] + dt * v[k], vk = v[k];
-                        const bool below = xk < clo, above = !below && xk > chi;
-                        xk = below ? clo : (above ? chi : xk);
-                        vk = (below && vk < 0.f) || (above && vk > 0.f) ? -e * vk : vk;
-                        finite &= int(std::fabs(xk) <= FLT_MAX) & int(std::fabs(vk) <= FLT_MAX);
-                        x[k] = xk;
-                        v[k] = vk;
-                    }
-                }
-                return okSoFar && finite != 0;
-            },
-            [](bool p, bool q) { return p && q; });
-        densityValid_ = false;
-        sorted_ = false;
-        phases_.integrate += since(t0);
-        return ok;
-    }
-    const float bad = parallelMax([&](std::size_t i) {
-        float nonFinite = 0.f;
+    // Several ranks: the halo (copies of the neighbours' particles, dropped
+    // right after this) is moved too but not checked.
+    const uint8_t* halo = halo_.empty() ? nullptr : halo_.data();
+    // One block of particles [b, b + n), axis by axis: loops the compiler
+    // vectorises (one particle at a time through the three axes with
+    // branches took 6 ns a particle and did not get faster with a second
+    // thread). kHalo: the halo's rows are left out of the check.
+    auto block = [&]<bool kHalo>(std::size_t b, std::size_t n, std::bool_constant<kHalo>) {
+        const uint8_t* __restrict skip = kHalo ? halo + b : nullptr;
+        auto finiteOrSkipped = [&](std::size_t k, float x, float v) {
+            const int f = int(std::fabs(x) <= FLT_MAX) & int(std::fabs(v) <= FLT_MAX);
+            if constexpr (kHalo) return f | int(skip[k] != 0);
+            else return f;
+        };
+        int finite = 1;
         for (int a = 0; a < 3; ++a) {
-            float v = withAcc ? vel[a][i] + dt * acc[a][i] : vel[a][i];
-            float x = pos[a][i] + dt * v;
-            // Seed 3.4: a collision reflects the velocity component normal to
-            // the wall (scaled by the restitution); the particle goes back
-            // onto the wall. Open faces let the particle out
-            // (SceneDynamics::removeDead); periodic axes wrap it round.
-            if ((periodic >> a) & 1) {
-                const float L = dom.max[a] - dom.min[a];
-                if (x < dom.min[a]) x += L;
-                else if (x >= dom.max[a]) x -= L;
-            } else if (x < dom.min[a] && wallClosed(2 * a)) {
-                x = dom.min[a];
-                if (v < 0.f) v = -e * v;
-            } else if (x > dom.max[a] && wallClosed(2 * a + 1)) {
-                x = dom.max[a];
-                if (v > 0.f) v = -e * v;
+            float* __restrict x = pos[a] + b;
+            float* __restrict v = vel[a] + b;
+            const float* __restrict ac = acc[a] ? acc[a] + b : nullptr;
+            const float lo = dom.min[a], hi = dom.max[a];
+            if (ac)
+#pragma omp simd
+                for (std::size_t k = 0; k < n; ++k) v[k] = v[k] + dt * ac[k];
+            if ((periodic >> a) & 1) {  // a periodic axis wraps the particle round
+                const float L = hi - lo;
+#pragma omp simd reduction(& : finite)
+                for (std::size_t k = 0; k < n; ++k) {
+                    float xk = x[k] + dt * v[k];
+                    xk = xk < lo ? xk + L : (xk >= hi ? xk - L : xk);
+                    finite &= finiteOrSkipped(k, xk, v[k]);
+                    x[k] = xk;
+                }
+                continue;
             }
-            if (!std::isfinite(x) || !std::isfinite(v)) nonFinite = 1.f;
-            pos[a][i] = x;
-            vel[a][i] = v;
+            // Seed 3.4: a collision reflects the velocity component normal
+            // to the wall (scaled by the restitution); the particle goes
+            // back onto the wall. An open face lets it out
+            // (SceneDynamics::removeDead).
+            const float clo = wallClosed(2 * a) ? lo : -INFINITY, chi = wallClosed(2 * a + 1) ? hi : INFINITY;
+#pragma omp simd reduction(& : finite)
+            for (std::size_t k = 0; k < n; ++k) {
+                float xk = x[k] + dt * v[k], vk = v[k];
+                const bool below = xk < clo, above = !below && xk > chi;
+                xk = below ? clo : (above ? chi : xk);
+                vk = (below && vk < 0.f) || (above && vk > 0.f) ? -e * vk : vk;
+                finite &= finiteOrSkipped(k, xk, vk);
+                x[k] = xk;
+                v[k] = vk;
+            }
         }
-        return nonFinite;
-    });
+        return finite != 0;
+    };
+    const bool ok = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, p_.size(), 1024), true,
+        [&](const tbb::blocked_range<std::size_t>& r, bool okSoFar) {
+            const std::size_t b = r.begin(), n = r.end() - r.begin();
+            const bool blockOk = halo ? block(b, n, std::true_type{}) : block(b, n, std::false_type{});
+            return okSoFar && blockOk;  // (every block is moved, whatever the others found)
+        },
+        [](bool p, bool q) { return p && q; });
     densityValid_ = false;
     sorted_ = false;
     phases_.integrate += since(t0);
-    return bad == 0.f;
+    return ok;
 }
 
 double SphCore::chooseDt(double remaining) {
