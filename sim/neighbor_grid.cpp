@@ -280,21 +280,63 @@ void applyPermutation(std::vector<uint32_t>& a, const std::vector<uint32_t>& per
     });
 }
 
-void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool withDensity, std::vector<float>& scratch,
-                      std::vector<uint8_t>& byteScratch) {
-    for (auto* a : {&f.px, &f.py, &f.pz, &f.vx, &f.vy, &f.vz}) applyPermutation(*a, perm, scratch);
-    applyPermutation(f.id, perm, scratch);
+void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool withDensity,
+                      std::span<std::vector<float>* const> scratch, std::vector<uint8_t>& byteScratch) {
+    // One parallel pass costs ~3 us of waking and joining the threads: at 10k
+    // particles a pass per array (nine with the id's copy back) was about as
+    // much as the copying. Pass 1: the id's bits into scratch 0, floats into
+    // the others, the fluid bytes; pass 2: the id back from scratch 0, floats
+    // into the others; then floats into every scratch. The same bytes as one
+    // pass per array.
+    if (scratch.empty()) throw std::invalid_argument("applyPermutation: no scratch vector");
+    const std::size_t n = perm.size(), S = scratch.size();
+    std::vector<std::vector<float>*> floats = {&f.px, &f.py, &f.pz, &f.vx, &f.vy, &f.vz};
     if (withDensity) {
-        applyPermutation(f.density, perm, scratch);
-        if (!f.pressure.empty()) applyPermutation(f.pressure, perm, scratch);
+        floats.push_back(&f.density);
+        if (!f.pressure.empty()) floats.push_back(&f.pressure);
     }
-    if (!f.fluid.empty()) applyPermutation(f.fluid, perm, byteScratch);
-    if (!f.death.empty()) applyPermutation(f.death, perm, scratch);
-    for (auto& a : f.state) applyPermutation(a, perm, scratch);
+    if (!f.death.empty()) floats.push_back(&f.death);
+    for (auto& a : f.state) floats.push_back(&a);
+    for (auto* s : scratch)
+        if (std::find(floats.begin(), floats.end(), s) != floats.end())
+            throw std::invalid_argument("applyPermutation: a scratch vector is an array it permutes");
+    for (auto* s : scratch) s->resize(n);
+    const bool bytes = !f.fluid.empty();
+    if (bytes) byteScratch.resize(n);
+    std::size_t next = 0;  // the first float array not yet permuted
+    for (int pass = 0; pass == 0 || pass == 1 || next < floats.size(); ++pass) {
+        const std::size_t first = pass < 2 ? 1 : 0;  // scratch 0 holds the id's bits in passes 0 and 1
+        const std::size_t take = std::min(S - first, floats.size() - next);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
+            for (std::size_t k = 0; k < take; ++k) {
+                const float* in = floats[next + k]->data();
+                float* out = scratch[first + k]->data();
+                for (std::size_t i = r.begin(); i != r.end(); ++i) out[i] = in[perm[i]];
+            }
+            float* idBits = scratch[0]->data();
+            if (pass == 0) {
+                for (std::size_t i = r.begin(); i != r.end(); ++i) idBits[i] = std::bit_cast<float>(f.id[perm[i]]);
+                if (bytes)
+                    for (std::size_t i = r.begin(); i != r.end(); ++i) byteScratch[i] = f.fluid[perm[i]];
+            } else if (pass == 1) {
+                for (std::size_t i = r.begin(); i != r.end(); ++i) f.id[i] = std::bit_cast<uint32_t>(idBits[i]);
+            }
+        });
+        for (std::size_t k = 0; k < take; ++k) {
+            floats[next + k]->swap(*scratch[first + k]);
+            scratch[first + k]->resize(n);  // an old buffer (keepRows: longer than n)
+        }
+        next += take;
+        if (pass == 0) {
+            f.id.resize(n);  // (a subset: keepRows) every old row has been read
+            if (bytes) f.fluid.swap(byteScratch);
+        }
+    }
 }
 
 void keepRows(ParticleFrame& p, const std::vector<uint32_t>& kept) {
-    std::vector<float> scratch;
+    std::vector<float> a, b, c;
+    std::vector<float>* scratch[3] = {&a, &b, &c};
     std::vector<uint8_t> bytes;
     applyPermutation(p, kept, true, scratch, bytes);
 }

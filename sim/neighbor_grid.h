@@ -27,6 +27,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 namespace sphfx {
@@ -231,9 +232,14 @@ void applyPermutation(std::vector<T>& a, const std::vector<uint32_t>& perm, std:
 void applyPermutation(std::vector<uint32_t>& a, const std::vector<uint32_t>& perm, std::vector<float>& scratch);
 /// Every per-particle array of a frame in use (positions, velocities, id,
 /// fluid, death, solver state; density and pressure only with
-/// `withDensity`: a solver recomputes them after its sort).
-void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool withDensity, std::vector<float>& scratch,
-                      std::vector<uint8_t>& byteScratch);
+/// `withDensity`: a solver recomputes them after its sort), in few
+/// parallel passes: as many float arrays per pass as there are scratch
+/// vectors (each then swapped with its scratch), the id's bits through one
+/// of them (copied back in the next pass), the fluid bytes in the first.
+/// The scratch vectors (one at least, none of them an array permuted here)
+/// end holding old buffers of size perm.size().
+void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool withDensity,
+                      std::span<std::vector<float>* const> scratch, std::vector<uint8_t>& byteScratch);
 
 /// The i < n with pred(i) (read-only, any thread), ascending. In parallel
 /// over blocks of 4096: a count per block, a prefix over the blocks, then

@@ -351,9 +351,10 @@ void SphCore::gatherFrame() {
     if (!gatherGrid_) gatherGrid_.emplace(expanded(params_.domain, h_), h_);
     gatherGrid_->build(g.px.data(), g.py.data(), g.pz.data(), g.size(), g.id.data());
     const auto& perm = gatherGrid_->perm();
-    std::vector<float> fs;
+    std::vector<float> fa, fb, fc;
+    std::vector<float>* scratch[3] = {&fa, &fb, &fc};
     std::vector<uint8_t> u8;
-    applyPermutation(g, perm, true, fs, u8);
+    applyPermutation(g, perm, true, scratch, u8);
     g.frame = p_.frame;
     g.timeSeconds = p_.timeSeconds;
     // the arrays one process keeps in use even when it has no particles
@@ -424,7 +425,8 @@ void SphCore::sortByCell() {
     grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, p_.id.data());
     const auto& perm = grid_.perm();
     // The acceleration arrays are dead between substeps: use them as scratch.
-    applyPermutation(p_, perm, false, ax_, fluidScratch_);
+    std::vector<float>* scratch[3] = {&ax_, &ay_, &az_};
+    applyPermutation(p_, perm, false, scratch, fluidScratch_);
     if (comm_) {
         applyPermutation(halo_, perm, haloScratch_);
         haloLists();
@@ -606,19 +608,13 @@ void SphCore::buildImages() {
     });
     ghostGrid_.build(g_.px.data(), g_.py.data(), g_.pz.data(), g_.size());
     const auto& perm = ghostGrid_.perm();
-    applyPermutation(g_.px, perm, g_.density);
-    applyPermutation(g_.py, perm, g_.density);
-    applyPermutation(g_.pz, perm, g_.density);
-    applyPermutation(g_.vx, perm, g_.density);
-    applyPermutation(g_.vy, perm, g_.density);
-    applyPermutation(g_.vz, perm, g_.density);
-    applyPermutation(g_.id, perm, g_.density);
+    // Density and pressure are dead here (the density pass fills them): the scratch.
+    std::vector<float>* scratch[2] = {&g_.density, &g_.pressure};
+    applyPermutation(g_, perm, false, scratch, fluidScratch_);
     if (keepImageFaces_) {
-        std::vector<uint16_t> scratch;
-        applyPermutation(imageFaces_, perm, scratch);
+        std::vector<uint16_t> faceScratch;
+        applyPermutation(imageFaces_, perm, faceScratch);
     }
-    if (multi) applyPermutation(g_.fluid, perm, fluidScratch_);
-    g_.density.resize(g_.size());
 }
 
 void SphCore::imageVelocity(const float v[3], uint16_t faces, float out[3]) const {

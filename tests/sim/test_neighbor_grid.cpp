@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <numeric>
 #include <random>
 #include <set>
 #include <utility>
@@ -376,4 +377,67 @@ TEST(CompactParticles, KeepsTheChosenRowsInOrderWithEveryArrayWhateverTheThreads
     EXPECT_EQ(none.size(), 0u);
     EXPECT_EQ(none.id.size(), 0u);
     EXPECT_EQ(none.state[1].size(), 0u);
+}
+
+TEST(ApplyPermutation, AFrameInFewPassesIsTheOneByOneGatherWhateverTheScratchCount) {
+    // Every optional array in use, a shuffled order over several blocks;
+    // 1 to 4 scratch vectors (1: the id's two passes alone, then a float per
+    // pass), with and without density and pressure, 1 and 2 threads.
+    const std::size_t n = 2 * 4096 + 999;
+    ParticleFrame f;
+    f.state.resize(3);
+    f.append(n, true, 1, true);
+    f.pressure.assign(n, 0.f);
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> u(-1.f, 1.f);
+    auto floats = [](ParticleFrame& q) {
+        return std::vector<std::vector<float>*>{&q.px, &q.py, &q.pz, &q.vx, &q.vy, &q.vz, &q.death,
+                                                &q.state[0], &q.state[1], &q.state[2], &q.density, &q.pressure};
+    };
+    for (std::size_t i = 0; i < n; ++i) {
+        for (auto* a : floats(f)) (*a)[i] = u(rng);
+        f.id[i] = uint32_t(5 * i + 1);
+        f.fluid[i] = uint8_t(i % 4);
+    }
+    std::vector<uint32_t> perm(n);
+    std::iota(perm.begin(), perm.end(), 0u);
+    std::shuffle(perm.begin(), perm.end(), rng);
+    for (bool withDensity : {false, true}) {
+        ParticleFrame want = f;
+        auto wa = floats(want);
+        const auto fa = floats(f);
+        for (std::size_t k = 0; k < wa.size(); ++k) {
+            if (!withDensity && k >= wa.size() - 2) continue;  // density, pressure: left as they were
+            for (std::size_t i = 0; i < n; ++i) (*wa[k])[i] = (*fa[k])[perm[i]];
+        }
+        for (std::size_t i = 0; i < n; ++i) want.id[i] = f.id[perm[i]], want.fluid[i] = f.fluid[perm[i]];
+        for (std::size_t scratchCount : {1u, 2u, 3u, 4u})
+            for (int threads : {1, 2}) {
+                SCOPED_TRACE(testing::Message() << "density " << withDensity << ", scratch " << scratchCount
+                                                << ", threads " << threads);
+                ParticleFrame g = f;
+                std::vector<std::vector<float>> s(scratchCount);
+                std::vector<std::vector<float>*> sp;
+                for (auto& v : s) sp.push_back(&v);
+                std::vector<uint8_t> bytes;
+                tbb::task_arena arena(threads);
+                arena.execute([&] { applyPermutation(g, perm, withDensity, sp, bytes); });
+                const auto ga = floats(g);
+                for (std::size_t k = 0; k < ga.size(); ++k) EXPECT_EQ(*ga[k], *wa[k]) << "float array " << k;
+                EXPECT_EQ(g.id, want.id);
+                EXPECT_EQ(g.fluid, want.fluid);
+                for (const auto& v : s) EXPECT_EQ(v.size(), n);
+            }
+    }
+    // A scratch vector that is one of the arrays permuted is refused.
+    ParticleFrame g = f;
+    std::vector<float> other;
+    std::vector<float>* bad[2] = {&other, &g.py};
+    std::vector<uint8_t> bytes;
+    EXPECT_THROW(applyPermutation(g, perm, false, bad, bytes), std::invalid_argument);
+    std::vector<float>* dens[1] = {&g.density};  // not permuted without density: a scratch
+    EXPECT_NO_THROW(applyPermutation(g, perm, false, dens, bytes));
+    std::vector<float>* none[1] = {};
+    EXPECT_THROW(applyPermutation(g, perm, false, std::span<std::vector<float>* const>(none, 0), bytes),
+                 std::invalid_argument);
 }
