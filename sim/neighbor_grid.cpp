@@ -17,6 +17,7 @@ namespace sphfx {
 namespace {
 constexpr float kCellInflation = 1.0f + 1e-5f;
 constexpr std::size_t kGrain = 4096;
+constexpr std::size_t kSerialMergeBlocks = 4;  // build(): up to 16,384 points the cell list is merged by one thread
 }
 
 double NeighborGrid::maxCellsPerAxis(const Box3& d, float cellSize) {
@@ -42,7 +43,8 @@ NeighborGrid::NeighborGrid(const Box3& domain, float cellSize) {
     }
 }
 
-void NeighborGrid::build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids) {
+void NeighborGrid::build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids,
+                         float* rankScratch) {
     resizeWithHeadroom(perm_, n);
     const std::size_t blocks = (n + kGrain - 1) / kGrain;
     heads_.resize(blocks);
@@ -64,29 +66,42 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     // heads are concatenated at offsets from a prefix over the blocks, and
     // the duplicates across blocks dropped by a parallel compaction (each
     // block's survivors into its heads_ vector, no longer needed, then back).
+    // Up to kSerialMergeBlocks blocks the sorted heads are merged by one
+    // thread instead: four parallel passes over a few thousand keys cost
+    // more in starting and joining than the merge does.
     std::vector<std::size_t> at(blocks + 1, 0);
     for (std::size_t b = 0; b < blocks; ++b) at[b + 1] = at[b] + heads_[b].size();
     resizeWithHeadroom(cells_, at[blocks]);
-    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
-        std::copy(heads_[b].begin(), heads_[b].end(), cells_.begin() + std::ptrdiff_t(at[b]));
-    });
-    tbb::parallel_sort(cells_.begin(), cells_.end());
-    const std::size_t all = cells_.size();
-    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
-        const std::size_t i0 = all * b / blocks, e = all * (b + 1) / blocks;
-        std::size_t k = 0;
-        for (std::size_t i = i0; i < e; ++i) k += i == 0 || cells_[i] != cells_[i - 1];
-        auto& h = heads_[b];
-        h.clear();
-        h.reserve(k);  // exactly: capacity doubled here would be ~2 bytes per point at 1M
-        for (std::size_t i = i0; i < e; ++i)
-            if (i == 0 || cells_[i] != cells_[i - 1]) h.push_back(cells_[i]);
-    });
-    for (std::size_t b = 0; b < blocks; ++b) at[b + 1] = at[b] + heads_[b].size();
-    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
-        std::copy(heads_[b].begin(), heads_[b].end(), cells_.begin() + std::ptrdiff_t(at[b]));
-    });
-    cells_.resize(at[blocks]);
+    if (blocks <= kSerialMergeBlocks) {
+        for (std::size_t b = 0; b < blocks; ++b) {
+            std::copy(heads_[b].begin(), heads_[b].end(), cells_.begin() + std::ptrdiff_t(at[b]));
+            if (b > 0)
+                std::inplace_merge(cells_.begin(), cells_.begin() + std::ptrdiff_t(at[b]),
+                                   cells_.begin() + std::ptrdiff_t(at[b + 1]));
+        }
+        cells_.erase(std::unique(cells_.begin(), cells_.end()), cells_.end());
+    } else {
+        tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+            std::copy(heads_[b].begin(), heads_[b].end(), cells_.begin() + std::ptrdiff_t(at[b]));
+        });
+        tbb::parallel_sort(cells_.begin(), cells_.end());
+        const std::size_t all = cells_.size();
+        tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+            const std::size_t i0 = all * b / blocks, e = all * (b + 1) / blocks;
+            std::size_t k = 0;
+            for (std::size_t i = i0; i < e; ++i) k += i == 0 || cells_[i] != cells_[i - 1];
+            auto& h = heads_[b];
+            h.clear();
+            h.reserve(k);  // exactly: capacity doubled here would be ~2 bytes per point at 1M
+            for (std::size_t i = i0; i < e; ++i)
+                if (i == 0 || cells_[i] != cells_[i - 1]) h.push_back(cells_[i]);
+        });
+        for (std::size_t b = 0; b < blocks; ++b) at[b + 1] = at[b] + heads_[b].size();
+        tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+            std::copy(heads_[b].begin(), heads_[b].end(), cells_.begin() + std::ptrdiff_t(at[b]));
+        });
+        cells_.resize(at[blocks]);
+    }
     if (cells_.capacity() > cells_.size() + cells_.size() / 4 + 64) cells_.shrink_to_fit();
     const std::size_t m = cells_.size();
     int bits = 4;
@@ -135,17 +150,16 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
         std::max<std::size_t>(1, std::min<std::size_t>(blocks, std::size_t(tbb::this_task_arena::max_concurrency())));
     const std::size_t per = (n + chunks - 1) / chunks;
     counts_.resize(chunks * m);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, counts_.size(), kGrain), [&](const auto& r) {
-        std::fill(counts_.begin() + std::ptrdiff_t(r.begin()), counts_.begin() + std::ptrdiff_t(r.end()), 0u);
-    });
     tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
         uint32_t* cnt = counts_.data() + c * m;
+        std::fill(cnt, cnt + m, 0u);
         Key prev = ~Key(0);
         uint32_t rank = kNone;
         for (std::size_t i = c * per, e = std::min(n, i + per); i < e; ++i) {
             const Key k = keyOf(x[i], y[i], z[i]);
             if (k != prev) prev = k, rank = nextRankOf(k, rank);
             ++cnt[rank];
+            if (rankScratch) rankScratch[i] = std::bit_cast<float>(rank);
         }
     });
     // Per cell its start and each chunk's offset in it: a prefix over the
@@ -177,8 +191,13 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
         uint32_t* off = counts_.data() + c * m;
         Key prev = ~Key(0);
         uint32_t rank = kNone;
-        for (std::size_t i = c * per, e = std::min(n, i + per); i < e; ++i) {
-            const Key k = keyOf(x[i], y[i], z[i]);  // again: cheaper than storing a rank per point
+        const std::size_t i0 = c * per, e = std::min(n, i0 + per);
+        if (rankScratch) {  // the ranks the count pass wrote
+            for (std::size_t i = i0; i < e; ++i) perm_[off[std::bit_cast<uint32_t>(rankScratch[i])]++] = uint32_t(i);
+            return;
+        }
+        for (std::size_t i = i0; i < e; ++i) {
+            const Key k = keyOf(x[i], y[i], z[i]);  // again (no scratch to keep the ranks in)
             if (k != prev) prev = k, rank = nextRankOf(k, rank);
             perm_[off[rank]++] = uint32_t(i);
         }

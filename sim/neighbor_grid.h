@@ -55,7 +55,12 @@ public:
     /// function of the set of points alone (cell key, then id), not of the
     /// order they came in, so any subset of them (a rank's slab and its
     /// halo) sorts into the same relative order as the whole.
-    void build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids = nullptr);
+    ///
+    /// `rankScratch` (n floats the caller does not need, or null): the
+    /// count pass keeps each point's cell rank there (as bits) for the
+    /// scatter, which otherwise computes key and rank again.
+    void build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids = nullptr,
+               float* rankScratch = nullptr);
 
     /// Cell coordinate along one axis of a point's cell (keyOf's clamping).
     int cellCoord(int axis, float v) const {

@@ -422,9 +422,11 @@ void SphCore::sortByCell() {
         addHalo();
     }
     const std::size_t n = p_.size();
-    grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, p_.id.data());
+    // The acceleration arrays are dead between substeps: the sort's and the
+    // permutation's scratch.
+    ax_.resize(n);
+    grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, p_.id.data(), ax_.data());
     const auto& perm = grid_.perm();
-    // The acceleration arrays are dead between substeps: use them as scratch.
     std::vector<float>* scratch[3] = {&ax_, &ay_, &az_};
     applyPermutation(p_, perm, false, scratch, fluidScratch_);
     if (comm_) {
@@ -606,7 +608,7 @@ void SphCore::buildImages() {
                     }
         });
     });
-    ghostGrid_.build(g_.px.data(), g_.py.data(), g_.pz.data(), g_.size());
+    ghostGrid_.build(g_.px.data(), g_.py.data(), g_.pz.data(), g_.size(), nullptr, g_.density.data());
     const auto& perm = ghostGrid_.perm();
     // Density and pressure are dead here (the density pass fills them): the scratch.
     std::vector<float>* scratch[2] = {&g_.density, &g_.pressure};

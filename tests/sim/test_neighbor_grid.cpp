@@ -441,3 +441,68 @@ TEST(ApplyPermutation, AFrameInFewPassesIsTheOneByOneGatherWhateverTheScratchCou
     EXPECT_THROW(applyPermutation(g, perm, false, std::span<std::vector<float>* const>(none, 0), bytes),
                  std::invalid_argument);
 }
+
+TEST(NeighborGrid, BuildIsAStableSortByCellOnEitherPathWithOrWithoutARankScratch) {
+    // Up to 4 blocks of 4,096 points the cell list is merged by one thread,
+    // beyond it sorted in parallel; with a rank scratch the scatter reads the
+    // count pass's ranks instead of recomputing them. Every combination
+    // against a plain stable sort of the indices by (cell key[, id]), on
+    // points in a loose cell order (as a substep leaves them) with ids in no
+    // order, 1 and 2 threads.
+    std::mt19937 rng(17);
+    std::uniform_real_distribution<float> u(0.f, 1.f);
+    for (std::size_t n : {std::size_t(4 * 4096), std::size_t(4 * 4096 + 1), std::size_t(61000)}) {
+        Points p;
+        for (std::size_t i = 0; i < n; ++i) {
+            p.x.push_back(u(rng));
+            p.y.push_back(u(rng) * 0.3f);
+            p.z.push_back(u(rng));
+        }
+        NeighborGrid ref(unitBox(), 0.03f);
+        {  // sorted by cell, then a few percent moved a little: runs with strays
+            std::vector<uint32_t> order(n);
+            std::iota(order.begin(), order.end(), 0u);
+            std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) {
+                return ref.keyOf(p.x[a], p.y[a], p.z[a]) < ref.keyOf(p.x[b], p.y[b], p.z[b]);
+            });
+            Points q;
+            for (uint32_t i : order) q.x.push_back(p.x[i]), q.y.push_back(p.y[i]), q.z.push_back(p.z[i]);
+            for (std::size_t i = 0; i < n; i += 23) q.x[i] = std::clamp(q.x[i] + 0.02f * (u(rng) - 0.5f), 0.f, 1.f);
+            for (std::size_t i = 0; i < n; i += 997) q.z[i] = u(rng);  // and a few far: blocks' keys interleave
+            p = q;
+        }
+        std::vector<uint32_t> ids(n);
+        std::iota(ids.begin(), ids.end(), 0u);
+        std::shuffle(ids.begin(), ids.end(), rng);
+        for (bool withIds : {false, true}) {
+            std::vector<uint32_t> want(n);
+            std::iota(want.begin(), want.end(), 0u);
+            std::stable_sort(want.begin(), want.end(), [&](uint32_t a, uint32_t b) {
+                const auto ka = ref.keyOf(p.x[a], p.y[a], p.z[a]), kb = ref.keyOf(p.x[b], p.y[b], p.z[b]);
+                return ka != kb ? ka < kb : withIds && ids[a] < ids[b];
+            });
+            std::vector<NeighborGrid::Key> keys;
+            std::vector<uint32_t> starts;
+            for (std::size_t i = 0; i < n; ++i) {
+                const auto k = ref.keyOf(p.x[want[i]], p.y[want[i]], p.z[want[i]]);
+                if (keys.empty() || keys.back() != k) keys.push_back(k), starts.push_back(uint32_t(i));
+            }
+            starts.push_back(uint32_t(n));
+            for (bool scratch : {false, true})
+                for (int threads : {1, 2}) {
+                    SCOPED_TRACE(testing::Message() << n << " points, ids " << withIds << ", rank scratch " << scratch
+                                                    << ", threads " << threads);
+                    NeighborGrid g(unitBox(), 0.03f);
+                    std::vector<float> ranks(scratch ? n : 0);
+                    tbb::task_arena arena(threads);
+                    arena.execute([&] {
+                        g.build(p.x.data(), p.y.data(), p.z.data(), n, withIds ? ids.data() : nullptr,
+                                scratch ? ranks.data() : nullptr);
+                    });
+                    EXPECT_EQ(g.perm(), want);
+                    EXPECT_EQ(g.cellKeys(), keys);
+                    EXPECT_EQ(g.cellStart(), starts);
+                }
+        }
+    }
+}
