@@ -43,6 +43,17 @@ NeighborGrid::NeighborGrid(const Box3& domain, float cellSize) {
     }
 }
 
+void NeighborGrid::keysOf(const float* __restrict x, const float* __restrict y, const float* __restrict z,
+                          std::size_t n, Key* __restrict out) const {
+    const float o0 = origin_[0], o1 = origin_[1], o2 = origin_[2], s = invCell_;
+    const float h0 = float(dims_[0] - 1), h1 = float(dims_[1] - 1), h2 = float(dims_[2] - 1);
+    const Key nx = Key(dims_[0]), ny = Key(dims_[1]);
+#pragma omp simd
+    for (std::size_t i = 0; i < n; ++i)
+        out[i] = (Key(clampedCell(z[i], o2, s, h2)) * ny + Key(clampedCell(y[i], o1, s, h1))) * nx +
+                 Key(clampedCell(x[i], o0, s, h0));
+}
+
 void NeighborGrid::build(const float* x, const float* y, const float* z, std::size_t n, const uint32_t* ids,
                          float* rankScratch) {
     resizeWithHeadroom(perm_, n);
@@ -53,10 +64,11 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
         auto& h = heads_[b];
         h.clear();
-        for (std::size_t i = b * kGrain, e = std::min(n, i + kGrain); i < e; ++i) {
-            const Key k = keyOf(x[i], y[i], z[i]);
-            if (h.empty() || h.back() != k) h.push_back(k);
-        }
+        const std::size_t i0 = b * kGrain, len = std::min(n, i0 + kGrain) - i0;
+        Key keys[kGrain];
+        keysOf(x + i0, y + i0, z + i0, len, keys);
+        for (std::size_t j = 0; j < len; ++j)
+            if (j == 0 || keys[j] != keys[j - 1]) h.push_back(keys[j]);
         std::sort(h.begin(), h.end());
         h.erase(std::unique(h.begin(), h.end()), h.end());
         if (h.capacity() > h.size() + h.size() / 4 + 64) h.shrink_to_fit();  // e.g. an unsorted first build left it large
@@ -155,11 +167,15 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
         std::fill(cnt, cnt + m, 0u);
         Key prev = ~Key(0);
         uint32_t rank = kNone;
-        for (std::size_t i = c * per, e = std::min(n, i + per); i < e; ++i) {
-            const Key k = keyOf(x[i], y[i], z[i]);
-            if (k != prev) prev = k, rank = nextRankOf(k, rank);
-            ++cnt[rank];
-            if (rankScratch) rankScratch[i] = std::bit_cast<float>(rank);
+        Key keys[1024];
+        for (std::size_t i0 = c * per, e = std::min(n, i0 + per); i0 < e; i0 += 1024) {
+            const std::size_t len = std::min<std::size_t>(1024, e - i0);
+            keysOf(x + i0, y + i0, z + i0, len, keys);
+            for (std::size_t j = 0; j < len; ++j) {
+                if (keys[j] != prev) prev = keys[j], rank = nextRankOf(keys[j], rank);
+                ++cnt[rank];
+                if (rankScratch) rankScratch[i0 + j] = std::bit_cast<float>(rank);
+            }
         }
     });
     // Per cell its start and each chunk's offset in it: a prefix over the

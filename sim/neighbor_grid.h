@@ -64,10 +64,17 @@ public:
 
     /// Cell coordinate along one axis of a point's cell (keyOf's clamping).
     int cellCoord(int axis, float v) const {
-        float f = std::floor((v - origin_[axis]) * invCell_);
-        if (!(f > 0.f)) f = 0.f;
-        const float hi = float(dims_[axis] - 1);
-        if (f > hi) f = hi;
+        return clampedCell(v, origin_[axis], invCell_, float(dims_[axis] - 1));
+    }
+    /// floor((v - origin) * invCell) clamped to [0, hi] (hi a whole number),
+    /// NaN to 0, without the floor: below 1 the floor is 0 or less, which
+    /// clamps to 0 as truncation does, and above it truncation is the floor
+    /// and commutes with the clamp to a whole hi. A loop of these vectorises
+    /// (GCC's floor does not without -fno-trapping-math).
+    static int clampedCell(float v, float origin, float invCell, float hi) {
+        float f = (v - origin) * invCell;
+        f = f > 0.f ? f : 0.f;
+        f = f > hi ? hi : f;
         return int(f);
     }
     /// Where cell layer `layer` starts along an axis [m].
@@ -103,6 +110,9 @@ public:
         const Key c[3] = {Key(cellCoord(0, x)), Key(cellCoord(1, y)), Key(cellCoord(2, z))};
         return (c[2] * Key(dims_[1]) + c[1]) * Key(dims_[0]) + c[0];
     }
+    /// keyOf for n points at once, into out: the same arithmetic in a loop
+    /// the compiler vectorises (floor, clamp and the 64-bit key per lane).
+    void keysOf(const float* x, const float* y, const float* z, std::size_t n, Key* out) const;
     /// World-space box of a cell.
     void cellBounds(Key key, float lo[3], float hi[3]) const {
         const Key c[3] = {key % Key(dims_[0]), (key / Key(dims_[0])) % Key(dims_[1]),

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <limits>
 #include <numeric>
 #include <random>
 #include <set>
@@ -469,6 +470,10 @@ TEST(NeighborGrid, BuildIsAStableSortByCellOnEitherPathWithOrWithoutARankScratch
             for (uint32_t i : order) q.x.push_back(p.x[i]), q.y.push_back(p.y[i]), q.z.push_back(p.z[i]);
             for (std::size_t i = 0; i < n; i += 23) q.x[i] = std::clamp(q.x[i] + 0.02f * (u(rng) - 0.5f), 0.f, 1.f);
             for (std::size_t i = 0; i < n; i += 997) q.z[i] = u(rng);  // and a few far: blocks' keys interleave
+            // and points outside the domain, on its faces, not finite (cell 0 for NaN: keyOf's clamping)
+            const float odd[] = {-1e30f, -0.5f, -0.f, 0.f, 1.f, 1.5f, 3e38f, std::numeric_limits<float>::infinity(),
+                                 -std::numeric_limits<float>::infinity(), std::numeric_limits<float>::quiet_NaN()};
+            for (std::size_t k = 0; k < std::size(odd); ++k) q.y[100 + 7 * k] = odd[k], q.x[9000 + 5 * k] = odd[k];
             p = q;
         }
         std::vector<uint32_t> ids(n);
