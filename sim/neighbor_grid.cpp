@@ -17,7 +17,7 @@ namespace sphfx {
 namespace {
 constexpr float kCellInflation = 1.0f + 1e-5f;
 constexpr std::size_t kGrain = 4096;
-constexpr std::size_t kSerialMergeBlocks = 4;  // build(): up to 16,384 points the cell list is merged by one thread
+constexpr std::size_t kSerialMergeBlocks = 64;  // build(): up to 262,144 points the cell list is merged by one thread
 }
 
 double NeighborGrid::maxCellsPerAxis(const Box3& d, float cellSize) {
@@ -62,15 +62,20 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     // Per block the keys that start a run of equal keys (the input is mostly
     // in the previous substep's cell order, so runs are long).
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
-        auto& h = heads_[b];
-        h.clear();
+        // The heads are kept in the block's key array and copied out once: a
+        // push_back per head wrote the vector's end pointer, which shares a
+        // cache line with the neighbouring blocks' (images come in short
+        // runs: with two threads this pass took 2.6x one thread's time).
         const std::size_t i0 = b * kGrain, len = std::min(n, i0 + kGrain) - i0;
         Key keys[kGrain];
         keysOf(x + i0, y + i0, z + i0, len, keys);
+        std::size_t w = 0;
         for (std::size_t j = 0; j < len; ++j)
-            if (j == 0 || keys[j] != keys[j - 1]) h.push_back(keys[j]);
-        std::sort(h.begin(), h.end());
-        h.erase(std::unique(h.begin(), h.end()), h.end());
+            if (w == 0 || keys[w - 1] != keys[j]) keys[w++] = keys[j];
+        std::sort(keys, keys + w);
+        w = std::size_t(std::unique(keys, keys + w) - keys);
+        auto& h = heads_[b];
+        h.assign(keys, keys + w);
         if (h.capacity() > h.size() + h.size() / 4 + 64) h.shrink_to_fit();  // e.g. an unsorted first build left it large
     });
     // The occupied cells, ascending, and a key -> rank table at most half
@@ -79,17 +84,20 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     // the duplicates across blocks dropped by a parallel compaction (each
     // block's survivors into its heads_ vector, no longer needed, then back).
     // Up to kSerialMergeBlocks blocks the sorted heads are merged by one
-    // thread instead: four parallel passes over a few thousand keys cost
-    // more in starting and joining than the merge does.
+    // thread instead (bounded: ~32k cells): four parallel passes over a few
+    // thousand keys cost more in starting and joining than the merge does.
     std::vector<std::size_t> at(blocks + 1, 0);
     for (std::size_t b = 0; b < blocks; ++b) at[b + 1] = at[b] + heads_[b].size();
     resizeWithHeadroom(cells_, at[blocks]);
     if (blocks <= kSerialMergeBlocks) {
+        // Each block's heads are merged into the sorted keys before them from
+        // where its first key belongs: the points come in the last substep's
+        // cell order, so blocks overlap only where a cell straddles their
+        // border or a point changed cells, and the merge is about linear.
         for (std::size_t b = 0; b < blocks; ++b) {
-            std::copy(heads_[b].begin(), heads_[b].end(), cells_.begin() + std::ptrdiff_t(at[b]));
-            if (b > 0)
-                std::inplace_merge(cells_.begin(), cells_.begin() + std::ptrdiff_t(at[b]),
-                                   cells_.begin() + std::ptrdiff_t(at[b + 1]));
+            const auto mid = cells_.begin() + std::ptrdiff_t(at[b]), end = cells_.begin() + std::ptrdiff_t(at[b + 1]);
+            std::copy(heads_[b].begin(), heads_[b].end(), mid);
+            if (b > 0 && mid != end) std::inplace_merge(std::upper_bound(cells_.begin(), mid, *mid), mid, end);
         }
         cells_.erase(std::unique(cells_.begin(), cells_.end()), cells_.end());
     } else {
@@ -104,9 +112,10 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
             for (std::size_t i = i0; i < e; ++i) k += i == 0 || cells_[i] != cells_[i - 1];
             auto& h = heads_[b];
             h.clear();
-            h.reserve(k);  // exactly: capacity doubled here would be ~2 bytes per point at 1M
+            h.resize(k);  // exactly: capacity doubled here would be ~2 bytes per point at 1M
+            Key* out = h.data();  // (not push_back: see the first pass)
             for (std::size_t i = i0; i < e; ++i)
-                if (i == 0 || cells_[i] != cells_[i - 1]) h.push_back(cells_[i]);
+                if (i == 0 || cells_[i] != cells_[i - 1]) *out++ = cells_[i];
         });
         for (std::size_t b = 0; b < blocks; ++b) at[b + 1] = at[b] + heads_[b].size();
         tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
@@ -121,9 +130,6 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     tableMask_ = (std::size_t(1) << bits) - 1;
     tableShift_ = 64 - bits;
     table_.resize(tableMask_ + 1);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, table_.size(), kGrain), [&](const auto& r) {
-        std::fill(table_.begin() + std::ptrdiff_t(r.begin()), table_.begin() + std::ptrdiff_t(r.end()), kNone);
-    });
     // A table of up to 2^19 slots (2 MiB; up to 2^18 cells, ~2M points) is
     // filled by one thread in rank order: it stays in the core's cache and
     // takes ~0.25 ms at 1M points. A larger one is filled in parallel over
@@ -148,10 +154,14 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     constexpr std::size_t kParallelTable = std::size_t(1) << 20;
     const std::size_t regions =
         S < kParallelTable ? 1 : std::min<std::size_t>(std::size_t(tbb::this_task_arena::max_concurrency()), S / 4096);
-    if (regions <= 1) {
+    if (regions <= 1) {  // cleared by the thread that fills it: the table stays in its cache
+        std::fill(table_.begin(), table_.end(), kNone);
         overflow_.clear();
         for (std::size_t k = 0; k < m; ++k) insert(uint32_t(k));
     } else {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, table_.size(), kGrain), [&](const auto& r) {
+            std::fill(table_.begin() + std::ptrdiff_t(r.begin()), table_.begin() + std::ptrdiff_t(r.end()), kNone);
+        });
         fillTableByRegions(regions);
     }
     // Stable counting sort by rank over contiguous chunks, one per thread:

@@ -444,7 +444,7 @@ TEST(ApplyPermutation, AFrameInFewPassesIsTheOneByOneGatherWhateverTheScratchCou
 }
 
 TEST(NeighborGrid, BuildIsAStableSortByCellOnEitherPathWithOrWithoutARankScratch) {
-    // Up to 4 blocks of 4,096 points the cell list is merged by one thread,
+    // Up to 64 blocks of 4,096 points the cell list is merged by one thread,
     // beyond it sorted in parallel; with a rank scratch the scatter reads the
     // count pass's ranks instead of recomputing them. Every combination
     // against a plain stable sort of the indices by (cell key[, id]), on
@@ -452,7 +452,7 @@ TEST(NeighborGrid, BuildIsAStableSortByCellOnEitherPathWithOrWithoutARankScratch
     // order, 1 and 2 threads.
     std::mt19937 rng(17);
     std::uniform_real_distribution<float> u(0.f, 1.f);
-    for (std::size_t n : {std::size_t(4 * 4096), std::size_t(4 * 4096 + 1), std::size_t(61000)}) {
+    for (std::size_t n : {std::size_t(4 * 4096 + 1), std::size_t(61000), std::size_t(64 * 4096), std::size_t(64 * 4096 + 1)}) {
         Points p;
         for (std::size_t i = 0; i < n; ++i) {
             p.x.push_back(u(rng));
