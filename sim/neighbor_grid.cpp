@@ -167,9 +167,15 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     // Stable counting sort by rank over contiguous chunks, one per thread:
     // per chunk counts, per cell its start and each chunk's offset in it,
     // then every chunk scatters its points in order. Stable whatever the
-    // chunking, so the result does not depend on the thread count.
+    // chunking, so the result does not depend on the thread count. Up to
+    // kSerialMergeBlocks / 16 blocks (a 60k substep's 14k images) one chunk:
+    // a second thread's half came with the cost of pulling the table and
+    // the counts across (count, prefix and scatter of those images took 69
+    // us with two threads, 37 with one; a probe build's timers).
     const std::size_t chunks =
-        std::max<std::size_t>(1, std::min<std::size_t>(blocks, std::size_t(tbb::this_task_arena::max_concurrency())));
+        blocks <= kSerialMergeBlocks / 16
+            ? 1
+            : std::max<std::size_t>(1, std::min<std::size_t>(blocks, std::size_t(tbb::this_task_arena::max_concurrency())));
     const std::size_t per = (n + chunks - 1) / chunks;
     counts_.resize(chunks * m);
     tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
