@@ -18,6 +18,7 @@ namespace {
 constexpr float kCellInflation = 1.0f + 1e-5f;
 constexpr std::size_t kGrain = 4096;
 constexpr std::size_t kSerialMergeBlocks = 64;  // build(): up to 262,144 points the cell list is merged by one thread
+constexpr std::size_t kOneChunkBlocks = 4;      // build(): up to 16,384 points the counting sort is one chunk
 }
 
 double NeighborGrid::maxCellsPerAxis(const Box3& d, float cellSize) {
@@ -79,13 +80,14 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
         if (h.capacity() > h.size() + h.size() / 4 + 64) h.shrink_to_fit();  // e.g. an unsorted first build left it large
     });
     // The occupied cells, ascending, and a key -> rank table at most half
-    // full. Nothing here is serial over the cells or points: the blocks'
-    // heads are concatenated at offsets from a prefix over the blocks, and
-    // the duplicates across blocks dropped by a parallel compaction (each
-    // block's survivors into its heads_ vector, no longer needed, then back).
-    // Up to kSerialMergeBlocks blocks the sorted heads are merged by one
-    // thread instead (bounded: ~32k cells): four parallel passes over a few
+    // full. Up to kSerialMergeBlocks blocks (a bounded size) the blocks'
+    // sorted heads are merged by one thread: four parallel passes over a few
     // thousand keys cost more in starting and joining than the merge does.
+    // Beyond it nothing here is serial over the cells or points: the heads
+    // are concatenated at offsets from a prefix over the blocks, sorted in
+    // parallel, and the duplicates across blocks dropped by a parallel
+    // compaction (each block's survivors into its heads_ vector, no longer
+    // needed, then back).
     std::vector<std::size_t> at(blocks + 1, 0);
     for (std::size_t b = 0; b < blocks; ++b) at[b + 1] = at[b] + heads_[b].size();
     resizeWithHeadroom(cells_, at[blocks]);
@@ -168,12 +170,12 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     // per chunk counts, per cell its start and each chunk's offset in it,
     // then every chunk scatters its points in order. Stable whatever the
     // chunking, so the result does not depend on the thread count. Up to
-    // kSerialMergeBlocks / 16 blocks (a 60k substep's 14k images) one chunk:
+    // kOneChunkBlocks blocks (a 60k substep's 14k images) one chunk:
     // a second thread's half came with the cost of pulling the table and
     // the counts across (count, prefix and scatter of those images took 69
     // us with two threads, 37 with one; a probe build's timers).
     const std::size_t chunks =
-        blocks <= kSerialMergeBlocks / 16
+        blocks <= kOneChunkBlocks
             ? 1
             : std::max<std::size_t>(1, std::min<std::size_t>(blocks, std::size_t(tbb::this_task_arena::max_concurrency())));
     const std::size_t per = (n + chunks - 1) / chunks;

@@ -111,7 +111,7 @@ public:
         return (c[2] * Key(dims_[1]) + c[1]) * Key(dims_[0]) + c[0];
     }
     /// keyOf for n points at once, into out: the same arithmetic in a loop
-    /// the compiler vectorises (floor, clamp and the 64-bit key per lane).
+    /// the compiler vectorises (clampedCell per axis, the 64-bit key per lane).
     void keysOf(const float* x, const float* y, const float* z, std::size_t n, Key* out) const;
     /// World-space box of a cell.
     void cellBounds(Key key, float lo[3], float hi[3]) const {

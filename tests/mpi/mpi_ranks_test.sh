@@ -67,6 +67,13 @@ signal_run() {
     [ ! -f "$WORK/$out/cache/particles.0008.vdb" ] || fail "the run finished before the signal"
     return "$rc"
 }
+# ranks_gone PATTERN: true once no process's command line matches PATTERN,
+# waiting up to 10 s (mpirun can return while the rank it kills is still
+# exiting: a check right after the launcher's exit read one under load)
+ranks_gone() {
+    for _ in $(seq 100); do pgrep -f "$1" >/dev/null || return 0; sleep 0.1; done
+    return 1
+}
 # resume_equal OUT: a 2-rank rerun of signal_run's shot resumes from a
 # checkpoint and ends with one process's caches
 resume_equal() {
@@ -188,7 +195,7 @@ kill)
     signal_run KILL k || rc=$?
     [ "$rc" -ne 0 ] || fail "the launcher succeeded although a rank was killed"
     echo "kill: the launcher exited $rc"
-    pgrep -f "$WORK/k" >/dev/null && fail "a rank outlived the killed one"
+    ranks_gone "$WORK/k" || fail "a rank outlived the killed one by 10 s"
     resume_equal k
     ;;
 sigterm)
@@ -214,7 +221,7 @@ sigterm)
     rc=$?
     set -e
     [ "$rc" -ne 0 ] || fail "mpirun exited 0 after its SIGTERM"
-    pgrep -f "$WORK/m" >/dev/null && fail "a rank outlived mpirun's SIGTERM"
+    ranks_gone "$WORK/m" || fail "a rank outlived mpirun's SIGTERM by 10 s"
     echo "SIGTERM to mpirun: exit $rc"
     resume_equal m
     ;;

@@ -80,6 +80,26 @@ Box3 unitBox() {
     }
     return b;
 }
+// n rows with every optional array in use (pressure, fluid, death and
+// `states` solver-state arrays): floats uniform in [-1, 1), ids 7 i + 3,
+// fluid i % 3.
+ParticleFrame frameWithEveryArray(std::size_t n, std::size_t states, unsigned seed) {
+    ParticleFrame f;
+    f.state.resize(states);
+    f.append(n, true, 1, true);
+    f.pressure.assign(n, 0.f);
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(-1.f, 1.f);
+    std::vector<std::vector<float>*> floats = {&f.px, &f.py, &f.pz, &f.vx,      &f.vy,
+                                               &f.vz, &f.density, &f.pressure, &f.death};
+    for (auto& a : f.state) floats.push_back(&a);
+    for (std::size_t i = 0; i < n; ++i) {
+        for (auto* a : floats) (*a)[i] = u(rng);
+        f.id[i] = uint32_t(7 * i + 3);
+        f.fluid[i] = uint8_t(i % 3);
+    }
+    return f;
+}
 } // namespace
 
 TEST(NeighborGrid, RandomPointsMatchBruteForce) {
@@ -325,19 +345,9 @@ TEST(CompactParticles, KeepsTheChosenRowsInOrderWithEveryArrayWhateverTheThreads
     // Over several blocks of 4096 and a ragged last one; every optional array
     // in use. Against a one-by-one copy of the kept rows.
     const std::size_t n = 3 * 4096 + 517;
-    ParticleFrame f;
-    f.state.resize(2);
-    f.append(n, true, 1, true);
-    f.pressure.assign(n, 0.f);
-    std::mt19937 rng(5);
+    const ParticleFrame f = frameWithEveryArray(n, 2, 5);
+    std::mt19937 rng(6);
     std::uniform_real_distribution<float> u(-1.f, 1.f);
-    for (std::size_t i = 0; i < n; ++i) {
-        for (auto* a : {&f.px, &f.py, &f.pz, &f.vx, &f.vy, &f.vz, &f.density, &f.pressure, &f.death, &f.state[0],
-                        &f.state[1]})
-            (*a)[i] = u(rng);
-        f.id[i] = uint32_t(7 * i + 3);
-        f.fluid[i] = uint8_t(i % 3);
-    }
     std::vector<uint8_t> keep(n);
     for (std::size_t i = 0; i < n; ++i) keep[i] = u(rng) > 0.2f;  // ~60 % go, in no pattern
     std::fill(keep.begin() + 4096, keep.begin() + 2 * 4096, uint8_t(0));  // a whole block goes
@@ -385,21 +395,12 @@ TEST(ApplyPermutation, AFrameInFewPassesIsTheOneByOneGatherWhateverTheScratchCou
     // 1 to 4 scratch vectors (1: the id's two passes alone, then a float per
     // pass), with and without density and pressure, 1 and 2 threads.
     const std::size_t n = 2 * 4096 + 999;
-    ParticleFrame f;
-    f.state.resize(3);
-    f.append(n, true, 1, true);
-    f.pressure.assign(n, 0.f);
-    std::mt19937 rng(11);
-    std::uniform_real_distribution<float> u(-1.f, 1.f);
+    ParticleFrame f = frameWithEveryArray(n, 3, 11);
+    std::mt19937 rng(12);
     auto floats = [](ParticleFrame& q) {
         return std::vector<std::vector<float>*>{&q.px, &q.py, &q.pz, &q.vx, &q.vy, &q.vz, &q.death,
                                                 &q.state[0], &q.state[1], &q.state[2], &q.density, &q.pressure};
     };
-    for (std::size_t i = 0; i < n; ++i) {
-        for (auto* a : floats(f)) (*a)[i] = u(rng);
-        f.id[i] = uint32_t(5 * i + 1);
-        f.fluid[i] = uint8_t(i % 4);
-    }
     std::vector<uint32_t> perm(n);
     std::iota(perm.begin(), perm.end(), 0u);
     std::shuffle(perm.begin(), perm.end(), rng);
