@@ -170,10 +170,11 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     // per chunk counts, per cell its start and each chunk's offset in it,
     // then every chunk scatters its points in order. Stable whatever the
     // chunking, so the result does not depend on the thread count. Up to
-    // kOneChunkBlocks blocks (a 60k substep's 14k images) one chunk:
-    // a second thread's half came with the cost of pulling the table and
-    // the counts across (count, prefix and scatter of those images took 69
-    // us with two threads, 37 with one; a probe build's timers).
+    // kOneChunkBlocks blocks (a 60k substep's 14k images) one chunk: two
+    // chunks of a few thousand points gained nothing (the images' count,
+    // prefix and scatter took 69 us a 60k substep in a two-thread run with
+    // two chunks and with one, 37 in a one-thread run: their data sits in
+    // the other core's cache; a probe build's timers) and cost two calls.
     const std::size_t chunks =
         blocks <= kOneChunkBlocks
             ? 1
