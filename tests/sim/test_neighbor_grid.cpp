@@ -512,3 +512,42 @@ TEST(NeighborGrid, BuildIsAStableSortByCellOnEitherPathWithOrWithoutARankScratch
         }
     }
 }
+
+TEST(NeighborGrid, CellCoordinatesWithoutTheFloorAreTheFloorsClamped) {
+    // clampedCell (keyOf's and the vectorised keys' arithmetic) against
+    // floor((v - o) / cell) clamped to [0, hi] with NaN to 0, the form it
+    // replaced: random values over many magnitudes, values a few ulps either
+    // side of every cell border up to 40 cells, and the special values.
+    auto byFloor = [](float v, float o, float s, float hi) {
+        float f = std::floor((v - o) * s);
+        if (!(f > 0.f)) f = 0.f;
+        if (f > hi) f = hi;
+        return int(f);
+    };
+    std::mt19937 rng(23);
+    std::uniform_real_distribution<float> mant(-1.f, 1.f);
+    std::uniform_int_distribution<int> expo(-30, 30);
+    std::size_t checked = 0;
+    for (const float o : {0.f, -0.37f, 2.5f, -1000.f})
+        for (const float s : {1.f / 0.03f, 1.f / 0.0233f, 7.f, 0.001f})
+            for (const float hi : {0.f, 1.f, 39.f, 2097151.f}) {
+                for (int k = 0; k < 2000; ++k) {
+                    const float v = std::ldexp(mant(rng), expo(rng));
+                    ASSERT_EQ(NeighborGrid::clampedCell(v, o, s, hi), byFloor(v, o, s, hi)) << v << " " << o << " " << s;
+                    ++checked;
+                }
+                for (int c = -2; c <= 40; ++c) {
+                    float v = o + float(c) / s;
+                    for (int u = 0; u < 8; ++u) v = std::nextafter(v, -INFINITY);
+                    for (int u = 0; u < 16; ++u, v = std::nextafter(v, INFINITY)) {
+                        ASSERT_EQ(NeighborGrid::clampedCell(v, o, s, hi), byFloor(v, o, s, hi)) << v;
+                        ++checked;
+                    }
+                }
+                for (const float v : {0.f, -0.f, 1e-45f, -1e-45f, 3.4e38f, -3.4e38f, INFINITY, -INFINITY, NAN}) {
+                    ASSERT_EQ(NeighborGrid::clampedCell(v, o, s, hi), byFloor(v, o, s, hi)) << v;
+                    ++checked;
+                }
+            }
+    EXPECT_GT(checked, 100000u);
+}
