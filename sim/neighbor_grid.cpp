@@ -322,18 +322,6 @@ void applyPermutation(std::vector<T>& a, const std::vector<uint32_t>& perm, std:
     a.swap(scratch);
 }
 
-void applyPermutation(std::vector<uint32_t>& a, const std::vector<uint32_t>& perm, std::vector<float>& scratch) {
-    const std::size_t n = perm.size();
-    scratch.resize(n);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) scratch[i] = std::bit_cast<float>(a[perm[i]]);
-    });
-    a.resize(n);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& r) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) a[i] = std::bit_cast<uint32_t>(scratch[i]);
-    });
-}
-
 void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool withDensity,
                       std::span<std::vector<float>* const> scratch, std::vector<uint8_t>& byteScratch) {
     // One parallel pass costs ~3 us of waking and joining the threads: at 10k

@@ -242,9 +242,6 @@ private:
 /// (same element type, resized as needed) and swapping buffers.
 template <class T>
 void applyPermutation(std::vector<T>& a, const std::vector<uint32_t>& perm, std::vector<T>& scratch);
-/// The same for 32-bit ids through a float scratch (bit copies), so a
-/// solver's dead float array serves and no id-sized buffer is kept.
-void applyPermutation(std::vector<uint32_t>& a, const std::vector<uint32_t>& perm, std::vector<float>& scratch);
 /// Every per-particle array of a frame in use (positions, velocities, id,
 /// fluid, death, solver state; density and pressure only with
 /// `withDensity`: a solver recomputes them after its sort), in few
