@@ -18,7 +18,6 @@ namespace {
 constexpr float kCellInflation = 1.0f + 1e-5f;
 constexpr std::size_t kGrain = 4096;
 constexpr std::size_t kSerialMergeBlocks = 64;  // build(): up to 262,144 points the cell list is merged by one thread
-constexpr std::size_t kOneChunkBlocks = 4;      // build(): up to 16,384 points the counting sort is one chunk
 }
 
 double NeighborGrid::maxCellsPerAxis(const Box3& d, float cellSize) {
@@ -169,16 +168,9 @@ void NeighborGrid::build(const float* x, const float* y, const float* z, std::si
     // Stable counting sort by rank over contiguous chunks, one per thread:
     // per chunk counts, per cell its start and each chunk's offset in it,
     // then every chunk scatters its points in order. Stable whatever the
-    // chunking, so the result does not depend on the thread count. Up to
-    // kOneChunkBlocks blocks (a 60k substep's 14k images) one chunk: two
-    // chunks of a few thousand points gained nothing (the images' count,
-    // prefix and scatter took 69 us a 60k substep in a two-thread run with
-    // two chunks and with one, 37 in a one-thread run: their data sits in
-    // the other core's cache; a probe build's timers) and cost two calls.
+    // chunking, so the result does not depend on the thread count.
     const std::size_t chunks =
-        blocks <= kOneChunkBlocks
-            ? 1
-            : std::max<std::size_t>(1, std::min<std::size_t>(blocks, std::size_t(tbb::this_task_arena::max_concurrency())));
+        std::max<std::size_t>(1, std::min<std::size_t>(blocks, std::size_t(tbb::this_task_arena::max_concurrency())));
     const std::size_t per = (n + chunks - 1) / chunks;
     counts_.resize(chunks * m);
     tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
@@ -326,8 +318,8 @@ void applyPermutation(ParticleFrame& f, const std::vector<uint32_t>& perm, bool 
                       std::span<std::vector<float>* const> scratch, std::vector<uint8_t>& byteScratch) {
     // One parallel pass costs ~3 us of waking and joining the threads: at 10k
     // particles a pass per array (nine with the id's copy back) was about as
-    // much as the copying. Pass 1: the id's bits into scratch 0, floats into
-    // the others, the fluid bytes; pass 2: the id back from scratch 0, floats
+    // much as the copying. Pass 0: the id's bits into scratch 0, floats into
+    // the others, the fluid bytes; pass 1: the id back from scratch 0, floats
     // into the others; then floats into every scratch. The same bytes as one
     // pass per array.
     if (scratch.empty()) throw std::invalid_argument("applyPermutation: no scratch vector");

@@ -433,9 +433,7 @@ void SphCore::sortByCell() {
         applyPermutation(halo_, perm, haloScratch_);
         haloLists();
     }
-    ax_.resize(n);
-    ay_.resize(n);
-    az_.resize(n);
+    // (ax_, ay_, az_ leave the permutation sized n, as the step needs them)
     if (params_.solver.wallGhosts) buildImages();
     if (boundaryMoves_ && boundaryTime_ != p_.timeSeconds) moveBoundary(p_.timeSeconds);
     sorted_ = true;
