@@ -14,7 +14,11 @@
 // arena, all of them taking their turns in every round, and prints per
 // size the last value's speed over the first's (the median of the
 // rounds' ratios): 2 threads over 1 (--threads 1,2) or the large domain
-// over the tight one (--domain-scale 1,10) measured side by side.
+// over the tight one (--domain-scale 1,10) measured side by side. With
+// several thread counts each round of each run is followed by two
+// controls in its arena (controlRates: arithmetic alone, and a stream
+// through the shared caches), printed as the same ratio: what the machine
+// gave two threads over one at that moment.
 // --method: the solver (default wcsph; DFSPH at the shot defaults: cfl 0.1,
 // max_density_error 0.05 %; WCSPH's stiffness is (10 v_max)^2).
 // --stiffness K: WCSPH's k [m^2/s^2] instead of (10 v_max)^2.
@@ -37,6 +41,7 @@
 
 #include <fmt/format.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include <algorithm>
@@ -98,6 +103,11 @@ SimParams peerBlock() {
     return p;
 }
 
+/// Tasks per second of the two controls (controlRates, below).
+struct Control {
+    double arithmetic = 0, stream = 0;
+};
+
 /// One size at one thread count and domain scale, timed in rounds.
 struct Run {
     int threads = 0;  // 0: no arena of its own
@@ -115,7 +125,49 @@ struct Run {
     long iterations = 0;
     PhaseSeconds ph;
     std::vector<double> rates;  // M particle-steps/s per round
+    std::vector<Control> control;  // per round (controlRates, after it)
 };
+
+/// What the machine gives two threads over one at the moment, timed in the
+/// same arena right after each round of a run, in tasks per second:
+/// arithmetic alone (64 tasks of a dependent chain of multiply-adds:
+/// nothing shared, one join), and a stream through the caches the cores
+/// share (1,024 tasks, each a dot product over 1/64 of two 2 MiB arrays,
+/// the slices in turn 16 times over: 4 MiB between two visits of a slice,
+/// more than a core's own cache holds, as the solver's integration streams
+/// its particles at 60k). On an idle host two threads do both ~2x as fast
+/// as one; less when the host takes time or clock from the second core
+/// (arithmetic) or a neighbour's traffic the shared caches (stream). After
+/// the round, not before it: a core that has just idled through a
+/// one-thread round needs a while to reach its clock.
+Control controlRates() {
+    constexpr int kChains = 64, kChain = 250000, kSlices = 64, kPasses = 16;
+    constexpr std::size_t kFloats = std::size_t(1) << 19, kSlice = kFloats / kSlices;
+    static const std::vector<float> x(kFloats, 1.f), y(kFloats, 0.5f);
+    auto time = [](int tasks, auto&& task) {
+        std::vector<double> out(static_cast<std::size_t>(tasks));
+        const auto t0 = std::chrono::steady_clock::now();
+        tbb::parallel_for(0, tasks, [&](int k) { out[std::size_t(k)] = task(k); }, tbb::simple_partitioner());
+        const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        double sink = 0;
+        for (double v : out) sink += v;
+        return sink > 0 ? tasks / wall : 0;  // (sink: the work is not optimised away)
+    };
+    Control c;
+    c.arithmetic = time(kChains, [](int k) {
+        double v = 1.0 + 1e-3 * k;
+        for (int i = 0; i < kChain; ++i) v = v * 0.999999 + 1e-6;
+        return v;
+    });
+    c.stream = time(kSlices * kPasses, [](int k) {
+        const std::size_t at = std::size_t(k % kSlices) * kSlice;
+        float s[8] = {};
+        for (std::size_t i = at; i < at + kSlice; i += 8)
+            for (int l = 0; l < 8; ++l) s[l] += x[i + std::size_t(l)] * y[i + std::size_t(l)];
+        return double(s[0] + s[1] + s[2] + s[3] + s[4] + s[5] + s[6] + s[7]);
+    });
+    return c;
+}
 
 std::vector<double> parseList(const char* s) {
     std::vector<double> v;
@@ -282,6 +334,7 @@ int main(int argc, char** argv) {
                 }
                 wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             });
+            if (arenas) r.run([&] { r.control.push_back(controlRates()); });
             r.done += done;
             r.wall += wall;
             r.rates.push_back(double(r.n) * done / wall / 1e6);
@@ -312,6 +365,16 @@ int main(int argc, char** argv) {
         const auto [lo, hi] = std::minmax_element(q.begin(), q.end());
         std::printf("%zu particles, %s: %.2fx (median of %zu rounds; %.2f-%.2f)\n", a.n, what, median(q), q.size(), *lo,
                     *hi);
+        if (a.control.size() != a.rates.size() || b.control.size() != b.rates.size() || a.threads == b.threads) return;
+        std::vector<double> ca, cs;
+        for (std::size_t k = 0; k < a.control.size(); ++k) {
+            ca.push_back(b.control[k].arithmetic / a.control[k].arithmetic);
+            cs.push_back(b.control[k].stream / a.control[k].stream);
+        }
+        const auto [alo, ahi] = std::minmax_element(ca.begin(), ca.end());
+        const auto [slo, shi] = std::minmax_element(cs.begin(), cs.end());
+        std::printf("%zu particles, the controls after each round: arithmetic %.2fx (%.2f-%.2f), stream %.2fx (%.2f-%.2f)\n",
+                    a.n, median(ca), *alo, *ahi, median(cs), *slo, *shi);
     };
     const std::size_t nt = threadList.size(), ns = scaleList.size();
     for (std::size_t g = 0; g < runs.size(); g += nt) {

@@ -9,7 +9,9 @@
 // Per frame: the density solve's iterations (100 = the limit: it stalled)
 // and its final predicted average compression, the measured average and
 // largest compression at the frame's end, the largest speed, the collider
-// contacts (particle-substeps projected out). Measured (0.02 50, the step
+// contacts (particle-substeps projected out), the RMS speed, and where the
+// fastest particle is: its depth below the highest particle and its
+// distance to the nearest side wall (README: Rest). Measured (0.02 50, the step
 // limit from the pressure's wave speed and XSPH of dfsph.h):
 //   box:  15 substeps per 0.02 s, ~53 iterations per step, average
 //         compression 0.050 %, largest 0.11 %, largest speed 60 mm/s at
@@ -68,13 +70,28 @@ int main(int argc, char** argv) {
     ParticleFrame init = buildInitialParticles(p, id);
     std::unique_ptr<FluidSolver> s = makeSolver(p, std::move(init));
     std::printf("frame  t[s]    substeps  density-it mean/max  predicted%%  measured-avg%%  measured-max%%  "
-                "max-speed[m/s]  contacts\n");
+                "max-speed[m/s]  contacts  rms-speed[m/s]  fastest:below-top[m]  fastest:to-side-wall[m]\n");
     for (int k = 1; k <= frames; ++k) {
         const FrameStats st = s->advanceTo(frame * k, k);
-        std::printf("%5d  %.3f  %8d  %10.1f/%-4d  %10.4f  %13.4f  %13.3f  %14.3g  %8llu\n", k, frame * k, st.substeps,
-                    st.densitySolve.meanIterations(), st.densitySolve.maxIterations, 100 * st.densitySolve.lastError,
-                    100 * st.averageCompression, 100 * st.maxDensityError, st.maxSpeed,
-                    static_cast<unsigned long long>(st.scene.collisions));
+        // Where the motion is: the RMS speed of all particles, and the
+        // fastest one's depth below the highest particle and distance to the
+        // nearest side wall of the cavity (x and z).
+        const ParticleFrame& q = s->particles();
+        double sum = 0, fastest = -1, top = -1e30;
+        std::size_t at = 0;
+        for (std::size_t i = 0; i < q.size(); ++i) {
+            const double v2 = double(q.vx[i]) * q.vx[i] + double(q.vy[i]) * q.vy[i] + double(q.vz[i]) * q.vz[i];
+            sum += v2;
+            if (v2 > fastest) fastest = v2, at = i;
+            top = std::max(top, double(q.py[i]));
+        }
+        const double wall = std::min({double(q.px[at]) - cavity.min[0], double(cavity.max[0]) - q.px[at],
+                                      double(q.pz[at]) - cavity.min[2], double(cavity.max[2]) - q.pz[at]});
+        std::printf("%5d  %.3f  %8d  %10.1f/%-4d  %10.4f  %13.4f  %13.3f  %14.3g  %8llu  %14.3g  %20.4f  %23.4f\n", k,
+                    frame * k, st.substeps, st.densitySolve.meanIterations(), st.densitySolve.maxIterations,
+                    100 * st.densitySolve.lastError, 100 * st.averageCompression, 100 * st.maxDensityError, st.maxSpeed,
+                    static_cast<unsigned long long>(st.scene.collisions),
+                    q.size() ? std::sqrt(sum / double(q.size())) : 0.0, top - q.py[at], wall);
     }
     return 0;
 }
