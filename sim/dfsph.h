@@ -130,17 +130,17 @@ struct Near {
 /// Candidates of one cell for the density pass (see wcsph.h): positions,
 /// masses and velocities; boundary samples in their own arrays.
 struct Cand {
-    std::vector<float> x, y, z, m, q0, q1, q2;
-    std::vector<uint32_t> id;  // the candidate: a particle's index, or kImage | an image's
+    ThreadArray<float> x, y, z, m, q0, q1, q2;
+    ThreadArray<uint32_t> id;  // the candidate: a particle's index, or kImage | an image's
     // Per candidate, the density pass's scratch (written while the cell's
     // candidates are read as const): dW/dr / r (0 beyond h), 1 if within h.
-    mutable std::vector<float> g, r;  // r: |x_i - x_j| (any value beyond h)
-    mutable std::vector<uint32_t> keep;
-    mutable std::vector<Near> near;  // one particle's entries before they are appended to its arena
-    mutable std::vector<float> nearR;  // and their distances
+    mutable ThreadArray<float> g, r;  // r: |x_i - x_j| (any value beyond h)
+    mutable ThreadArray<uint32_t> keep;
+    mutable ThreadArray<Near> near;  // one particle's entries before they are appended to its arena
+    mutable ThreadArray<float> nearR;  // and their distances
     std::size_t n = 0;
-    std::vector<float> bx, by, bz, bv, bq0, bq1, bq2;
-    std::vector<uint32_t> bid;  // the sample's index
+    ThreadArray<float> bx, by, bz, bv, bq0, bq1, bq2;
+    ThreadArray<uint32_t> bid;  // the sample's index
     std::size_t nb = 0;
     void clear() { n = nb = 0; }
     void reserve(std::size_t c) {
@@ -180,8 +180,8 @@ struct Cand {
 constexpr uint32_t kImage = 0x80000000u;
 /// The neighbours one thread recorded in a density pass, particle after particle.
 struct NearArena {
-    std::vector<Near> fluid, solid;
-    std::vector<float> fluidR, solidR;  // |x_i - x_j| of each entry (the viscosity and XSPH kernels)
+    ThreadArray<Near> fluid, solid;
+    ThreadArray<float> fluidR, solidR;  // |x_i - x_j| of each entry (the viscosity and XSPH kernels)
     uint32_t id = UINT32_MAX;  // index into DfsphSolver::arenaOf_
 };
 /// Where a particle's neighbours are: arena, first entries and counts

@@ -651,9 +651,9 @@ void SphCore::interpolateBoundaryPressure(const float g[3], bool clampNegative) 
         const ParticleFrame* f;
         uint32_t b, e;
     };
-    tbb::enumerable_thread_specific<std::vector<Range>> tls;
+    tbb::enumerable_thread_specific<ThreadArray<Range>> tls;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 16), [&](const auto& r) {
-        std::vector<Range>& ranges = tls.local();
+        ThreadArray<Range>& ranges = tls.local();
         NeighborGrid::Cursor real, image;  // the samples' cells come in key order
         for (std::size_t ci = r.begin(); ci != r.end(); ++ci) {
             const NeighborGrid::Key key = keys[ci];

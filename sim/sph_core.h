@@ -69,6 +69,7 @@
 #include "slabs.h"
 #include "solver.h"
 
+#include <tbb/cache_aligned_allocator.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -82,6 +83,15 @@
 #include <vector>
 
 namespace sphfx {
+
+/// A thread's own working array (the solvers' per-thread candidate buffers
+/// and neighbour lists): allocated on whole cache lines, so that no line of
+/// one is also another's. The gathers write them for every cell; a line
+/// that two threads' buffers shared moved between the cores all along
+/// (README, Speed: two-thread runs up to 18 % slower, by where malloc had put
+/// the buffers).
+template <class T>
+using ThreadArray = std::vector<T, tbb::cache_aligned_allocator<T>>;
 
 struct CellBox {
     float lo[3], hi[3];

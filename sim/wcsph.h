@@ -47,13 +47,13 @@ namespace wcsph_internal {
 /// them. Collider boundary samples go into their own arrays (b*), filtered
 /// to the cell's reach, summed separately.
 struct CellCandidates {
-    std::vector<float> x, y, z, vx, vy, vz;
+    ThreadArray<float> x, y, z, vx, vy, vz;
     /// Forces: density, volume m/rho and pressure volume p m/rho, formed once
     /// per candidate at the gather instead of once per pair.
-    std::vector<float> rho, vol, pv;
-    std::vector<float> m, mu;   ///< mass and viscosity (several fluids only)
+    ThreadArray<float> rho, vol, pv;
+    ThreadArray<float> m, mu;   ///< mass and viscosity (several fluids only)
     std::size_t n = 0;
-    std::vector<float> bx, by, bz, bvx, bvy, bvz, bvol, bp;  ///< boundary samples: position, velocity, volume, pressure
+    ThreadArray<float> bx, by, bz, bvx, bvy, bvz, bvol, bp;  ///< boundary samples: position, velocity, volume, pressure
     std::size_t nb = 0;
     void clear() { n = nb = 0; }
     void reserve(std::size_t c, bool forces, bool multi) {
