@@ -85,13 +85,14 @@ int main(int argc, char** argv) {
             if (v2 > fastest) fastest = v2, at = i;
             top = std::max(top, double(q.py[i]));
         }
-        const double wall = std::min({double(q.px[at]) - cavity.min[0], double(cavity.max[0]) - q.px[at],
-                                      double(q.pz[at]) - cavity.min[2], double(cavity.max[2]) - q.pz[at]});
+        const double wall = q.size() ? std::min({double(q.px[at]) - cavity.min[0], double(cavity.max[0]) - q.px[at],
+                                                 double(q.pz[at]) - cavity.min[2], double(cavity.max[2]) - q.pz[at]})
+                                     : 0.0;
         std::printf("%5d  %.3f  %8d  %10.1f/%-4d  %10.4f  %13.4f  %13.3f  %14.3g  %8llu  %14.3g  %20.4f  %23.4f\n", k,
                     frame * k, st.substeps, st.densitySolve.meanIterations(), st.densitySolve.maxIterations,
                     100 * st.densitySolve.lastError, 100 * st.averageCompression, 100 * st.maxDensityError, st.maxSpeed,
                     static_cast<unsigned long long>(st.scene.collisions),
-                    q.size() ? std::sqrt(sum / double(q.size())) : 0.0, top - q.py[at], wall);
+                    q.size() ? std::sqrt(sum / double(q.size())) : 0.0, q.size() ? top - q.py[at] : 0.0, wall);
     }
     return 0;
 }
