@@ -3,7 +3,7 @@
 // from the rest lattice, in frames of `frame` seconds, on the floor of a
 // closed domain box, or with `tank` inside a collider tank (12 mm walls,
 // the domain 32 mm larger all round, never touched):
-//   dfsph_column [frame seconds = 0.005] [frames = 40] [box|tank] [dfsph|wcsph] [max_density_error] [cfl] [max_dt]
+//   dfsph_column [frame seconds = 0.005] [frames = 40] [box|tank] [dfsph|wcsph] [max_density_error] [cfl] [max_dt] [xsph]
 // (wcsph: the same scene with WCSPH at the shot defaults, k = 1000, cfl
 // 0.4, for comparison; its iteration columns are 0)
 // Per frame: the density solve's iterations (100 = the limit: it stalled)
@@ -52,6 +52,7 @@ int main(int argc, char** argv) {
     if (argc > 5) p.solver.maxDensityError = std::atof(argv[5]);
     if (argc > 6) p.solver.cfl = std::atof(argv[6]);
     if (argc > 7) p.solver.maxDt = std::atof(argv[7]);  // below the adaptive step: a fixed step
+    if (argc > 8) p.solver.xsph = std::atof(argv[8]);  // DFSPH: the XSPH smoothing per substep (default 0.05)
     FluidParams f;
     f.restDensity = 1000;
     f.viscosity = 0.01f;
