@@ -22,6 +22,7 @@
 
 #include "particles.h"
 
+#include <tbb/cache_aligned_allocator.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
@@ -31,6 +32,16 @@
 #include <vector>
 
 namespace sphfx {
+
+/// A thread's own working array (the solvers' and the surfacer's per-thread
+/// candidate buffers, DFSPH's neighbour lists): allocated on whole cache
+/// lines, so that no line of one is also another's. The gathers write them
+/// for every cell; a line
+/// that two threads' buffers shared moved between the cores all along
+/// (README, Speed: of two identical two-thread solvers in one process one
+/// ran 11 % slower, 18 % with every thread's buffers from one malloc arena).
+template <class T>
+using ThreadArray = std::vector<T, tbb::cache_aligned_allocator<T>>;
 
 class NeighborGrid {
 public:

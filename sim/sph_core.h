@@ -69,7 +69,6 @@
 #include "slabs.h"
 #include "solver.h"
 
-#include <tbb/cache_aligned_allocator.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -83,15 +82,6 @@
 #include <vector>
 
 namespace sphfx {
-
-/// A thread's own working array (the solvers' per-thread candidate buffers
-/// and neighbour lists): allocated on whole cache lines, so that no line of
-/// one is also another's. The gathers write them for every cell; a line
-/// that two threads' buffers shared moved between the cores all along
-/// (README, Speed: of two identical two-thread solvers in one process one
-/// ran 11 % slower, 18 % with every thread's buffers from one malloc arena).
-template <class T>
-using ThreadArray = std::vector<T, tbb::cache_aligned_allocator<T>>;
 
 struct CellBox {
     float lo[3], hi[3];

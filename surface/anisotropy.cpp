@@ -167,7 +167,7 @@ AnisotropicKernels anisotropicKernels(const ParticleFrame& p, const AnisotropyPa
     std::vector<uint8_t> kind(n);  // 0 isotropic, 1 stretched, 2 isolated
     const auto& cst = s.grid.cellStart();
     const auto& ckeys = s.grid.cellKeys();
-    tbb::enumerable_thread_specific<std::array<std::vector<float>, 3>> scratch;
+    tbb::enumerable_thread_specific<std::array<ThreadArray<float>, 3>> scratch;  // (whole cache lines: neighbor_grid.h)
     s.forEachPoint(
         [&](std::size_t c, const auto& ranges) {
             // The candidates within rc of this cell's box, compacted once for its particles.
