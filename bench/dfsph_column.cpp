@@ -11,7 +11,7 @@
 // largest compression at the frame's end, the largest speed, the collider
 // contacts (particle-substeps projected out), the RMS speed, and where the
 // fastest particle is: its depth below the highest particle and its
-// distance to the nearest side wall (README: Rest). Measured (0.02 50, the step
+// distance to the nearest side wall (docs/solver.md: Rest). Measured (0.02 50, the step
 // limit from the pressure's wave speed and XSPH of dfsph.h):
 //   box:  15 substeps per 0.02 s, ~53 iterations per step, average
 //         compression 0.050 %, largest 0.11 %, largest speed 60 mm/s at

@@ -717,7 +717,7 @@ void DfsphSolver::prepare() {
     // Nor is it next to a collider's samples: there the solve's sample term
     // mirrors the particle's kappa_v (p_b = p_i), which the density solve's
     // interpolated sample pressures do not, and with that source a column
-    // in a collider tank kept moving (README, Rest: the tank's largest speed
+    // in a collider tank kept moving (docs/solver.md, Rest: the tank's largest speed
     // over its fourth second 3.5-19 mm/s in four realisations, 1.9-3.5
     // without it); the density solve still holds those particles.
     const int minNeighbours = int(0.6 * fullNeighbours_);

@@ -82,7 +82,7 @@
 /// with AVX-512's compress). Each
 /// pass sums a particle's entries in four interleaved partial sums (one
 /// chain of additions waits on every previous one: ~7 % of a substep,
-/// README), in an order fixed by the list, so by the positions and ids and
+/// docs/speed.md), in an order fixed by the list, so by the positions and ids and
 /// never by the threads. A particle whose entries are all real particles
 /// of one fluid (NearRange::plain, most of the interior) takes the loop
 /// without the image and fluid look-ups: the same values (checked: with
@@ -104,7 +104,7 @@
 /// peer where the issue asks 2x (scripts/peer_reference, two series of
 /// three rounds; 1.52-1.57x today's WCSPH at k = 20000). In
 /// a collider tank the divergence solve's sample term kept the column
-/// moving (3-10x faster than without that solve: README, Rest); since
+/// moving (3-10x faster than without that solve: docs/solver.md, Rest); since
 /// 0.3.4 it corrects no particle next to samples, and the tank's largest
 /// speed over its fourth second fell from 3.5-19 to 1.9-3.5 mm/s.
 #pragma once
@@ -122,7 +122,7 @@ namespace dfsph_internal {
 /// Cand::bid) and dW/dr / r at |x_i - x_j|. The passes recompute x_i - x_j
 /// from the positions, which have not moved: the same floats as the pass's,
 /// and 8 bytes an entry instead of 20 (half of DFSPH's memory; the speed
-/// did not change measurably: README, Speed).
+/// did not change measurably: docs/solver.md, Speed).
 struct Near {
     uint32_t j;
     float g;

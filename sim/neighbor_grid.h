@@ -38,7 +38,7 @@ namespace sphfx {
 /// lines, so that no line of one is also another's. The gathers write them
 /// for every cell; a line
 /// that two threads' buffers shared moved between the cores all along
-/// (README, Speed: of two identical two-thread solvers in one process one
+/// (docs/speed.md: of two identical two-thread solvers in one process one
 /// ran 11 % slower, 18 % with every thread's buffers from one malloc arena).
 template <class T>
 using ThreadArray = std::vector<T, tbb::cache_aligned_allocator<T>>;

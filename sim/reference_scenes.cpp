@@ -178,7 +178,7 @@ HydrostaticResult runHydrostatic(const HydrostaticSetup& d) {
         // equivalent: independent of how the lattice packs after it
         // rearranges and of single particles at the free surface (measured
         // from the highest particle, the depth moved by a millimetre as one
-        // rose: README, DFSPH). Particles at one height are ranked by
+        // rose: docs/solver.md). Particles at one height are ranked by
         // index: on average half a layer lies above its own members.
         order.resize(q.size());
         for (std::size_t i = 0; i < q.size(); ++i) order[i] = uint32_t(i);

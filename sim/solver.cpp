@@ -43,7 +43,7 @@ const std::vector<SolverMethod>& solverMethods() {
          "divergence-free SPH (Bender & Koschier 2015): pressure solved to max_density_error, steps from the flow "
          "speed",
          // cfl 0.1, measured against 0.2 in configs/studies/solvers_*.yaml
-         // (README): its largest compression 1.4-5.7x lower in all 8 pairs.
+         // (docs/solver.md): its largest compression 1.4-5.7x lower in all 8 pairs.
          &create<DfsphSolver>, 600, 0.1, false, &DfsphSolver::restStep, &dfsphDescribe},
     };
     return methods;
