@@ -95,11 +95,12 @@
 /// its lower-half layer pressures within 2 % of the weight above them
 /// (tests/sim/test_dfsph.cpp: 1.7 % in the domain box, 1.9 % in a
 /// collider tank, 1.7 % since 0.3.4; the sanitized build's box 2.06 %). Short of issue 11
-/// (README): rest in the issue's sense (16-21 mm/s largest speed after 1 s
-/// in the box and in the tank; 1-3.5 mm/s after 3 s), and the 60k dam
-/// break's speed (~50 Jacobi iterations per step at rest and ~6-8 in a dam
-/// break; WCSPH at k = 2000 is still 1.26x faster there at less
-/// compression). The peer target is met: on issue 11's 1 m^3 block
+/// (README; the measurements in docs/solver.md): rest in the issue's sense
+/// (largest speed 0.95-2.0 mm/s over the fourth second of a resting column,
+/// RMS 0.1-0.5 mm/s: one free-surface particle creeping), Martin & Moyce
+/// within 3 % (4.6-5.4 %), and the 60k dam break's speed (~7 Jacobi
+/// iterations per step there; WCSPH is ~1.2x faster at equal compression
+/// where 3x the other way is asked). The peer target is met: on issue 11's 1 m^3 block
 /// DFSPH runs 2.59x the WCSPH build the peer was measured with, 2.16x the
 /// peer where the issue asks 2x (scripts/peer_reference, two series of
 /// three rounds; 1.52-1.57x today's WCSPH at k = 20000). In
