@@ -8,8 +8,8 @@
 /// and later), which can only be given in the environment at start-up. On
 /// this project's machine, a virtualised kernel, first-touch page faults
 /// were 10-15 % of a 10M-particle frame's CPU time, and reading its 264 MB
-/// cache took 3.2 s with 4 KiB pages and 0.6 s with huge pages (README,
-/// Surfacing).
+/// cache took 3.2 s with 4 KiB pages and 0.6 s with huge pages
+/// (docs/surfacing.md).
 #pragma once
 
 #include <string>
