@@ -375,7 +375,7 @@ double SphCore::bytesPerParticle() const {
     for (const auto& a : boundaryScratch_) bb += a.capacity() * 4.0;
     const double bytes = frameBytes(p_) + frameBytes(g_) + imageFaces_.capacity() * 2.0 +
                          (ax_.capacity() + ay_.capacity() + az_.capacity()) * 4.0 +
-                         fluidScratch_.capacity() + grid_.bytesHeld() + ghostGrid_.bytesHeld() +
+                         fluidScratch_.capacity() + cellNearWall_.capacity() + grid_.bytesHeld() + ghostGrid_.bytesHeld() +
                          (boundaryGrid_ ? boundaryGrid_->bytesHeld() : 0) + bb + solverBytes();
     return bytes / n;
 }
@@ -514,10 +514,15 @@ void SphCore::buildImages() {
         return boxNearWall(b);
     };
     const std::size_t blocks = (cells + kGhostCells - 1) / kGhostCells;
-    // body(i) for every particle of block b's cells near a face within h of one
-    auto forNearWall = [&](std::size_t b, auto&& body) {
+    // body(i) for every particle of block b's cells near a face within h of
+    // one. The count pass tests each cell's box (three 64-bit divisions per
+    // cell: 47 us of a 60k substep with one thread) and keeps the answer for
+    // the fill pass.
+    cellNearWall_.resize(cells);
+    auto forNearWall = [&](std::size_t b, bool counting, auto&& body) {
         for (std::size_t c = b * kGhostCells, e = std::min(cells, c + kGhostCells); c < e; ++c) {
-            if (!cellNearWall(c)) continue;
+            if (counting) cellNearWall_[c] = cellNearWall(c);
+            if (!cellNearWall_[c]) continue;
             for (std::size_t i = cellStart[c]; i < cellStart[c + 1]; ++i)
                 if (nearWall(p_.px[i], p_.py[i], p_.pz[i])) body(i);
         }
@@ -552,7 +557,7 @@ void SphCore::buildImages() {
     std::vector<std::size_t> offset(blocks + 1, 0);
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
         std::size_t c = 0;
-        forNearWall(b, [&](std::size_t i) {
+        forNearWall(b, true, [&](std::size_t i) {
             float m[3][3];
             int k[3], fc[3][3];
             options(i, m, k, fc);
@@ -575,7 +580,7 @@ void SphCore::buildImages() {
     imageFaces_.resize(keepImageFaces_ ? images : 0);
     tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
         std::size_t o = offset[b];
-        forNearWall(b, [&](std::size_t i) {
+        forNearWall(b, false, [&](std::size_t i) {
             float m[3][3];
             int k[3], fc[3][3];
             options(i, m, k, fc);

@@ -242,6 +242,7 @@ protected:
     std::vector<float> ax_, ay_, az_;  ///< accelerations; permutation scratch between substeps
     std::vector<float> boundaryScratch_[6];  ///< moving samples' world position and velocity, sampling order
     std::vector<uint8_t> fluidScratch_;
+    std::vector<uint8_t> cellNearWall_;  ///< buildImages: per occupied cell, whether its count pass found it near a face
     std::vector<float> mass_, restDensity_;
     float latticeVolume_ = 0;
     bool densityValid_ = false;         ///< density matches the positions and order
