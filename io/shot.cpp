@@ -359,6 +359,7 @@ private:
         sp.restitution = float(r_.number(s, "solver", "restitution", sp.restitution, 0.0, 1.0, false));
         sp.wallGhosts = r_.boolean(s, "solver", "wall_ghosts", sp.wallGhosts);
         sp.colliderBoundary = r_.boolean(s, "solver", "collider_boundary", sp.colliderBoundary);
+        sp.prerollSeconds = r_.number(s, "solver", "preroll", sp.prerollSeconds, 0.0, 1e5, false);
         sp.stretchSubsteps = r_.choice(s, "solver", "max_substeps_policy", "error", {"error", "stretch"}, "policy") == "stretch";
         sp.artificialViscosity = r_.number(s, "solver", "artificial_viscosity", sp.artificialViscosity, 0.0, 1.0, false);
         sp.negativePressure = r_.choice(s, "solver", "negative_pressure", "clamp", {"clamp", "allow"}, "mode") == "allow"

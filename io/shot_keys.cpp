@@ -34,7 +34,7 @@ std::vector<KeySpec> buildShotKeys() {
     };
 
     add("frames", V, "frame range", "e.g. 1-48, 1-48x2, 5,7,9-12", "required", Sim, "2-6",
-        "frames of the shot; the first is the initial state (t = 0). Only the first frame decides the trajectory: "
+        "frames of the shot; the first is the initial state (t = 0; after solver.preroll if set). Only the first frame decides the trajectory: "
         "growing or shrinking the range keeps every frame already made");
     add("fps", V, "number", "(0, 10000]", "24", Sim, "30", "frames per second; frame f is at t = (f - first)/fps");
     add("output", V, "path", "non-empty", "required", Names, "other", "output folder, relative to the shot file");
@@ -62,6 +62,10 @@ std::vector<KeySpec> buildShotKeys() {
         "substeps per frame before the frame fails (or is stretched)");
     add("solver.max_substeps_policy", V, "name", "error, stretch", "error", Sim, "stretch",
         "error: the frame fails past max_substeps; stretch: steps are lengthened and counted in the log");
+    add("solver.preroll", V, "number", "[0, 1e5]", "0", Sim, "2",
+        "seconds simulated before the first frame, so that the first frame (t = 0) is the fluid after them, not the "
+        "filled lattice (a pool settled before the shot); emitters and keyframes keep their frames (an emitter "
+        "starting at the first frame waits for it, a motion holds its first key before it)");
     add("solver.kernel_ratio", V, "number", "[1, 4]", "2", Sim, "2.5", "h / s");
     add("solver.restitution", V, "number", "[0, 1]", "0", Sim, "0.5", "normal restitution at the domain walls");
     add("solver.wall_ghosts", V, "boolean", "", "true", Sim, "false", "mirror particles behind the walls");

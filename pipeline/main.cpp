@@ -28,6 +28,8 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <fmt/format.h>
+
+#include <cmath>
 #include <tbb/global_control.h>
 
 #include <algorithm>
@@ -99,7 +101,8 @@ int runCheck(const Common& c) {
         filled = init.size();
         if (colliders) {
             const SceneDynamics scene(shot.sim);
-            const std::vector<uint64_t> inside = scene.countInsideColliders(init, 0.0);
+            const double t0 = -shot.sim.solver.prerollSeconds;  // where the run starts (SphCore removes them there)
+            const std::vector<uint64_t> inside = scene.countInsideColliders(init, t0);
             for (std::size_t i = 0; i < inside.size(); ++i)
                 if (inside[i])
                     overlapWarnings.push_back(fmt::format(
@@ -107,7 +110,7 @@ int runCheck(const Common& c) {
                         "removed when the simulation starts (the first frame's log: removed_inside_collider)",
                         shot.file.string(), shot.sim.scene.colliders[i].name, inside[i], filled,
                         100.0 * double(inside[i]) / double(filled)));
-            scene.removeInsideColliders(init, 0.0);
+            scene.removeInsideColliders(init, t0);
         }
         s.particles = init.size();
         std::fill(s.particlesPerFluid.begin(), s.particlesPerFluid.end(), 0);
@@ -116,6 +119,10 @@ int runCheck(const Common& c) {
     fmt::print("shot            {}\n", c.shot);
     fmt::print("frames          {} ({} frames at {} fps, {:.4g} s)\n", shot.framesText, shot.frames.size(),
                shot.sim.fps, shot.frameTime(shot.lastFrame()));
+    if (const double T = shot.sim.solver.prerollSeconds; T > 0)
+        fmt::print("pre-roll        {:.4g} s simulated before frame {} (~{:.0f} substeps at rest, in {} advances of a "
+                   "frame; the first frame's cache is its end)\n",
+                   T, shot.firstFrame(), std::ceil(T / s.estimatedDtSeconds), long(std::ceil(T * shot.sim.fps - 1e-9)));
     fmt::print("output          {}\n", shot.outputDir.string());
     fmt::print("particles       {}{}\n", s.particles,
                filled > s.particles ? fmt::format(" ({} filled, {} inside colliders removed)", filled, filled - s.particles)

@@ -217,6 +217,29 @@ int fromRoot(Comm* comm, int v) {
     if (!comm) return v;
     return int(comm->maxAll(comm->rank() == 0 ? double(v) : -1e300));
 }
+
+/// The pre-roll (solver.preroll): from t = -T to the first frame's t = 0 in
+/// advances one frame long, ending at -T + k / fps, so max_substeps keeps
+/// its meaning per frame and an interrupt stops at one of their ends; their
+/// statistics folded into the first frame's.
+FrameStats preroll(FluidSolver& solver, const Shot& shot, int first, Comm* comm) {
+    const double T = shot.sim.solver.prerollSeconds, fps = shot.sim.fps;
+    FrameStats total;
+    for (long k = 1;; ++k) {
+        if (const int sig = comm ? int(comm->maxAll(interruptSignal())) : interruptSignal())
+            throwInterrupted(sig, first);
+        double end = -T + double(k) / fps;
+        if (end > -1e-9 / fps) end = 0;  // the last one ends on the first frame exactly
+        try {
+            total.append(solver.advanceTo(end, first));
+        } catch (const SimulationError& e) {
+            throw SimulationError(fmt::format("pre-roll of {} s before frame {}, at t = {:.6g} s: {}", T, first,
+                                              solver.particles().timeSeconds, e.what()),
+                                  e.frame(), e.substep());
+        }
+        if (end == 0) return total;
+    }
+}
 } // namespace
 
 SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
@@ -301,7 +324,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     if (res.resumedFromFrame < 0) {
         init = initialParticles(shot, nextId, overlapWarnings);
         init.frame = shot.firstFrame();
-        init.timeSeconds = 0;
+        // the pre-roll, if any, runs up to t = 0 (none: +0, not -0, in the caches' metadata)
+        init.timeSeconds = shot.sim.solver.prerollSeconds > 0 ? -shot.sim.solver.prerollSeconds : 0.0;
         for (const auto& w : overlapWarnings)
             if (!opt.quiet && root) fmt::print(stderr, "warning: {}\n", w);
     }
@@ -337,6 +361,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         log.flush();
     }
 
+    // Only a run from the initial state pre-rolls; a resumed one starts after it.
+    const bool prerolls = res.resumedFromFrame < 0 && shot.sim.solver.prerollSeconds > 0;
     Progress progress("sim", int(want.size()),
                       opt.quiet || !root ? Progress::Mode::Quiet : Progress::Mode::Auto);
     res.particles = solver->particles().size();
@@ -350,14 +376,16 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         const double frameStart = solver->particles().timeSeconds, frameEnd = shot.frameTime(f);
         const std::size_t particlesNow = solver->particles().size();
         // Within a long frame (millions of particles: minutes each), show it moving.
-        solver->setSubstepObserver([&, frameStart, frameEnd, particlesNow, f](double t, int sub) {
+        const bool prerolled = prerolls && f == shot.firstFrame();
+        solver->setSubstepObserver([&, frameStart, frameEnd, particlesNow, f, prerolled](double t, int sub) {
             progress.within(res.framesWritten, frameEnd > frameStart ? (t - frameStart) / (frameEnd - frameStart) : 1.0, [&] {
-                return fmt::format("frame {} | substep {} | t {:.5f} s | {} particles", f, sub, t, particlesNow);
+                return fmt::format("frame {}{} | substep {} | t {:.5f} s | {} particles", f,
+                                   prerolled ? " (pre-roll)" : "", sub, t, particlesNow);
             });
         });
         FrameStats st;
         try {
-            st = solver->advanceTo(frameEnd, f);
+            st = prerolled ? preroll(*solver, shot, f, comm) : solver->advanceTo(frameEnd, f);
         } catch (const SimulationError& e) {
             if (root) writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
             throw;
@@ -370,7 +398,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         }
         if (!root) continue;  // rank 0 writes
         const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
-        if (++sinceCheckpoint >= opt.checkpointEvery) {
+        if (++sinceCheckpoint >= opt.checkpointEvery || prerolled) {  // a pre-roll is not run twice
             sinceCheckpoint = 0;
             writeCheckpoint(checkpointPath(shot, f), SimCheckpoint{solver->particles(), solver->nextId(), paramsHash});
             // keep the newest K of all checkpoints on disk (earlier runs' too)
@@ -449,6 +477,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"peak_rss_mib", peakRssBytes() / kMiB},
                     {"cache", path.string()}};
         for (auto& [k, v] : solves.items()) rec[k] = v;
+        if (prerolled) rec["preroll_seconds"] = shot.sim.solver.prerollSeconds;  // substeps etc. are the pre-roll's
         if (comm) {
             rec["ranks"] = comm->size();
             rec["rank_particles"] = st.rankParticles;
@@ -470,7 +499,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         progress.update(res.framesWritten,
                         fmt::format("frame {} | {} substeps | {} particles | compression avg {:.3f}% max {:.2f}%", f,
                                     st.substeps, p.size(), 100.0 * st.averageCompression, 100.0 * st.maxDensityError),
-                        st.substeps > 0);  // the initial state: no simulation, not the pace
+                        st.substeps > 0 && !prerolled);  // the initial state or the pre-roll: not the pace
     }
     progress.finish();
     res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

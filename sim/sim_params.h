@@ -51,6 +51,10 @@ struct SolverParams {
     /// 2 m_j / (rho_i + rho_j) (v_j - v_i) W_ij. It damps the lattice's
     /// odd-even mode, which neither pressure solve sees.
     double xsph = 0.05;
+    /// [s] simulated before the first frame (pipeline/sim_stage.cpp): the
+    /// run starts at t = -prerollSeconds, so the first frame (t = 0) is the
+    /// settled state, not the filled lattice. 0: the first frame is the fill.
+    double prerollSeconds = 0;
 };
 
 struct SimParams {

@@ -5,6 +5,8 @@
 
 #include <fmt/format.h>
 
+#include <utility>
+
 namespace sphfx {
 
 namespace {
@@ -63,6 +65,48 @@ const SolverMethod& solverMethod(const std::string& name) {
 
 std::unique_ptr<FluidSolver> makeSolver(const SimParams& params, ParticleFrame initial, uint32_t nextId, Comm* comm) {
     return solverMethod(params.solver.method).create(params, std::move(initial), nextId, comm);
+}
+
+void FrameStats::append(const FrameStats& later) {
+    if (later.substeps) {
+        minDtSeconds = substeps ? std::min(minDtSeconds, later.minDtSeconds) : later.minDtSeconds;
+        maxDtSeconds = std::max(maxDtSeconds, later.maxDtSeconds);
+    }
+    substeps += later.substeps;
+    maxDensityError = later.maxDensityError;
+    averageCompression = later.averageCompression;
+    maxSpeed = later.maxSpeed;
+    for (auto [mine, theirs] : {std::pair{&densitySolve, &later.densitySolve},
+                                std::pair{&divergenceSolve, &later.divergenceSolve}}) {
+        if (!theirs->solves) continue;
+        mine->solves += theirs->solves;
+        mine->iterations += theirs->iterations;
+        mine->maxIterations = std::max(mine->maxIterations, theirs->maxIterations);
+        mine->unconverged += theirs->unconverged;
+        mine->lastError = theirs->lastError;
+        mine->maxError = std::max(mine->maxError, theirs->maxError);
+    }
+    phases.sort += later.phases.sort;
+    phases.density += later.phases.density;
+    phases.forces += later.phases.forces;
+    phases.integrate += later.phases.integrate;
+    phases.comm += later.phases.comm;
+    scene.emitted += later.scene.emitted;
+    scene.removedOutside += later.scene.removedOutside;
+    scene.removedExpired += later.scene.removedExpired;
+    scene.removedInCollider += later.scene.removedInCollider;
+    scene.collisions += later.scene.collisions;
+    stretchedSubsteps += later.stretchedSubsteps;
+    maxStretch = std::max(maxStretch, later.maxStretch);
+    rankParticles = later.rankParticles;
+    rankImbalance = std::max(rankImbalance, later.rankImbalance);
+    rebalanced = rebalanced || later.rebalanced;
+    slabAxis = later.slabAxis;
+    slabBounds = later.slabBounds;
+    gatherSeconds += later.gatherSeconds;
+    haloBytes += later.haloBytes;
+    migrationBytes += later.migrationBytes;
+    migrated += later.migrated;
 }
 
 } // namespace sphfx

@@ -72,6 +72,10 @@ struct FrameStats {
     int64_t haloBytes = 0;        ///< sent for halos (particles and updates), all ranks, over the frame
     int64_t migrationBytes = 0;   ///< sent for particles changing rank, all ranks, over the frame
     int64_t migrated = 0;         ///< particles that changed rank
+    /// Fold in the advance that followed this one (a pre-roll made of
+    /// several): counts and times add up, extremes combine, the end-of-frame
+    /// measures and the ranks' layout are `later`'s.
+    void append(const FrameStats& later);
 };
 
 /// Thrown when the state becomes non-finite or a frame needs more substeps

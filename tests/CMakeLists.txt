@@ -56,6 +56,7 @@ if(SPHFX_SANITIZE)
   set_source_files_properties(surface/test_surface_io.cpp PROPERTIES COMPILE_OPTIONS -O0)
 endif()
 sphfx_test(test_resume pipeline/test_resume.cpp)
+sphfx_test(test_preroll pipeline/test_preroll.cpp)
 sphfx_test(test_scene_shots pipeline/test_scene_shots.cpp)
 sphfx_test(test_study pipeline/test_study.cpp)
 add_dependencies(test_study sphfx)
@@ -71,7 +72,7 @@ set_tests_properties(Farm.SlurmSubmitFailAndResubmit PROPERTIES SKIP_RETURN_CODE
 # process: caches compared byte for byte (tests/mpi/mpi_ranks_test.sh).
 set(MPI_CXX_SKIP_MPICXX ON)
 find_package(MPI REQUIRED COMPONENTS CXX)
-foreach(mode dam_break scene torus jet fluids resume kill sigterm failure)
+foreach(mode dam_break scene preroll torus jet fluids resume kill sigterm failure)
   add_test(NAME Mpi.RanksGiveOneProcessCaches.${mode}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_ranks_test.sh $<TARGET_FILE:sphfx> ${MPIEXEC_EXECUTABLE}
                    ${PROJECT_SOURCE_DIR}/configs ${mode})

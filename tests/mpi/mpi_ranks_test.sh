@@ -2,7 +2,7 @@
 # sphfx sim over MPI ranks against one process: the caches must be the same
 # bytes (sph_core.h, "Several processes"). Usage:
 #   mpi_ranks_test.sh SPHFX MPIEXEC CONFIGS MODE
-# MODE: dam_break | scene | torus | jet | fluids | resume | kill | sigterm | failure
+# MODE: dam_break | scene | preroll | torus | jet | fluids | resume | kill | sigterm | failure
 set -euo pipefail
 SPHFX="$1" MPIEXEC="$2" CONFIGS="$3" MODE="$4"
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1
@@ -98,6 +98,19 @@ scene)
     python3 -c "import sys; sys.exit(0 if 0 in $first else 1)" || fail "5 ranks: no slab started empty ($first)"
     echo "5 ranks, particles per rank in frame 2: $first"
     log_field r5 emitted | awk '{s += $1} END {if (s == 0) exit 1}' || fail "5 ranks: nothing emitted"
+    ;;
+preroll)
+    # solver.preroll: the ranks run the pre-roll's advances too (one gather
+    # each); frame 1 is its end, the same bytes as one process's
+    shot="$(scene_shot)"
+    run one 0 "$shot" --frames 1-4 --set solver.preroll=0.2
+    run r2 2 "$shot" --frames 1-4 --set solver.preroll=0.2
+    same one r2
+    [ "$(log_field r2 preroll_seconds)" = "0.2" ] || fail "2 ranks: frame 1's log has no preroll_seconds"
+    cmp -s "$WORK/one/cache/particles.0001.vdb" "$WORK/r2/cache/particles.0001.vdb" || fail "frame 1 differs"
+    run plain 0 "$shot" --frames 1-1
+    ! cmp -s "$WORK/one/cache/particles.0001.vdb" "$WORK/plain/cache/particles.0001.vdb" ||
+        fail "frame 1 of the pre-rolled run is the fill"
     ;;
 torus)
     # the torus collider spans the slab bounds of 2 and 3 ranks
