@@ -15,7 +15,9 @@ cmake_minimum_required(VERSION 3.25)
 #        stream by one phase of its own (was: a phase per particle).
 # 0.3.6: WCSPH's pair loops see only the candidates within h of the cell's
 #        box (the same non-zero terms, summed in other lanes: last bits).
-project(sphfx VERSION 0.3.6 LANGUAGES CXX)
+# 0.3.7: solver.preroll; DFSPH's Jacobi relaxation lowered below 1/2 where
+#        a wide kernel (kernel_ratio >= ~2.3) made 1/2 diverge (h = 2 s: the same).
+project(sphfx VERSION 0.3.7 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

@@ -7,10 +7,13 @@
 #endif
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
+#include <numbers>
 #include <fmt/format.h>
 #include <stdexcept>
+#include <vector>
 
 namespace sphfx {
 
@@ -22,7 +25,10 @@ using dfsph_internal::NearRange;
 
 namespace {
 constexpr float kWarmStart = 0.5f;  // share of the previous step's kappa a solve starts from (1 overshoots)
-constexpr float kOmega = 0.5f;  // Jacobi relaxation (1 diverges: the diagonal is not dominant)
+// Jacobi relaxation: 0.5 at most (1 diverges: the diagonal is not dominant),
+// less where the lattice's spectrum needs it (latticeJacobiLambda).
+constexpr double kOmegaMax = 0.5;
+constexpr double kOmegaLambda = 1.5;  // omega lambda_max kept at most this (it must stay below 2)
 
 /// Mass that makes a particle of the full cubic lattice sum (with the cubic
 /// spline) to exactly the rest density.
@@ -51,6 +57,47 @@ void latticeGradSums(float spacing, const CubicKernel& k, double& grad2, int& ne
                 const double g = double(k.dWdrOverR(float(r))) * r;
                 grad2 += g * g;
             }
+}
+
+/// The largest eigenvalue of the Jacobi iteration's D^-1 A on the full cubic
+/// lattice. A pressure wave kappa_j = exp(i k.x_j) gives a_i = i S(k)
+/// exp(i k.x_i) with S(k) = sum_j sin(k.r_j) m grad W(r_j) (the cosines cancel:
+/// grad W is odd), and (A kappa)_i = -dt^2 |S(k)|^2 exp(i k.x_i); the diagonal
+/// is dt^2 sum_j |m grad W(r_j)|^2 (sum_j grad W = 0 on the full lattice), so
+/// lambda(k) = |S(k)|^2 / sum_j |grad W(r_j)|^2. Relaxed Jacobi converges while
+/// omega lambda_max < 2. Searched on a 17^3 grid of wave vectors over the
+/// positive octant of the Brillouin zone (the symbol is even in each
+/// component): 2.81 at h = 2 s (omega 0.5: 1.41), 4.37 at 2.5 s, 7.45 at 3 s,
+/// 17.6 at 4 s, where omega 0.5 diverged (a resting pool at h = 2.5 s reached
+/// 8.9 m/s in its second frame).
+double latticeJacobiLambda(float spacing, const CubicKernel& k) {
+    const int n = int(std::ceil(k.h / spacing)) + 1;
+    std::vector<std::array<double, 6>> nb;  // offset, grad W
+    double den = 0;
+    for (int a = -n; a <= n; ++a)
+        for (int b = -n; b <= n; ++b)
+            for (int c = -n; c <= n; ++c) {
+                const double r = spacing * std::sqrt(double(a * a + b * b + c * c));
+                if (r <= 0 || r >= k.h) continue;
+                const double g = k.dWdrOverR(float(r));
+                nb.push_back({double(a), double(b), double(c), g * a * spacing, g * b * spacing, g * c * spacing});
+                den += g * g * r * r;
+            }
+    constexpr int kSteps = 16;
+    double best = 0;
+    for (int u = 0; u <= kSteps; ++u)
+        for (int v = 0; v <= kSteps; ++v)
+            for (int w = 0; w <= kSteps; ++w) {
+                const double kx = std::numbers::pi * u / kSteps, ky = std::numbers::pi * v / kSteps,
+                             kz = std::numbers::pi * w / kSteps;  // times 1/s; the offsets are in spacings
+                double sx = 0, sy = 0, sz = 0;
+                for (const auto& e : nb) {
+                    const double sn = std::sin(kx * e[0] + ky * e[1] + kz * e[2]);
+                    sx += sn * e[3], sy += sn * e[4], sz += sn * e[5];
+                }
+                best = std::max(best, (sx * sx + sy * sy + sz * sz) / den);
+            }
+    return best;
 }
 
 /// sum over u < n of term(u) in four interleaved partial sums, added as
@@ -156,6 +203,7 @@ DfsphSolver::DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_
     // Below this diagonal a particle has (next to) no neighbours: no pressure.
     const float m = *std::min_element(mass_.begin(), mass_.end());
     alphaMin_ = float(1e-5 * double(m) * m * g2);
+    omega_ = float(std::min(kOmegaMax, kOmegaLambda / latticeJacobiLambda(params_.particleSpacing, kern_)));
 }
 
 double DfsphSolver::solverBytes() const {
@@ -678,7 +726,7 @@ void DfsphSolver::solve(std::vector<float>& kappa, double dt, int k, SolveStats&
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
             for (std::size_t i = r.begin(); i != r.end(); ++i) {
                 const float a = alpha_[i];
-                kappa[i] = a > alphaMin_ ? std::max(kappa[i] - kOmega * (source_[i] - change_[i]) / (fdtk * a), 0.f)
+                kappa[i] = a > alphaMin_ ? std::max(kappa[i] - omega_ * (source_[i] - change_[i]) / (fdtk * a), 0.f)
                                          : 0.f;
             }
         });

@@ -261,6 +261,7 @@ private:
     std::vector<float> kappa_, kappaV_;
     std::vector<float> anx_, any_, anz_;  // non-pressure accelerations
     float alphaMin_ = 0;                // no pressure below this diagonal (isolated particles)
+    float omega_ = 0.5f;                // Jacobi relaxation: 0.5, less for large h / s (dfsph.cpp)
     int fullNeighbours_ = 0;            // neighbours of an interior lattice particle
     float boundaryMaxSpeed_ = 0;        // fastest collider sample [m/s] (CFL)
     float kinematicViscosityMax_ = 0, maxAccel_ = 0, maxSpeed_ = 0;

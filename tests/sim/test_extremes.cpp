@@ -272,6 +272,21 @@ TEST(Extremes, DfsphSameShotInMillimetresAndMetresScales) {
     EXPECT_GT(large.frontZ, 1.5);  // it did flow
 }
 
+// The key allows h / s in [1, 4]: a wider kernel has more neighbours and a
+// less dominant diagonal, and the Jacobi relaxation of 0.5 that converges at
+// h = 2 s diverged from about 2.3 s (a resting pool at 2.5 s reached 8.9 m/s
+// in its second frame). DFSPH lowers it from the lattice's spectrum
+// (dfsph.cpp, latticeJacobiLambda): every ratio collapses the column stably.
+TEST(Extremes, DfsphEveryKernelRatioStaysStable) {
+    const double a = 0.04, s = a / across();
+    for (float ratio : {1.5f, 2.5f, 3.f, 4.f}) {
+        SimParams p = dfsph(column(a, s, 0.f, 0.001f));
+        p.solver.kernelRatio = ratio;
+        const std::string what = "dfsph kernel_ratio " + std::to_string(ratio).substr(0, 3);
+        expectStable(runFor(p, 0.1), a, what.c_str());
+    }
+}
+
 // Refused up front by the shot reader (and so by `sphfx check`), with the
 // reason: a fluid block larger than the domain, a CFL number above 1.
 TEST(Extremes, ImpossibleShotsAreRefusedBeforeRunning) {
