@@ -355,7 +355,7 @@ private:
         sp.forceFactor = r_.number(s, "solver", "force_factor", sp.forceFactor, 0.0, 1.0, true);
         sp.viscousFactor = r_.number(s, "solver", "viscous_factor", sp.viscousFactor, 0.0, 1.0, true);
         sp.maxSubsteps = r_.integer(s, "solver", "max_substeps", sp.maxSubsteps, 1, 100000000);
-        sp.kernelRatio = float(r_.number(s, "solver", "kernel_ratio", sp.kernelRatio, 1.0, 4.0, false));
+        sp.kernelRatio = float(r_.number(s, "solver", "kernel_ratio", sp.kernelRatio, 1.5, 4.0, false));
         sp.restitution = float(r_.number(s, "solver", "restitution", sp.restitution, 0.0, 1.0, false));
         sp.wallGhosts = r_.boolean(s, "solver", "wall_ghosts", sp.wallGhosts);
         sp.colliderBoundary = r_.boolean(s, "solver", "collider_boundary", sp.colliderBoundary);

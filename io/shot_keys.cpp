@@ -66,7 +66,8 @@ std::vector<KeySpec> buildShotKeys() {
         "seconds simulated before the first frame, so that the first frame (t = 0) is the fluid after them, not the "
         "filled lattice (a pool settled before the shot); emitters and keyframes keep their frames (an emitter "
         "starting at the first frame waits for it, a motion holds its first key before it)");
-    add("solver.kernel_ratio", V, "number", "[1, 4]", "2", Sim, "2.5", "h / s");
+    add("solver.kernel_ratio", V, "number", "[1.5, 4]", "2", Sim, "2.5",
+        "h / s (below 1.5 a lattice particle has at most its 6 face neighbours: h = s gave NaN in the first frames)");
     add("solver.restitution", V, "number", "[0, 1]", "0", Sim, "0.5", "normal restitution at the domain walls");
     add("solver.wall_ghosts", V, "boolean", "", "true", Sim, "false", "mirror particles behind the walls");
     add("solver.negative_pressure", V, "name", "clamp, allow", "clamp", Sim, "allow",

@@ -28,11 +28,10 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <fmt/format.h>
-
-#include <cmath>
 #include <tbb/global_control.h>
 
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <optional>
 

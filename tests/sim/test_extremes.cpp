@@ -288,7 +288,8 @@ TEST(Extremes, DfsphEveryKernelRatioStaysStable) {
 }
 
 // Refused up front by the shot reader (and so by `sphfx check`), with the
-// reason: a fluid block larger than the domain, a CFL number above 1.
+// reason: a fluid block larger than the domain, a CFL number above 1, a
+// kernel no wider than the spacing.
 TEST(Extremes, ImpossibleShotsAreRefusedBeforeRunning) {
     const std::string base = R"(frames: 1-10
 output: out
@@ -320,4 +321,8 @@ solver: {cfl: CFL}
     EXPECT_NE(big.find("box reaches outside the domain along x"), std::string::npos) << big;
     const std::string cfl = error("0.5", "5");
     EXPECT_NE(cfl.find("solver.cfl: out of range (got 5, expected in (0, 1])"), std::string::npos) << cfl;
+    // h = s: a lattice particle has no neighbour within h (both solvers gave
+    // NaN in the first frames, WCSPH at its first substep)
+    const std::string kr = error("0.5", "0.4, kernel_ratio: 1");
+    EXPECT_NE(kr.find("solver.kernel_ratio: out of range (got 1, expected in [1.5, 4])"), std::string::npos) << kr;
 }
