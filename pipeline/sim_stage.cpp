@@ -363,6 +363,15 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
 
     // Only a run from the initial state pre-rolls; a resumed one starts after it.
     const bool prerolls = res.resumedFromFrame < 0 && shot.sim.solver.prerollSeconds > 0;
+    // Solves stopped at their iteration limit, per solve, over the frames
+    // written: warned about once at the end, naming the key.
+    struct Unconverged {
+        const char* key;
+        long solves = 0, stopped = 0;
+        std::vector<int> frames;
+        double worst = 0;  // largest compression at the end of such a frame
+    };
+    Unconverged density{"max_density_iterations", 0, 0, {}, 0}, divergence{"max_divergence_iterations", 0, 0, {}, 0};
     Progress progress("sim", int(want.size()),
                       opt.quiet || !root ? Progress::Mode::Quiet : Progress::Mode::Auto);
     res.particles = solver->particles().size();
@@ -477,6 +486,13 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"peak_rss_mib", peakRssBytes() / kMiB},
                     {"cache", path.string()}};
         for (auto& [k, v] : solves.items()) rec[k] = v;
+        for (auto [u, ss] : {std::pair{&density, &st.densitySolve}, std::pair{&divergence, &st.divergenceSolve}}) {
+            u->solves += ss->solves;
+            if (!ss->unconverged) continue;
+            u->stopped += ss->unconverged;
+            u->frames.push_back(f);
+            u->worst = std::max(u->worst, st.maxDensityError);
+        }
         if (prerolled) rec["preroll_seconds"] = shot.sim.solver.prerollSeconds;  // substeps etc. are the pre-roll's
         if (comm) {
             rec["ranks"] = comm->size();
@@ -502,6 +518,15 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                         st.substeps > 0 && !prerolled);  // the initial state or the pre-roll: not the pace
     }
     progress.finish();
+    for (const Unconverged* u : {&density, &divergence})
+        if (u->stopped && !opt.quiet && root)
+            fmt::print(stderr,
+                       "warning: {}: solver.{}: {} of {} {} solves stopped at the limit of {} iterations before "
+                       "reaching their tolerance, in frame(s) {} (largest compression there {:.3g} %; the log's "
+                       "\"unconverged\"); raise solver.{} or lower solver.cfl\n",
+                       shot.file.string(), u->key, u->stopped, u->solves, u == &density ? "density" : "divergence",
+                       u == &density ? shot.sim.solver.maxDensityIterations : shot.sim.solver.maxDivergenceIterations,
+                       formatFrameList(u->frames), 100.0 * u->worst, u->key);
     res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     res.peakRssBytes = peakRssBytes();
     return res;

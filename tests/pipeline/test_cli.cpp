@@ -96,6 +96,42 @@ TEST(Cli, HelpAndVersion) {
     EXPECT_EQ(run("frobnicate").code, 2);
 }
 
+// A DFSPH solve that stops at its iteration limit leaves the frame more
+// compressed than the shot asked: counted in each frame's record, and said
+// once at the end of the run, naming the shot, the key and the frames.
+TEST(Cli, SolvesStoppedAtTheirIterationLimitAreWarnedNamingTheKey) {
+    const fs::path d = writeShot("unconverged", R"(frames: 1-3
+fps: 60
+output: out
+domain: {min: [0, 0, 0], max: [0.1, 0.1, 0.02]}
+particle_spacing: 0.005
+solver: {method: dfsph}
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    sources:
+      - box: {min: [0, 0, 0], max: [0.04, 0.06, 0.02]}
+)");
+    const std::string shot = (d / "shot.yaml").string();
+    const CmdResult ok = run("sim " + shot);
+    EXPECT_EQ(ok.code, 0) << ok.out;
+    EXPECT_EQ(ok.out.find("iterations before reaching"), std::string::npos) << ok.out;
+    const CmdResult r = run("sim " + shot + " --set solver.max_density_iterations=1");
+    EXPECT_EQ(r.code, 0) << r.out;
+    const std::string want = "warning: " + shot + ": solver.max_density_iterations: ";
+    EXPECT_NE(r.out.find(want), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("stopped at the limit of 1 iterations before reaching their tolerance, in frame(s) 2-3"),
+              std::string::npos)
+        << r.out;
+    long stopped = 0;
+    for (const auto& rec : simLog(d))
+        if (rec.value("type", "") == "frame" && rec.contains("density_solve"))
+            stopped += rec["density_solve"].value("unconverged", 0L);
+    EXPECT_GT(stopped, 0);
+    fs::remove_all(d);
+}
+
 TEST(Cli, SimWritesOneCachePerFrameAndALogLine) {
     const fs::path d = makeShot("sim");
     const CmdResult r = run("sim " + (d / "shot.yaml").string() + " --threads 2");
