@@ -416,8 +416,10 @@ private:
             // WCSPH's equation of state; DFSPH has none (refused above)
             if (solverMethod(sim().solver.method).usesStiffness)
                 fp.stiffness = float(r_.number(f, p, "stiffness", 0, 0.0, HUGE_VAL, true, true));
+            sphereTop_ = -HUGE_VAL;
             parseSources(f, p, fp);
             parseEmitters(f, p, uint8_t(i));
+            if (solverMethod(sim().solver.method).usesStiffness) warnSoftStiffness(f, p, fp, uint8_t(i));
             sim().fluids.push_back(std::move(fp));
         }
     }
@@ -437,6 +439,7 @@ private:
                 const float rad = float(r_.number(sph, q, "radius", 0, 0.0, HUGE_VAL, true, true));
                 FillSource fs{std::make_shared<SphereField>(c, rad)};
                 fs.volume = 4.0 / 3.0 * kPi * rad * rad * rad;
+                sphereTop_ = std::max(sphereTop_, up(c.data()) + rad);
                 fp.fills.push_back(fs);
             } else if (r_.has(sn, sp, "mesh")) {
                 fp.fills.push_back(meshFill(r_.block(sn, sp, "mesh"), sp + ".mesh"));
@@ -518,6 +521,57 @@ private:
             sim().scene.emitters.push_back(e);
             emitterWhere_.push_back({r_.where(en, q), q});
         }
+    }
+
+    /// Height of a point along -gravity [m] (0 without gravity).
+    double up(const float x[3]) const {
+        const float* g = shot_.sim.gravity;
+        const double gn = std::sqrt(double(g[0]) * g[0] + double(g[1]) * g[1] + double(g[2]) * g[2]);
+        return gn > 0 ? -(double(x[0]) * g[0] + double(x[1]) * g[1] + double(x[2]) * g[2]) / gn : 0.0;
+    }
+    double highestCorner(const Box3& b, bool lowest = false) const {
+        double r = lowest ? HUGE_VAL : -HUGE_VAL;
+        for (int c = 0; c < 8; ++c) {
+            const float x[3] = {c & 1 ? b.max[0] : b.min[0], c & 2 ? b.max[1] : b.min[1], c & 4 ? b.max[2] : b.min[2]};
+            r = lowest ? std::min(r, up(x)) : std::max(r, up(x));
+        }
+        return r;
+    }
+
+    /// WCSPH compresses by about (v / c)^2 where v is the flow's speed and
+    /// c = sqrt(stiffness) the sound speed; the usual rule is c >= 10 v
+    /// (about 1 %). A fluid whose sound speed is under 5x what it reaches
+    /// falling from its highest source or emitter to the domain's floor
+    /// (plus an emitter's own speed) is warned about: the soft, bouncy water
+    /// a lowered stiffness gives (a stiffness of 1 compressed a splash by
+    /// 234 %). Mesh fills are not counted.
+    void warnSoftStiffness(const YAML::Node& f, const std::string& p, const FluidParams& fp, uint8_t fluid) {
+        const float* g = sim().gravity;
+        const double gn = std::sqrt(double(g[0]) * g[0] + double(g[1]) * g[1] + double(g[2]) * g[2]);
+        if (!(gn > 0)) return;
+        const double floor = highestCorner(sim().domain, true);
+        double top = sphereTop_, v2 = 0;
+        for (const Box3& b : fp.boxSources) top = std::max(top, highestCorner(b));
+        for (const EmitterParams& e : sim().scene.emitters) {
+            if (e.fluid != fluid) continue;
+            double t = -HUGE_VAL;
+            if (e.shape == EmitterParams::Shape::Disc) t = up(e.center.data()) + e.radius;
+            else if (e.shape == EmitterParams::Shape::Box) t = highestCorner(e.box);
+            else if (e.mesh)
+                for (const auto& x : e.mesh->vertices) t = std::max(t, up(x.data()));
+            const double ve2 = double(e.velocity[0]) * e.velocity[0] + double(e.velocity[1]) * e.velocity[1] +
+                               double(e.velocity[2]) * e.velocity[2];
+            v2 = std::max(v2, ve2 + 2 * gn * std::max(0.0, t - floor));
+        }
+        if (top > -HUGE_VAL) v2 = std::max(v2, 2 * gn * std::max(0.0, top - floor));
+        const double v = std::sqrt(v2), c = std::sqrt(double(fp.stiffness));
+        if (!(v > 0) || c >= 5 * v) return;
+        shot_.warnings.push_back(fmt::format(
+            "{}: {}.stiffness: sound speed sqrt({}) = {:.3g} m/s is under 5x the {:.3g} m/s fluid '{}' reaches "
+            "falling to the floor: WCSPH will compress it by about (v/c)^2 = {:.2g} % and make it bouncy; "
+            "stiffness >= {:.3g} (c = 10 v) keeps it near 1 %, or use solver.method: dfsph",
+            r_.where(f["stiffness"], p + ".stiffness"), p, fp.stiffness, c, v, fp.name, 100 * v2 / (c * c),
+            100 * v2));
     }
 
     /// An emitter whose centre (a disc's, a box's) starts inside a fluid's box
@@ -890,6 +944,7 @@ private:
 
     YamlReader r_;
     std::vector<std::pair<std::string, std::string>> emitterWhere_;  // per emitter: file:line:col and key
+    double sphereTop_ = -HUGE_VAL;  // the fluid being read: its sphere sources' highest point along -gravity
     const YAML::Node& root_;
     fs::path baseDir_;
     Shot shot_;

@@ -49,6 +49,31 @@ std::string errorOf(const std::string& yaml, const std::vector<std::string>& set
 }
 } // namespace
 
+// WCSPH with a sound speed under 5x the speed of a fall to the floor is
+// warned about (not refused), naming the key's line: it would compress by
+// about (v / c)^2. Boxes, spheres and emitters count; no gravity, no fall.
+TEST(Shot, ASoftStiffnessIsWarnedAboutWithTheCompressionItGives) {
+    auto warningsOf = [](const std::string& yaml) {
+        std::string all;
+        for (const auto& w : loadShotFromString(yaml, "shot.yaml", "/tmp").warnings)
+            if (w.find("stiffness: sound speed") != std::string::npos) all += w + "\n";
+        return all;
+    };
+    EXPECT_EQ(warningsOf(kGood), "") << "c = 20 m/s against a 2.8 m/s fall from 0.4 m";
+    const std::string soft = warningsOf(replaced("stiffness: 400", "stiffness: 4"));
+    EXPECT_NE(soft.find("shot.yaml:13:16: fluids[0].stiffness: sound speed sqrt(4) = 2 m/s is under 5x the 2.8 m/s "
+                        "fluid 'water' reaches falling to the floor: WCSPH will compress it by about (v/c)^2 = 2e+02 %"),
+              std::string::npos)
+        << soft;
+    // a ball of water high up: 0.95 m of fall, 4.3 m/s, 5x of it above c = 20
+    const std::string ball = warningsOf(replaced("box: {min: [0, 0, 0], max: [0.2, 0.4, 0.5]}",
+                                                 "sphere: {center: [0.5, 0.9, 0.25], radius: 0.05}"));
+    EXPECT_NE(ball.find("is under 5x the 4.32 m/s"), std::string::npos) << ball;
+    std::string weightless = replaced("stiffness: 400", "stiffness: 4");
+    weightless.replace(weightless.find("gravity: [0, -9.81, 0]"), 22, "gravity: [0, 0, 0]");
+    EXPECT_EQ(warningsOf(weightless), "") << "no gravity: nothing falls";
+}
+
 TEST(Shot, ParsesAGoodShot) {
     const Shot s = loadShotFromString(kGood, "shot.yaml", "/base");
     EXPECT_EQ(s.frames.size(), 48u);
@@ -254,6 +279,9 @@ std::filesystem::path sceneDir() {
 }
 std::string sceneShot(const std::string& extra, const std::string& sources = "") {
     std::string s = kGood;
+    // c = 31.6 m/s: over 5x the 4.4 m/s of the emitters' fall from 0.9 m at
+    // 1 m/s (a softer water is warned about: Shot.ASoftStiffness...)
+    s.replace(s.find("stiffness: 400"), 14, "stiffness: 1000");
     const std::string at = "      - box: {min: [0, 0, 0], max: [0.2, 0.4, 0.5]}\n";
     s.replace(s.find(at), at.size(), at + sources);
     return s + extra;
