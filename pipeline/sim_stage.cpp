@@ -187,10 +187,16 @@ double memoryLimitBytes() {
 }
 
 void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
+    // Most of them from emitters: the rate or lifetime is what to change.
+    const std::string fix = s.emittedMax > s.particles
+                                ? fmt::format(" ({} filled, up to {} from emitters alive at once): lower an emitter's "
+                                              "rate or give it a lifetime, or use a larger particle_spacing",
+                                              s.particles, s.emittedMax)
+                                : "; use a larger particle_spacing";
     if (s.particles + s.emittedMax > std::size_t(std::numeric_limits<int32_t>::max()))
         throw ShotError(fmt::format("{}: particles: {} particles, more than the 2^31 - 1 ids a cache holds (int32 "
-                                    "`id`, as Houdini reads it); use a larger particle_spacing",
-                                    shot.file.string(), s.particles + s.emittedMax));
+                                    "`id`, as Houdini reads it){}",
+                                    shot.file.string(), s.particles + s.emittedMax, fix));
     const double limit = memoryLimitBytes();
     // A level set that alone takes the limit is named with its shot line.
     for (const auto& m : shot.meshes) {
@@ -205,9 +211,9 @@ void refuseIfTooBig(const Shot& shot, const ShotSummary& s) {
     if (s.estimatedBytes > limit)
         throw ShotError(fmt::format("{}: particles: the shot needs ~{:.2f} GiB ({} particles, "
                                     "{:.2f} GiB of mesh level sets), more than the {:.2f} GiB limit (80% of RAM or "
-                                    "SPHFX_MEMORY_LIMIT); use a larger particle_spacing{}",
-                                    shot.file.string(), s.estimatedBytes / double(1 << 30), s.particles,
-                                    s.levelSetBytes / double(1 << 30), limit / double(1 << 30),
+                                    "SPHFX_MEMORY_LIMIT){}{}",
+                                    shot.file.string(), s.estimatedBytes / double(1 << 30), s.particles + s.emittedMax,
+                                    s.levelSetBytes / double(1 << 30), limit / double(1 << 30), fix,
                                     s.levelSetBytes > 0.5 * s.estimatedBytes ? " or colliders' voxel_size" : ""));
 }
 

@@ -816,9 +816,23 @@ TEST(Cli, ShotTooBigForMemoryIsRefusedBeforeAllocating) {
     EXPECT_EQ(c.code, 2);
     EXPECT_NE(c.out.find("particles: the shot needs ~"), std::string::npos) << c.out;
     EXPECT_NE(c.out.find("GiB limit"), std::string::npos) << c.out;
+    EXPECT_NE(c.out.find("; use a larger particle_spacing"), std::string::npos) << c.out;
     const CmdResult s = run("sim " + (d / "shot.yaml").string() + " --set particle_spacing=0.00005");
     EXPECT_EQ(s.code, 2);
     EXPECT_FALSE(fs::exists(d / "out"));
+    {
+        // most of them from an emitter: the advice is its rate, not the spacing
+        const fs::path e = makeShot("big_emitter", R"(    emitters:
+      - {shape: box, box: {min: [0.05, 0.07, 0], max: [0.1, 0.09, 0.02]}, rate: 1e10}
+)");
+        const CmdResult r = run("check " + (e / "shot.yaml").string());
+        EXPECT_EQ(r.code, 2);
+        EXPECT_NE(r.out.find("(384 filled, up to 333333334 from emitters alive at once): lower an emitter's rate or "
+                             "give it a lifetime"),
+                  std::string::npos)
+            << r.out;
+        fs::remove_all(e);
+    }
     // and a small limit from the environment applies to a normal shot
     const CmdResult e = run("check " + (d / "shot.yaml").string() + " 2>&1; SPHFX_MEMORY_LIMIT=1000 " +
                             std::string(SPHFX_BINARY) + " check " + (d / "shot.yaml").string());

@@ -166,6 +166,24 @@ TEST(Extremes, MaxSubstepsStopsNamingTheFrameUnlessStretchIsChosen) {
         } catch (const SimulationError& e) {
             EXPECT_EQ(e.frame(), 7);
             EXPECT_NE(std::string(e.what()).find("frame 7: needed more than max_substeps = 40"), std::string::npos);
+            EXPECT_NE(std::string(e.what()).find("or soften the fluid (stiffness)"), std::string::npos) << e.what();
+        }
+    }
+    {
+        // DFSPH has no stiffness to soften: its advice is the other way out
+        SimParams d = column(0.02, 0.002, 0.f, 0.001f);
+        d.solver.method = "dfsph";
+        d.solver.maxSubsteps = 3;
+        uint32_t id = 0;
+        auto solver = makeSolver(d, buildInitialParticles(d, id));
+        try {
+            solver->advanceTo(1.0 / 24, 7);
+            FAIL() << "expected max_substeps to stop the frame";
+        } catch (const SimulationError& e) {
+            const std::string w = e.what();
+            EXPECT_NE(w.find("raise solver.max_substeps or set solver.max_substeps_policy: stretch"), std::string::npos)
+                << w;
+            EXPECT_EQ(w.find("stiffness"), std::string::npos) << w;
         }
     }
     SimParams free = p;
