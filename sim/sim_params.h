@@ -53,7 +53,7 @@ struct SolverParams {
     double xsph = 0.05;
     /// [s] simulated before the first frame (pipeline/sim_stage.cpp): the
     /// run starts at t = -prerollSeconds, so the first frame (t = 0) is the
-    /// settled state, not the filled lattice. 0: the first frame is the fill.
+    /// state after it, not the filled lattice. 0: the first frame is the fill.
     double prerollSeconds = 0;
 };
 

@@ -107,7 +107,6 @@ preroll)
     run r2 2 "$shot" --frames 1-4 --set solver.preroll=0.2
     same one r2
     [ "$(log_field r2 preroll_seconds)" = "0.2" ] || fail "2 ranks: frame 1's log has no preroll_seconds"
-    cmp -s "$WORK/one/cache/particles.0001.vdb" "$WORK/r2/cache/particles.0001.vdb" || fail "frame 1 differs"
     run plain 0 "$shot" --frames 1-1
     ! cmp -s "$WORK/one/cache/particles.0001.vdb" "$WORK/plain/cache/particles.0001.vdb" ||
         fail "frame 1 of the pre-rolled run is the fill"

@@ -9,6 +9,8 @@
 #include "shot.h"
 #include "sim_stage.h"
 
+#include "stage_test_util.h"
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <tbb/task_arena.h>
@@ -20,24 +22,20 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <sstream>
 
 using namespace sphfx;
+using sphfx::test::cacheHashes;
+using sphfx::test::quiet;
 namespace fs = std::filesystem;
 
 namespace {
-SimStageOptions quiet() {
-    SimStageOptions o;
-    o.quiet = true;
-    return o;
-}
 
 // A 4 cm block of water (1,000 particles) high in a 1 m tank: for the first
 // 0.3 s nothing but gravity acts on it as a whole (the walls are 0.4 m below).
 fs::path fallingBlock(const std::string& name, const std::string& method = "wcsph", const std::string& extra = "") {
-    const fs::path dir = fs::temp_directory_path() / ("sphfx_preroll_" + name + "_" + std::to_string(::getpid()));
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    std::ofstream(dir / "shot.yaml") << R"(frames: 1-4
+    std::ostringstream yaml;
+    yaml << R"(frames: 1-4
 fps: 24
 output: out
 domain: {min: [0, 0, 0], max: [1, 1, 1]}
@@ -51,7 +49,7 @@ fluids:
                                      << R"(    sources:
       - box: {min: [0.48, 0.5, 0.48], max: [0.52, 0.54, 0.52]}
 )" << extra;
-    return dir;
+    return sphfx::test::shotFolder("preroll_" + name, yaml.str());
 }
 
 struct Mean {
@@ -72,12 +70,6 @@ std::vector<nlohmann::json> frameRecords(const Shot& shot) {
         if (j.value("type", "") == "frame") r.push_back(j);
     }
     return r;
-}
-
-std::map<int, uint64_t> cacheHashes(const Shot& s) {
-    std::map<int, uint64_t> h;
-    for (int f : s.frames) h[f] = hashFile(s.particlePath(f));
-    return h;
 }
 } // namespace
 
@@ -165,11 +157,7 @@ TEST(Preroll, ResumesAndThreadCountsStayBitwise) {
         SCOPED_TRACE(method);
         const fs::path d = fallingBlock(std::string("resume_") + method, method);
         const Shot shot = loadShot(d / "shot.yaml", {"solver.preroll=0.1"});
-        tbb::task_arena(2).execute([&] { runSimStage(shot, quiet()); });
-        const auto reference = cacheHashes(shot);
-        fs::remove_all(d / "out");
-        tbb::task_arena(1).execute([&] { runSimStage(shot, quiet()); });
-        EXPECT_EQ(cacheHashes(shot), reference) << "1 thread differs from 2";
+        const auto reference = sphfx::test::sameOnOneAndTwoThreads(shot);
 
         fs::remove_all(d / "out");
         SimStageOptions sparse = quiet();

@@ -8,6 +8,8 @@
 #include "sim_stage.h"
 #include "surface_stage.h"
 
+#include "stage_test_util.h"
+
 #include <gtest/gtest.h>
 #include <tbb/task_arena.h>
 
@@ -25,14 +27,13 @@
 #include <thread>
 
 using namespace sphfx;
+using sphfx::test::cacheHashes;
+using sphfx::test::quiet;
 namespace fs = std::filesystem;
 
 namespace {
 fs::path makeShot(const std::string& name) {
-    const fs::path dir = fs::temp_directory_path() / ("sphfx_resume_" + name + "_" + std::to_string(::getpid()));
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    std::ofstream(dir / "shot.yaml") << R"(frames: 1-8
+    return sphfx::test::shotFolder("resume_" + name, R"(frames: 1-8
 fps: 60
 output: out
 domain: {min: [0, 0, 0], max: [0.12, 0.1, 0.02]}
@@ -44,18 +45,7 @@ fluids:
     stiffness: 200
     sources:
       - box: {min: [0, 0, 0], max: [0.04, 0.08, 0.02]}
-)";
-    return dir;
-}
-std::map<int, uint64_t> cacheHashes(const Shot& s) {
-    std::map<int, uint64_t> h;
-    for (int f : s.frames) h[f] = hashFile(s.particlePath(f));
-    return h;
-}
-SimStageOptions quiet() {
-    SimStageOptions o;
-    o.quiet = true;
-    return o;
+)");
 }
 } // namespace
 
@@ -92,11 +82,7 @@ TEST(Resume, FromACheckpointIsBitwiseTheUninterruptedRun) {
 TEST(Resume, DfsphFromACheckpointIsBitwiseTheUninterruptedRunOnAnyThreadCount) {
     const fs::path d = makeShot("dfsph");
     const Shot shot = loadShot(d / "shot.yaml", {"solver.method=dfsph"});
-    tbb::task_arena(2).execute([&] { runSimStage(shot, quiet()); });
-    const auto reference = cacheHashes(shot);
-    fs::remove_all(d / "out");
-    tbb::task_arena(1).execute([&] { runSimStage(shot, quiet()); });
-    EXPECT_EQ(cacheHashes(shot), reference) << "1 thread differs from 2";
+    const auto reference = sphfx::test::sameOnOneAndTwoThreads(shot);
     fs::remove_all(d / "out");
     SimStageOptions part = quiet();
     part.frames = std::vector<int>{1, 2, 3, 4};

@@ -9,6 +9,8 @@
 #include "sim_stage.h"
 #include "surface_stage.h"
 
+#include "stage_test_util.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -17,20 +19,9 @@
 #include <map>
 
 using namespace sphfx;
+using sphfx::test::cacheHashes;
+using sphfx::test::quiet;
 namespace fs = std::filesystem;
-
-namespace {
-SimStageOptions quiet() {
-    SimStageOptions o;
-    o.quiet = true;
-    return o;
-}
-std::map<int, uint64_t> cacheHashes(const Shot& s) {
-    std::map<int, uint64_t> h;
-    for (int f : s.frames) h[f] = hashFile(s.particlePath(f));
-    return h;
-}
-} // namespace
 
 // configs/torus_box.yaml at 3 cm spacing: no cached particle is ever inside
 // the torus (analytic distance, tilted and moved as in the shot), none is lost.

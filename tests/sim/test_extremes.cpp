@@ -157,35 +157,28 @@ TEST(Extremes, OverlappingParticlesStartStable) {
 TEST(Extremes, MaxSubstepsStopsNamingTheFrameUnlessStretchIsChosen) {
     SimParams p = column(0.02, 0.002, 1e4f, 0.001f);  // sound speed 100 m/s: ~2600 substeps per 1/24 s
     p.solver.maxSubsteps = 40;
-    {
+    auto stopped = [](const SimParams& q) {  // frame 7's error
         uint32_t id = 0;
-        auto solver = makeSolver(p, buildInitialParticles(p, id));
+        auto solver = makeSolver(q, buildInitialParticles(q, id));
         try {
             solver->advanceTo(1.0 / 24, 7);
-            FAIL() << "expected max_substeps to stop the frame";
         } catch (const SimulationError& e) {
             EXPECT_EQ(e.frame(), 7);
-            EXPECT_NE(std::string(e.what()).find("frame 7: needed more than max_substeps = 40"), std::string::npos);
-            EXPECT_NE(std::string(e.what()).find("or soften the fluid (stiffness)"), std::string::npos) << e.what();
+            return std::string(e.what());
         }
-    }
-    {
-        // DFSPH has no stiffness to soften: its advice is the other way out
-        SimParams d = column(0.02, 0.002, 0.f, 0.001f);
-        d.solver.method = "dfsph";
-        d.solver.maxSubsteps = 3;
-        uint32_t id = 0;
-        auto solver = makeSolver(d, buildInitialParticles(d, id));
-        try {
-            solver->advanceTo(1.0 / 24, 7);
-            FAIL() << "expected max_substeps to stop the frame";
-        } catch (const SimulationError& e) {
-            const std::string w = e.what();
-            EXPECT_NE(w.find("raise solver.max_substeps or set solver.max_substeps_policy: stretch"), std::string::npos)
-                << w;
-            EXPECT_EQ(w.find("stiffness"), std::string::npos) << w;
-        }
-    }
+        ADD_FAILURE() << "expected max_substeps to stop the frame";
+        return std::string();
+    };
+    const std::string w = stopped(p);
+    EXPECT_NE(w.find("frame 7: needed more than max_substeps = 40"), std::string::npos) << w;
+    EXPECT_NE(w.find("or soften the fluid (stiffness)"), std::string::npos) << w;
+    // DFSPH has no stiffness to soften: its advice is the other way out
+    SimParams d = column(0.02, 0.002, 0.f, 0.001f);
+    d.solver.method = "dfsph";
+    d.solver.maxSubsteps = 3;
+    const std::string wd = stopped(d);
+    EXPECT_NE(wd.find("raise solver.max_substeps or set solver.max_substeps_policy: stretch"), std::string::npos) << wd;
+    EXPECT_EQ(wd.find("stiffness"), std::string::npos) << wd;
     SimParams free = p;
     free.solver.maxSubsteps = 100000;
     uint32_t id0 = 0;
