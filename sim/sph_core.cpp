@@ -122,7 +122,6 @@ SphCore::SphCore(const SimParams& params, ParticleFrame initial, uint32_t nextId
         throw std::invalid_argument(fmt::format("{}: several fluids but no per-particle fluid index", name));
     if (!multi) p_.fluid.clear();
     for (const auto& f : params_.fluids) restDensity_.push_back(f.restDensity);
-    usesStiffness_ = solverMethod(params_.solver.method).usesStiffness;
     open_ = scene_.openFaces();
     if (nextId == kNextIdFromParticles) {
         nextId_ = 0;
@@ -835,8 +834,9 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
             throw SimulationError(fmt::format("frame {}: needed more than max_substeps = {} substeps (t = {:.6g} s "
                                               "of {:.6g} s); raise solver.max_substeps{}",
                                               frame, params_.solver.maxSubsteps, p_.timeSeconds, endSeconds,
-                                              usesStiffness_ ? " or soften the fluid (stiffness)"
-                                                             : " or set solver.max_substeps_policy: stretch"),
+                                              solverMethod(params_.solver.method).usesStiffness
+                                                  ? " or soften the fluid (stiffness)"
+                                                  : " or set solver.max_substeps_policy: stretch"),
                                   frame, sub);
         sortByCell();
         prepare();
@@ -859,8 +859,9 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
             throw SimulationError(fmt::format("frame {} substep {}: particle state became non-finite (NaN/inf) at "
                                               "t = {:.6g} s, dt = {:.3g} s; consider a smaller solver.cfl or {}",
                                               frame, sub, p_.timeSeconds, dt,
-                                              usesStiffness_ ? "a softer stiffness"
-                                                             : "solver.max_dt, or slower emitters and colliders"),
+                                              solverMethod(params_.solver.method).usesStiffness
+                                                  ? "a softer stiffness"
+                                                  : "solver.max_dt, or slower emitters and colliders"),
                                   frame, sub);
         const double t0 = p_.timeSeconds;
         p_.timeSeconds = (dt == remaining) ? endSeconds : p_.timeSeconds + dt;

@@ -247,7 +247,6 @@ protected:
     float latticeVolume_ = 0;
     bool densityValid_ = false;         ///< density matches the positions and order
     bool accelerationsPending_ = true;  ///< integrate applies acc() (WCSPH); false: finish() set v (DFSPH)
-    bool usesStiffness_ = true;  ///< the method has an equation of state (the errors' advice names it)
     uint8_t open_ = 0;
     uint32_t nextId_ = 0;
     PhaseSeconds phases_;
