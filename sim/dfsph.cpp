@@ -67,8 +67,8 @@ void latticeGradSums(float spacing, const CubicKernel& k, double& grad2, int& ne
 /// lambda(k) = |S(k)|^2 / sum_j |grad W(r_j)|^2. Relaxed Jacobi converges while
 /// omega lambda_max < 2. Searched on a 17^3 grid of wave vectors over the
 /// positive octant of the Brillouin zone (the symbol is even in each
-/// component): 2.81 at h = 2 s (omega 0.5: 1.41), 4.37 at 2.5 s, 7.45 at 3 s,
-/// 17.6 at 4 s, where omega 0.5 diverged (a resting pool at h = 2.5 s reached
+/// component): 2.815 at h = 2 s (omega 0.5: 1.41), 4.376 at 2.5 s, 7.467 at
+/// 3 s, 17.58 at 4 s (an independent script gave the same), where omega 0.5 diverged (a resting pool at h = 2.5 s reached
 /// 8.9 m/s in its second frame).
 double latticeJacobiLambda(float spacing, const CubicKernel& k) {
     const int n = int(std::ceil(k.h / spacing)) + 1;
@@ -203,7 +203,12 @@ DfsphSolver::DfsphSolver(const SimParams& params, ParticleFrame initial, uint32_
     // Below this diagonal a particle has (next to) no neighbours: no pressure.
     const float m = *std::min_element(mass_.begin(), mass_.end());
     alphaMin_ = float(1e-5 * double(m) * m * g2);
-    omega_ = float(std::min(kOmegaMax, kOmegaLambda / latticeJacobiLambda(params_.particleSpacing, kern_)));
+    omega_ = float(dfsphJacobiOmega(params_.solver.kernelRatio));
+}
+
+double dfsphJacobiOmega(double kernelRatio) {
+    // in units of the spacing: lambda depends on h / s only
+    return std::min(kOmegaMax, kOmegaLambda / latticeJacobiLambda(1.f, CubicKernel(float(kernelRatio))));
 }
 
 double DfsphSolver::solverBytes() const {

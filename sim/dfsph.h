@@ -13,7 +13,8 @@
 ///   4. constant-density solve: kappa with rho_i + dt Drho*_i/Dt + dt^2 (A kappa)_i
 ///      = rho0, v += dt a(kappa);
 ///   5. x += dt v (the core: walls, colliders, emitters).
-/// Both solves are relaxed Jacobi (omega = 1/2) on per-particle kappa >= 0,
+/// Both solves are relaxed Jacobi (omega = 1/2, lower for a kernel wider than
+/// ~2.3 s: dfsphJacobiOmega) on per-particle kappa >= 0,
 /// each iteration two gathers:
 ///   a_i   = -sum_j m_j (kappa_i + kappa_j) grad W_ij - 2 kappa_i rho0_i sum_b V_b grad W_ib
 ///           (the density solve: - rho0_i sum_b V_b (kappa_i + p_b / rho0_i^2) grad W_ib)
@@ -196,6 +197,11 @@ struct NearRange {
     uint32_t plain : 1 = 0;
 };
 } // namespace dfsph_internal
+
+/// The Jacobi relaxation DFSPH uses at kernel ratio h / s:
+/// min(1/2, 1.5 / lambda_max), lambda_max the largest eigenvalue of the
+/// iteration on the full cubic lattice (dfsph.cpp); 1/2 up to h = 2.3 s.
+double dfsphJacobiOmega(double kernelRatio);
 
 class DfsphSolver final : public SphCore {
 public:

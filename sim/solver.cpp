@@ -22,10 +22,10 @@ std::string wcsphDescribe(const SolverParams& sp) {
 
 std::string dfsphDescribe(const SolverParams& sp) {
     return fmt::format("dfsph: density solve to {:g} % average compression ({}-{} iterations), divergence to {:g} % "
-                       "per step ({}-{}), steps <= {:g} s, xsph {:g}",
+                       "per step ({}-{}), Jacobi relaxation {:.3g}, steps <= {:g} s, xsph {:g}",
                        100 * sp.maxDensityError, sp.minDensityIterations, sp.maxDensityIterations,
-                       100 * sp.maxDivergenceError, sp.minDivergenceIterations, sp.maxDivergenceIterations, sp.maxDt,
-                       sp.xsph);
+                       100 * sp.maxDivergenceError, sp.minDivergenceIterations, sp.maxDivergenceIterations,
+                       dfsphJacobiOmega(sp.kernelRatio), sp.maxDt, sp.xsph);
 }
 } // namespace
 

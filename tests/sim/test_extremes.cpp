@@ -6,6 +6,7 @@
 #include "errors.h"
 #include "shot.h"
 #include "scene.h"
+#include "dfsph.h"
 #include "solver.h"
 #include "sources.h"
 
@@ -289,6 +290,13 @@ TEST(Extremes, DfsphSameShotInMillimetresAndMetresScales) {
 // in its second frame). DFSPH lowers it from the lattice's spectrum
 // (dfsph.cpp, latticeJacobiLambda): every ratio collapses the column stably.
 TEST(Extremes, DfsphEveryKernelRatioStaysStable) {
+    // omega = min(1/2, 1.5 / lambda_max); lambda_max from an independent
+    // script of the same lattice sum (cubic spline, 17^3 wave vectors):
+    // 2.815 / 4.376 / 7.467 / 17.582 at h = 2 / 2.5 / 3 / 4 s
+    EXPECT_EQ(dfsphJacobiOmega(2.0), 0.5);
+    EXPECT_NEAR(dfsphJacobiOmega(2.5), 1.5 / 4.376, 1e-3);
+    EXPECT_NEAR(dfsphJacobiOmega(3.0), 1.5 / 7.467, 1e-3);
+    EXPECT_NEAR(dfsphJacobiOmega(4.0), 1.5 / 17.582, 1e-3);
     const double a = 0.04, s = a / across();
     for (float ratio : {1.5f, 2.5f, 3.f, 4.f}) {
         SimParams p = dfsph(column(a, s, 0.f, 0.001f));
