@@ -372,12 +372,15 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     // Solves stopped at their iteration limit, per solve, over the frames
     // written: warned about once at the end, naming the key.
     struct Unconverged {
-        const char* key;
+        const char* what;  // "density" or "divergence"
+        const char* key;   // its iteration limit's key
+        int limit;
         long solves = 0, stopped = 0;
         std::vector<int> frames;
         double worst = 0;  // largest compression at the end of such a frame
     };
-    Unconverged density{"max_density_iterations", 0, 0, {}, 0}, divergence{"max_divergence_iterations", 0, 0, {}, 0};
+    Unconverged density{"density", "max_density_iterations", shot.sim.solver.maxDensityIterations, 0, 0, {}, 0},
+        divergence{"divergence", "max_divergence_iterations", shot.sim.solver.maxDivergenceIterations, 0, 0, {}, 0};
     Progress progress("sim", int(want.size()),
                       opt.quiet || !root ? Progress::Mode::Quiet : Progress::Mode::Auto);
     res.particles = solver->particles().size();
@@ -530,8 +533,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                        "warning: {}: solver.{}: {} of {} {} solves stopped at the limit of {} iterations before "
                        "reaching their tolerance, in frame(s) {} (largest compression there {:.3g} %; the log's "
                        "\"unconverged\"); raise solver.{} or lower solver.cfl\n",
-                       shot.file.string(), u->key, u->stopped, u->solves, u == &density ? "density" : "divergence",
-                       u == &density ? shot.sim.solver.maxDensityIterations : shot.sim.solver.maxDivergenceIterations,
+                       shot.file.string(), u->key, u->stopped, u->solves, u->what, u->limit,
                        formatFrameList(u->frames), 100.0 * u->worst, u->key);
     res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     res.peakRssBytes = peakRssBytes();
