@@ -17,7 +17,9 @@ cmake_minimum_required(VERSION 3.25)
 #        box (the same non-zero terms, summed in other lanes: last bits).
 # 0.3.7: solver.preroll; DFSPH's Jacobi relaxation lowered below 1/2 where
 #        a wide kernel (kernel_ratio >= ~2.3) made 1/2 diverge (h = 2 s: the same).
-project(sphfx VERSION 0.3.7 LANGUAGES CXX)
+# 0.3.8: emitters add no particle where fluid already fills its place
+#        (was: added on top, at up to twice the density).
+project(sphfx VERSION 0.3.8 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

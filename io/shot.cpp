@@ -57,6 +57,7 @@ public:
         parsePreview();
         parseOutputs();
         r_.checkAllUsed(root_);
+        for (const auto& [where, key] : emitterWhere_) shot_.emitterWhere.push_back(where + ": " + key);
         shot_.keys = r_.values();
         shot_.keysAsked.assign(r_.seen().begin(), r_.seen().end());
         return std::move(shot_);
@@ -575,11 +576,12 @@ private:
     }
 
     /// An emitter whose centre (a disc's, a box's) starts inside a fluid's box
-    /// source emits onto lattice sites that fluid already fills: twice the
-    /// mass there, and the pressure flings the pairs apart (README,
-    /// Emitters: a 1 m/s jet in a pool reached 11 m/s under WCSPH and 38 m/s
-    /// under DFSPH, with DFSPH steps down to 3 us). A warning, not an error:
-    /// the pool may be meant to drain first. Fill meshes are not tested.
+    /// source would emit onto lattice sites that fluid already fills: the
+    /// solver does not add those particles (SphCore::dropNewbornsInFluid;
+    /// until 0.3.8 they were added at twice the density and flung apart: a
+    /// 1 m/s jet in a pool reached 11 m/s under WCSPH and 38 m/s under
+    /// DFSPH), so the emitter emits little or nothing. A warning, not an
+    /// error: the pool may be meant to drain first. Fill meshes are not tested.
     void warnEmittersInsideFluid() {
         const auto& ems = sim().scene.emitters;
         for (std::size_t k = 0; k < ems.size(); ++k) {
@@ -596,9 +598,9 @@ private:
                     if (!inside) continue;
                     shot_.warnings.push_back(fmt::format(
                         "{}: {}: the emitter's centre [{}, {}, {}] is inside box source {} of fluid '{}' ([{}, {}, {}] to "
-                        "[{}, {}, {}]): particles emitted into fluid land where fluid already is (up to twice the "
-                        "density) and are flung apart at many times the emitter's speed, with tiny steps; emit "
-                        "from above the surface or outside the fluid",
+                        "[{}, {}, {}]): where fluid already fills its place no particle is emitted (it would start at up "
+                        "to twice the density and be flung apart), so this emitter emits little or nothing until "
+                        "the fluid there moves away; emit from above the surface or outside the fluid",
                         emitterWhere_[k].first, emitterWhere_[k].second, c[0], c[1], c[2], b + 1, f.name, x.min[0],
                         x.min[1], x.min[2], x.max[0], x.max[1], x.max[2]));
                 }

@@ -88,6 +88,9 @@ struct Shot {
     ShotOutputs outputs;
     std::vector<std::string> warnings;    ///< shown by every command, logged by the sim stage
     std::vector<ShotMeshInfo> meshes;
+    /// Per emitter of sim.scene.emitters, where it is written
+    /// ("shot.yaml:12:9: fluids[0].emitters[0]"): run-time warnings name it.
+    std::vector<std::string> emitterWhere;
     /// Every key of the table (shot_keys.cpp) that this shot's blocks read,
     /// with its resolved value (defaults included; mesh files with their
     /// content hash), in reading order: the stage hashes are made of these.

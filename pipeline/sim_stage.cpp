@@ -381,6 +381,9 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     };
     Unconverged density{"density", "max_density_iterations", shot.sim.solver.maxDensityIterations, 0, 0, {}, 0},
         divergence{"divergence", "max_divergence_iterations", shot.sim.solver.maxDivergenceIterations, 0, 0, {}, 0};
+    // Emitted particles dropped because fluid filled their place, per emitter.
+    std::vector<uint64_t> blocked(shot.sim.scene.emitters.size(), 0);
+    std::vector<std::vector<int>> blockedFrames(blocked.size());
     Progress progress("sim", int(want.size()),
                       opt.quiet || !root ? Progress::Mode::Quiet : Progress::Mode::Auto);
     res.particles = solver->particles().size();
@@ -479,6 +482,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"average_compression", st.averageCompression},
                     {"max_speed", st.maxSpeed},
                     {"emitted", st.scene.emitted},
+                    {"blocked_in_fluid", st.scene.blockedInFluid},
                     {"removed_outside", st.scene.removedOutside},
                     {"removed_expired", st.scene.removedExpired},
                     {"removed_inside_collider", st.scene.removedInCollider},
@@ -502,6 +506,11 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             u->frames.push_back(f);
             u->worst = std::max(u->worst, st.maxDensityError);
         }
+        for (std::size_t e = 0; e < st.scene.blockedByEmitter.size() && e < blocked.size(); ++e)
+            if (st.scene.blockedByEmitter[e]) {
+                blocked[e] += st.scene.blockedByEmitter[e];
+                blockedFrames[e].push_back(f);
+            }
         if (prerolled) rec["preroll_seconds"] = shot.sim.solver.prerollSeconds;  // substeps etc. are the pre-roll's
         if (comm) {
             rec["ranks"] = comm->size();
@@ -535,6 +544,16 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                        "\"unconverged\"); raise solver.{} or lower solver.cfl\n",
                        shot.file.string(), u->key, u->stopped, u->solves, u->what, u->limit,
                        formatFrameList(u->frames), 100.0 * u->worst, u->key);
+    for (std::size_t e = 0; e < blocked.size(); ++e)
+        if (blocked[e] && !opt.quiet && root)
+            fmt::print(stderr,
+                       "warning: {}: {} particles not emitted in frame(s) {}: fluid already filled their place "
+                       "(the emitter inside fluid, a splash over it, fluid risen to it, or its own stream packed "
+                       "denser than the fluid: a rate above what its disc holds); added there they would start "
+                       "compressed and be flung apart (the log's \"blocked_in_fluid\"). Move the emitter clear "
+                       "of the fluid, end it (end_frame) before the fluid reaches it, or lower its rate\n",
+                       e < shot.emitterWhere.size() ? shot.emitterWhere[e] : fmt::format("emitter {}", e), blocked[e],
+                       formatFrameList(blockedFrames[e]));
     res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     res.peakRssBytes = peakRssBytes();
     return res;

@@ -223,6 +223,7 @@ private:
     double stableDt() const override;
     void finish(double dt) override;
     void computeDensity() override;
+    float densityKernel(float r2) const override { return kern_.W(std::sqrt(r2)); }
     void frameStats(FrameStats& s) override;
     double solverBytes() const override;
 

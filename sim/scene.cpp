@@ -218,9 +218,11 @@ SceneDynamics::SceneDynamics(const SimParams& params)
         colliders_.push_back(std::move(k));
     }
     deathTimes_ = carriesDeathTimes(params.scene);
-    for (const auto& e : params.scene.emitters) {
+    for (std::size_t ei = 0; ei < params.scene.emitters.size(); ++ei) {
+        const EmitterParams& e = params.scene.emitters[ei];
         if (!(e.rate > 0)) continue;  // emits nothing: costs nothing
         emitters_.push_back(e);
+        emitterIndex_.push_back(uint32_t(ei));
         std::vector<double> cdf;
         if (e.shape == EmitterParams::Shape::Mesh && e.mesh) {
             double acc = 0;
@@ -451,7 +453,8 @@ std::vector<std::array<float, 2>> emitterLattice(const EmitterParams& e, float s
     return lattice;
 }
 
-uint64_t SceneDynamics::emit(ParticleFrame& p, double t0, double t1, uint32_t& nextId) const {
+uint64_t SceneDynamics::emit(ParticleFrame& p, double t0, double t1, uint32_t& nextId,
+                             std::vector<uint32_t>* from) const {
     uint64_t added = 0;
     const bool death = needsDeathTimes();
     for (std::size_t e = 0; e < emitters_.size(); ++e) {
@@ -460,6 +463,7 @@ uint64_t SceneDynamics::emit(ParticleFrame& p, double t0, double t1, uint32_t& n
         if (b <= a) continue;
         const std::size_t n = std::size_t(b - a);
         const std::size_t base = p.append(n, multiFluid_, em.fluid, death);
+        if (from) from->insert(from->end(), n, emitterIndex_[e]);
         if (!p.pressure.empty() || base == 0) p.pressure.resize(base + n, 0.f);
         // An orthonormal basis of the disc.
         float t1v[3] = {0, 0, 0}, t2v[3];

@@ -228,6 +228,17 @@ struct SceneCounts {
     uint64_t removedExpired = 0;   ///< lifetime over
     uint64_t removedInCollider = 0;  ///< started inside a collider
     uint64_t collisions = 0;       ///< particle-substeps that hit a collider
+    /// Particles an emitter did not add because fluid already filled their
+    /// place (SphCore: with the newborn the density there would exceed the
+    /// rest density), in all and per emitter of SceneParams::emitters
+    /// (empty until one is).
+    uint64_t blockedInFluid = 0;
+    std::vector<uint64_t> blockedByEmitter;
+    void addBlocked(std::size_t emitter, uint64_t n) {
+        if (blockedByEmitter.size() <= emitter) blockedByEmitter.resize(emitter + 1, 0);
+        blockedByEmitter[emitter] += n;
+        blockedInFluid += n;
+    }
 };
 
 struct SimParams;
@@ -266,8 +277,11 @@ public:
     std::vector<uint64_t> countInsideColliders(const ParticleFrame& p, double t) const;
 
     /// Append the particles emitters release in (t0, t1], advanced ballistically
-    /// from their birth time to t1. Ids from nextId.
-    uint64_t emit(ParticleFrame& p, double t0, double t1, uint32_t& nextId) const;
+    /// from their birth time to t1. Ids from nextId. With `from`, each new
+    /// particle's emitter (its index in SimParams::scene.emitters) is
+    /// appended to it.
+    uint64_t emit(ParticleFrame& p, double t0, double t1, uint32_t& nextId,
+                  std::vector<uint32_t>* from = nullptr) const;
     /// Remove particles past an open face or past their death time.
     void removeDead(ParticleFrame& p, double t, SceneCounts& c) const;
 
@@ -282,6 +296,7 @@ private:
     std::vector<Collider> colliders_;
     std::size_t colliderCount_ = 0;  ///< SimParams::scene.colliders, those out of reach included
     std::vector<EmitterParams> emitters_;
+    std::vector<uint32_t> emitterIndex_;  ///< per emitter: its index in SimParams::scene.emitters
     std::vector<std::vector<double>> emitterCdf_;  ///< per mesh emitter: cumulative triangle areas
     /// Per disc emitter whose velocity leaves the disc: the points of a
     /// square lattice of the particle spacing inside the disc, as (u, v)

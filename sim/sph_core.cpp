@@ -822,6 +822,81 @@ void SphCore::measureDensityError(const ParticleFrame& f, FrameStats& s) const {
     s.averageCompression = n ? sum / double(n) : 0.0;
 }
 
+void SphCore::dropNewbornsInFluid(std::size_t first, uint32_t firstId) {
+    const std::size_t n = p_.size(), born = n - first;
+    if (born == 0) return;
+    const float h = h_, h2 = h_ * h_, vol = latticeVolume_;
+    constexpr double kScale = 1099511627776.0;  // 2^40 per unit of V W
+    auto fixed = [](float term) { return int64_t(std::llround(double(term) * kScale)); };
+    // The newborns' box, grown by h; the particles there (not the newborns).
+    Box3 box;
+    for (int a = 0; a < 3; ++a) box.min[a] = FLT_MAX, box.max[a] = -FLT_MAX;
+    const float* pos[3] = {p_.px.data(), p_.py.data(), p_.pz.data()};
+    for (std::size_t i = first; i < n; ++i)
+        for (int a = 0; a < 3; ++a) {
+            box.min[a] = std::min(box.min[a], pos[a][i]);
+            box.max[a] = std::max(box.max[a], pos[a][i]);
+        }
+    for (int a = 0; a < 3; ++a) box.min[a] -= h, box.max[a] += h;
+    const std::vector<uint32_t> near = rowsWhere(first, [&](std::size_t i) {
+        bool in = true;
+        for (int a = 0; a < 3; ++a) in = in && pos[a][i] >= box.min[a] && pos[a][i] <= box.max[a];
+        return in;
+    });
+    // One local grid over both: rows < near.size() are `near`, the rest the newborns.
+    const std::size_t m = near.size() + born;
+    std::vector<float> x(m), y(m), z(m);
+    for (std::size_t k = 0; k < m; ++k) {
+        const std::size_t i = k < near.size() ? near[k] : first + (k - near.size());
+        x[k] = p_.px[i], y[k] = p_.py[i], z[k] = p_.pz[i];
+    }
+    NeighborGrid local(box, h);
+    local.build(x.data(), y.data(), z.data(), m);
+    const std::vector<uint32_t>& perm = local.perm();
+    auto around = [&](std::size_t k, auto&& f) {  // rows within h of row k
+        local.forEachNeighborRange(local.keyOf(x[k], y[k], z[k]), [&](uint32_t b, uint32_t e) {
+            for (uint32_t r = b; r < e; ++r) {
+                const uint32_t j = perm[r];
+                const float dx = x[k] - x[j], dy = y[k] - y[j], dz = z[k] - z[j];
+                const float r2 = dx * dx + dy * dy + dz * dz;
+                if (r2 < h2) f(j, r2);
+            }
+        });
+    };
+    // What the fluid there fills (this rank's particles; every rank's summed).
+    std::vector<int64_t> filled(born, 0);
+    tbb::parallel_for(std::size_t(0), born, [&](std::size_t b) {
+        int64_t sum = 0;
+        around(near.size() + b, [&](uint32_t j, float r2) {
+            if (j < near.size()) sum += fixed(vol * densityKernel(r2));
+        });
+        filled[b] = sum;
+    });
+    if (comm_) comm_->sumAll(filled);
+    // In emission order: each newborn also counts the earlier ones kept.
+    const int64_t self = fixed(vol * densityKernel(0.f)), full = fixed(1.f);
+    std::vector<uint8_t> keep(born, 0);
+    std::size_t kept = 0;
+    for (std::size_t b = 0; b < born; ++b) {
+        int64_t sum = filled[b] + self;
+        around(near.size() + b, [&](uint32_t j, float r2) {
+            if (j >= near.size() && j - near.size() < b && keep[j - near.size()]) sum += fixed(vol * densityKernel(r2));
+        });
+        keep[b] = sum <= full;
+        if (keep[b]) ++kept;
+        else counts_.addBlocked(newbornFrom_[b], 1);
+    }
+    if (kept == born) return;
+    // The kept newborns move up in order and take consecutive ids again.
+    std::vector<uint32_t> rows(first + kept);
+    for (std::size_t i = 0; i < first; ++i) rows[i] = uint32_t(i);
+    for (std::size_t b = 0, o = first; b < born; ++b)
+        if (keep[b]) rows[o++] = uint32_t(first + b);
+    keepRows(p_, rows);
+    for (std::size_t k = 0; k < kept; ++k) p_.id[first + k] = firstId + uint32_t(k);
+    nextId_ = firstId + uint32_t(kept);
+}
+
 FrameStats SphCore::advanceTo(double endSeconds, int frame) {
     FrameStats s;
     phases_ = {};
@@ -869,9 +944,13 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
             const auto ts = Clock::now();
             counts_.collisions += scene_.collide(p_, t0, p_.timeSeconds);
             const std::size_t before = p_.size();
-            const uint64_t emitted = scene_.emit(p_, t0, p_.timeSeconds, nextId_);
+            const uint32_t firstId = nextId_;
+            newbornFrom_.clear();
+            if (scene_.emit(p_, t0, p_.timeSeconds, nextId_, &newbornFrom_)) dropNewbornsInFluid(before, firstId);
             // Several ranks: each emits the same (ids and emitter state stay
-            // global); rank 0 keeps them and the next sort migrates them.
+            // global; the room test's sums are every rank's); rank 0 keeps
+            // them and the next sort migrates them.
+            const uint64_t emitted = p_.size() - before;
             if (comm_ && comm_->rank() != 0) p_.resize(before);
             else counts_.emitted += emitted;
             scene_.removeDead(p_, p_.timeSeconds, counts_);
@@ -896,7 +975,10 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
                                   int64_t(counts_.removedExpired), int64_t(counts_.removedInCollider),
                                   int64_t(counts_.collisions), haloBytes_, migrationBytes_, migrated_};
         comm_->sumAll(c);
-        counts_ = {uint64_t(c[0]), uint64_t(c[1]), uint64_t(c[2]), uint64_t(c[3]), uint64_t(c[4])};
+        // (the blocked counts stay each rank's: every rank decides the same)
+        counts_.emitted = uint64_t(c[0]), counts_.removedOutside = uint64_t(c[1]);
+        counts_.removedExpired = uint64_t(c[2]), counts_.removedInCollider = uint64_t(c[3]);
+        counts_.collisions = uint64_t(c[4]);
         s.haloBytes = c[5], s.migrationBytes = c[6], s.migrated = c[7];
         haloBytes_ = migrationBytes_ = migrated_ = 0;
         float v2 = 0;

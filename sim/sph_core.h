@@ -143,6 +143,9 @@ protected:
     virtual void finish(double dt) { (void)dt; }
     /// Density (and pressure) at the current positions, for the frame's end.
     virtual void computeDensity() = 0;
+    /// The density pass's kernel W at squared distance r2 [1/m^3] (poly6
+    /// for WCSPH, the cubic spline for DFSPH): the emitters' room test.
+    virtual float densityKernel(float r2) const = 0;
     /// Per-solver fields added to the frame stats at the end of a frame.
     virtual void frameStats(FrameStats& s) { (void)s; }
     /// Bytes of solver-specific arrays (beyond the core's).
@@ -265,6 +268,16 @@ private:
     bool boxNearBoundary(const CellBox& b) const;
     bool wallClosed(int face) const { return !((open_ >> face) & 1); }
     double chooseDt(double remaining);
+    /// Drop the particles just emitted (rows [first, size), ids from
+    /// firstId, newbornFrom_ their emitters) whose place existing fluid
+    /// already fills: sum_j V W(x - x_j) over the particles there (and the
+    /// earlier newborns kept), plus the newborn's own V W(0), above 1 (the
+    /// density would start above the rest density; V = latticeVolume). The
+    /// sums are in fixed point (exact, so the same for any thread or rank
+    /// count; several ranks add theirs). The kept keep their order and
+    /// take consecutive ids again. Counts into counts_ (rank 0).
+    void dropNewbornsInFluid(std::size_t first, uint32_t firstId);
+    std::vector<uint32_t> newbornFrom_;
     void measureDensityError(const ParticleFrame& f, FrameStats& s) const;
 
     // Several ranks (see the file comment); comm_ is null in one process.

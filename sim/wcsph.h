@@ -117,6 +117,7 @@ private:
     void prepare() override;
     double stableDt() const override;
     void computeDensity() override;
+    float densityKernel(float r2) const override { return kern_.poly6(r2); }
     void computeForces();
     void densityPass();
     template <bool kMulti> void forcePass();

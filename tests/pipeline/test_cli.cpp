@@ -132,6 +132,39 @@ fluids:
     fs::remove_all(d);
 }
 
+TEST(Cli, ParticlesAnEmitterCouldNotAddAreWarnedNamingItsLine) {
+    // The disc sits in the pool: fluid fills every place it would emit on.
+    const fs::path d = writeShot("blocked", R"(frames: 1-3
+fps: 60
+output: out
+domain: {min: [0, 0, 0], max: [0.1, 0.1, 0.02]}
+particle_spacing: 0.005
+fluids:
+  - name: water
+    rest_density: 1000
+    viscosity: 0.001
+    stiffness: 1000
+    sources:
+      - box: {min: [0, 0, 0], max: [0.1, 0.06, 0.02]}
+    emitters:
+      - {shape: disc, center: [0.05, 0.03, 0.01], normal: [1, 0, 0], radius: 0.005, velocity: [1, 0, 0], rate: 1000}
+)");
+    const std::string shot = (d / "shot.yaml").string();
+    const CmdResult r = run("sim " + shot);
+    EXPECT_EQ(r.code, 0) << r.out;
+    const std::string want = "warning: " + shot + ":14:9: fluids[0].emitters[0]: 33 particles not emitted in frame(s) 2-3";
+    EXPECT_NE(r.out.find(want), std::string::npos) << r.out;
+    uint64_t blocked = 0, emitted = 0;
+    for (const auto& rec : simLog(d))
+        if (rec.value("type", "") == "frame") {
+            blocked += rec.value("blocked_in_fluid", uint64_t(0));
+            emitted += rec.value("emitted", uint64_t(0));
+        }
+    EXPECT_EQ(blocked, 33u);  // 1000/s over 1/30 s
+    EXPECT_EQ(emitted, 0u);
+    fs::remove_all(d);
+}
+
 TEST(Cli, SimWritesOneCachePerFrameAndALogLine) {
     const fs::path d = makeShot("sim");
     const CmdResult r = run("sim " + (d / "shot.yaml").string() + " --threads 2");

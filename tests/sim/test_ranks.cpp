@@ -140,6 +140,41 @@ TEST(Ranks, DfsphAgainstAColliderOnTwoRanksAndOneThreadEqualsOneProcess) {
     EXPECT_GT(hits, 0u);  // the fluid pressed on the block
 }
 
+TEST(Ranks, EmittersBlockedByFluidOnSeveralRanksEqualOneProcess) {
+    // A disc at the column's top where the two ranks' slabs meet, half in
+    // the water: its particles there are not emitted (the room test sums
+    // the fluid round each newborn over the ranks, exactly), the upper
+    // half's are; every rank decides the same, so ids and bits match.
+    SimParams p = smallDamBreak();
+    EmitterParams e;
+    e.shape = EmitterParams::Shape::Disc;
+    e.center = {0.02f, 0.08f, 0.01f};
+    e.normal = {1, 0, 0};
+    e.radius = 0.008f;
+    e.rate = 1625;  // 13 points x 0.5 m/s / 4 mm
+    e.velocity = {0.5f, 0, 0};
+    p.scene.emitters.push_back(e);
+    for (bool dfsph : {false, true}) {
+        SCOPED_TRACE(dfsph ? "dfsph" : "wcsph");
+        const RankRun one = run(p, 0, 3, dfsph);
+        uint64_t blocked = 0, emitted = 0;
+        for (const FrameStats& st : one.stats) blocked += st.scene.blockedInFluid, emitted += st.scene.emitted;
+        EXPECT_GT(blocked, 0u);
+        EXPECT_GT(emitted, 0u);
+        for (int ranks : {2, 3}) {
+            SCOPED_TRACE(::testing::Message() << ranks << " ranks");
+            const RankRun r = run(p, ranks, 3, dfsph);
+            ASSERT_EQ(r.frames.size(), one.frames.size());
+            for (std::size_t f = 0; f < one.frames.size(); ++f) {
+                SCOPED_TRACE(::testing::Message() << "frame " << f + 1);
+                test::expectBitwiseEqual(r.frames[f], one.frames[f]);
+                EXPECT_EQ(r.stats[f].scene.emitted, one.stats[f].scene.emitted);
+                EXPECT_EQ(r.stats[f].scene.blockedInFluid, one.stats[f].scene.blockedInFluid);
+            }
+        }
+    }
+}
+
 TEST(Ranks, TooManyRanksForTheDomainIsRefused) {
     // 0.16 m + 2 h of cells of h = 8 mm: 22 layers, 7 ranks need 21, 8 need 24
     const SimParams p = smallDamBreak();

@@ -385,6 +385,76 @@ TEST(Emitter, FastHorizontalJetAtTheDiscsRateStaysAJet) {
     }
 }
 
+// An emitter does not add particles where fluid already fills their
+// place (SphCore::dropNewbornsInFluid): one inside a pool emits nothing and
+// the pool stays calm, one above it emits every particle. Added on top of
+// the pool (as until 0.3.7), such particles started at up to twice the
+// density and were flung apart: a 1 m/s jet in a pool reached 11 m/s
+// under WCSPH and 38 m/s under DFSPH (README, Emitters), and a 20 m/s jet
+// whose splash filled the space round its disc 91 m/s under DFSPH.
+TEST(Emitter, NothingIsEmittedWhereFluidAlreadyIs) {
+    for (const char* method : {"wcsph", "dfsph"}) {
+        for (bool submerged : {true, false}) {
+            SCOPED_TRACE(::testing::Message() << method << (submerged ? ", in the pool" : ", above it"));
+            SimParams p = water(box(0, 0, 0, 0.2f, 0.2f, 0.1f), 0.005f, 1000.f);
+            p.solver.method = method;
+            if (p.solver.method == "dfsph") p.fluids[0].stiffness = 0;
+            p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.2f, 0.06f, 0.1f));
+            EmitterParams e;
+            e.shape = EmitterParams::Shape::Disc;
+            e.radius = 0.015f;
+            e.rate = 5800;  // what the disc holds: 29 points x 1 m/s / 5 mm
+            if (submerged) {
+                e.center = {0.1f, 0.03f, 0.05f};  // along +x, in the middle of the pool
+                e.normal = {1, 0, 0};
+                e.velocity = {1, 0, 0};
+            } else {
+                e.center = {0.1f, 0.15f, 0.05f};  // down onto it
+                e.normal = {0, -1, 0};
+                e.velocity = {0, -1, 0};
+            }
+            const int frames = 4;
+            double alone = 0;  // the pool's fastest particle with no emitter
+            {
+                auto s = makeSolver(p, initial(p));
+                for (int k = 1; k <= frames; ++k) alone = std::max(alone, s->advanceTo(k / 24.0, k).maxSpeed);
+            }
+            p.scene.emitters.push_back(e);
+            auto solver = makeSolver(p, initial(p));
+            const std::size_t pool = solver->particles().size();
+            uint64_t emitted = 0, blocked = 0;
+            double fastest = 0;
+            for (int k = 1; k <= frames; ++k) {
+                const FrameStats st = solver->advanceTo(k / 24.0, k);
+                emitted += st.scene.emitted;
+                blocked += st.scene.blockedInFluid;
+                const auto& b = st.scene.blockedByEmitter;
+                EXPECT_EQ(st.scene.blockedInFluid, b.empty() ? 0 : b[0]);
+                fastest = std::max(fastest, st.maxSpeed);
+            }
+            const uint64_t released = p.scene.emitters[0].emittedBy(frames / 24.0);
+            std::printf("%s, %s: released %llu, blocked %llu, emitted %llu; fastest %.3f m/s (the pool alone %.3f)\n",
+                        method, submerged ? "in the pool" : "above it", (unsigned long long)released,
+                        (unsigned long long)blocked, (unsigned long long)emitted, fastest, alone);
+            EXPECT_EQ(blocked + emitted, released);
+            EXPECT_EQ(solver->particles().size(), pool + emitted);
+            EXPECT_EQ(solver->nextId(), uint32_t(pool + emitted));  // ids stay consecutive
+            if (submerged) {
+                // next to none added (one landing in a gap of the settling
+                // lattice would have room), and the pool moves as it does
+                // alone, to a tenth of the emitter's speed: added on top,
+                // they made it 2.5-4 m/s within these frames (`sphfx sim`
+                // of this pool, both solvers, at up to 10 % compression)
+                EXPECT_LE(double(emitted), 0.01 * double(released));
+                EXPECT_LE(fastest, alone + 0.1);
+            } else {
+                EXPECT_EQ(blocked, 0u);
+                EXPECT_LE(fastest, 2.0);  // free fall from 1 m/s over the 9 cm to the pool: 1.7 m/s
+            }
+        }
+    }
+}
+
 TEST(Emitter, LifetimeKillsOnSchedule) {
     SimParams p = water(box(0, 0, 0, 0.2f, 0.2f, 0.2f), 0.005f);
     p.gravity[1] = 0;
