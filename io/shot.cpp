@@ -663,7 +663,8 @@ private:
                 shot_.warnings.push_back(fmt::format(
                     "{}: {}.rate: {} particles/s from a disc whose {} lattice points hold {:.0f}/s at this speed: "
                     "each point's particles start {:.2f} spacings apart along the stream and are pushed apart "
-                    "violently (the stream sprays); at most {:.0f}/s at this speed, or raise the velocity along the normal",
+                    "violently (the stream sprays; those that would start denser than the fluid are not emitted at "
+                    "all); at most {:.0f}/s at this speed, or raise the velocity along the normal",
                     r_.where(en["rate"], q + ".rate"), q, e.rate, points, holds, apart, holds));
             return;
         }
@@ -672,7 +673,8 @@ private:
             shot_.warnings.push_back(fmt::format(
                 "{}: {}.rate: {} particles/s into a disc stream that holds {:.0f}/s at the particle spacing "
                 "(area x normal speed / spacing^3): the particles start {:.1f}x too densely packed and are "
-                "pushed apart violently; lower the rate or raise the velocity along the normal",
+                "pushed apart violently, or not emitted where they would start denser than the fluid; lower the "
+                "rate or raise the velocity along the normal",
                 r_.where(en["rate"], q + ".rate"), q, e.rate, holds, holds > 0 ? e.rate / holds : HUGE_VAL));
     }
 
