@@ -863,14 +863,24 @@ void SphCore::dropNewbornsInFluid(std::size_t first, uint32_t firstId) {
             }
         });
     };
-    // What the fluid there fills (this rank's particles; every rank's summed).
-    std::vector<int64_t> filled(born, 0);
+    constexpr float kCrowded = 1.001f;  // a newborn may lift a neighbour to 0.1 % over its rest density
+    // What the fluid there fills, and whether the newborn would lift some
+    // particle there above the rest density (its density from this
+    // substep's pass, walls included): this rank's particles, every rank's
+    // summed ([born, 2 born): the count of such particles).
+    std::vector<int64_t> filled(2 * born, 0);
+    const uint8_t* fl = p_.fluid.empty() ? nullptr : p_.fluid.data();
     tbb::parallel_for(std::size_t(0), born, [&](std::size_t b) {
-        int64_t sum = 0;
+        int64_t sum = 0, crowded = 0;
         around(near.size() + b, [&](uint32_t j, float r2) {
-            if (j < near.size()) sum += fixed(vol * densityKernel(r2));
+            if (j >= near.size()) return;
+            const float w = vol * densityKernel(r2);
+            sum += fixed(w);
+            const std::size_t i = near[j];
+            if (p_.density[i] / restDensity_[fl ? fl[i] : 0] + w > kCrowded) ++crowded;
         });
         filled[b] = sum;
+        filled[born + b] = crowded;
     });
     if (comm_) comm_->sumAll(filled);
     // In emission order: each newborn also counts the earlier ones kept.
@@ -882,7 +892,7 @@ void SphCore::dropNewbornsInFluid(std::size_t first, uint32_t firstId) {
         around(near.size() + b, [&](uint32_t j, float r2) {
             if (j >= near.size() && j - near.size() < b && keep[j - near.size()]) sum += fixed(vol * densityKernel(r2));
         });
-        keep[b] = sum <= full;
+        keep[b] = sum <= full && filled[born + b] == 0;
         if (keep[b]) ++kept;
         else counts_.addBlocked(newbornFrom_[b], 1);
     }

@@ -272,10 +272,14 @@ private:
     /// firstId, newbornFrom_ their emitters) whose place existing fluid
     /// already fills: sum_j V W(x - x_j) over the particles there (and the
     /// earlier newborns kept), plus the newborn's own V W(0), above 1 (the
-    /// density would start above the rest density; V = latticeVolume). The
-    /// sums are in fixed point (exact, so the same for any thread or rank
-    /// count; several ranks add theirs). The kept keep their order and
-    /// take consecutive ids again. Counts into counts_ (rank 0).
+    /// density would start above the rest density; V = latticeVolume), or
+    /// some particle j within h whose density (this substep's, walls
+    /// included) over its rest density plus V W(x - x_j) exceeds 1 (the
+    /// newborn would compress it: a stream fired into a splash). The sums
+    /// are in fixed point (exact, so the same for any thread or rank count;
+    /// several ranks add theirs, and count their crowded particles). The
+    /// kept keep their order and take consecutive ids again. Counts into
+    /// counts_ (rank 0's are the frame's).
     void dropNewbornsInFluid(std::size_t first, uint32_t firstId);
     std::vector<uint32_t> newbornFrom_;
     void measureDensityError(const ParticleFrame& f, FrameStats& s) const;

@@ -455,6 +455,41 @@ TEST(Emitter, NothingIsEmittedWhereFluidAlreadyIs) {
     }
 }
 
+// A 20 m/s jet into a shallow pool whose splash comes back round the disc
+// (DFSPH, 2 cm): the room test also refuses a newborn that would lift a
+// particle there more than 0.1 % over its rest density. With the newborn's
+// own density alone the fastest particle of frames 1-6 was 42 m/s (before
+// 0.3.8 62 m/s): newborns flung out of the stream piling up under the
+// splash. The jet falls 0.7 m: ballistic 20.3 m/s.
+TEST(Emitter, AJetIntoItsOwnSplashStaysAsFastAsTheJet) {
+    SimParams p = water(box(0, 0, 0, 0.8f, 1.f, 0.8f), 0.02f, 0.f);
+    p.solver.method = "dfsph";
+    p.solver.cfl = 0.1;  // a shot's DFSPH default
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.8f, 0.1f, 0.8f));
+    EmitterParams e;
+    e.shape = EmitterParams::Shape::Disc;
+    e.center = {0.4f, 0.8f, 0.4f};
+    e.normal = {0, -1, 0};
+    e.radius = 0.06f;
+    e.rate = 29000;  // what the disc holds: 29 points x 20 m/s / 2 cm
+    e.velocity = {0, -20, 0};
+    p.scene.emitters.push_back(e);
+    auto solver = makeSolver(p, initial(p));
+    double fastest = 0;
+    uint64_t blocked = 0, emitted = 0;
+    for (int k = 1; k <= 6; ++k) {
+        const FrameStats st = solver->advanceTo(k / 24.0, k);
+        fastest = std::max(fastest, st.maxSpeed);
+        blocked += st.scene.blockedInFluid;
+        emitted += st.scene.emitted;
+    }
+    const double ballistic = std::sqrt(20.0 * 20.0 + 2 * 9.81 * 0.7);
+    std::printf("fastest %.2f m/s = %.2f x ballistic; %llu emitted, %llu not\n", fastest, fastest / ballistic,
+                (unsigned long long)emitted, (unsigned long long)blocked);
+    EXPECT_LE(fastest, 1.5 * ballistic);
+    EXPECT_GT(emitted, 6000u);  // the jet ran: 29,000/s over 0.25 s released 7,250
+}
+
 TEST(Emitter, LifetimeKillsOnSchedule) {
     SimParams p = water(box(0, 0, 0, 0.2f, 0.2f, 0.2f), 0.005f);
     p.gravity[1] = 0;
