@@ -229,8 +229,9 @@ struct SceneCounts {
     uint64_t removedInCollider = 0;  ///< started inside a collider
     uint64_t collisions = 0;       ///< particle-substeps that hit a collider
     /// Particles an emitter did not add because fluid already filled their
-    /// place (SphCore: with the newborn the density there would exceed the
-    /// rest density), in all and per emitter of SceneParams::emitters
+    /// place (SphCore::dropNewbornsInFluid: the newborn would start above
+    /// the rest density, or lift a particle next to it more than 0.1 %
+    /// over its own), in all and per emitter of SceneParams::emitters
     /// (empty until one is).
     uint64_t blockedInFluid = 0;
     std::vector<uint64_t> blockedByEmitter;
