@@ -134,20 +134,8 @@ fluids:
 
 TEST(Cli, ParticlesAnEmitterCouldNotAddAreWarnedNamingItsLine) {
     // The disc sits in the pool: fluid fills every place it would emit on.
-    const fs::path d = writeShot("blocked", R"(frames: 1-3
-fps: 60
-output: out
-domain: {min: [0, 0, 0], max: [0.1, 0.1, 0.02]}
-particle_spacing: 0.005
-fluids:
-  - name: water
-    rest_density: 1000
-    viscosity: 0.001
-    stiffness: 1000
-    sources:
-      - box: {min: [0, 0, 0], max: [0.1, 0.06, 0.02]}
-    emitters:
-      - {shape: disc, center: [0.05, 0.03, 0.01], normal: [1, 0, 0], radius: 0.005, velocity: [1, 0, 0], rate: 1000}
+    const fs::path d = makeShot("blocked", R"(    emitters:
+      - {shape: disc, center: [0.02, 0.03, 0.01], normal: [1, 0, 0], radius: 0.005, velocity: [1, 0, 0], rate: 1000}
 )");
     const std::string shot = (d / "shot.yaml").string();
     const CmdResult r = run("sim " + shot);

@@ -457,10 +457,14 @@ TEST(Emitter, NothingIsEmittedWhereFluidAlreadyIs) {
 
 // A 20 m/s jet into a shallow pool whose splash comes back round the disc
 // (DFSPH, 2 cm): the room test also refuses a newborn that would lift a
-// particle there more than 0.1 % over its rest density. With the newborn's
-// own density alone the fastest particle of frames 1-6 was 42 m/s (before
-// 0.3.8 62 m/s): newborns flung out of the stream piling up under the
-// splash. The jet falls 0.7 m: ballistic 20.3 m/s.
+// particle there more than 0.1 % over its rest density. Asserted: at every
+// frame's end at most 0.1 % of the particles faster than 1.2x the jet's
+// ballistic speed (20.3 m/s after its 0.7 m fall): a stray fast particle
+// is a realisation (the fastest read 25.6 m/s in Release, 31.1 m/s at
+// -O1), a spray of them is the artefact. Frames 3-6 had 0 / 0 / 0 / 1 such
+// particles; with the newborn's own density alone 27 / 153 / 198 / 143
+// (0.2-1.4 %, fastest 42 m/s), with neither rule (before 0.3.8)
+// 107 / 330 / 273 / 321 (fastest 62 m/s).
 TEST(Emitter, AJetIntoItsOwnSplashStaysAsFastAsTheJet) {
     SimParams p = water(box(0, 0, 0, 0.8f, 1.f, 0.8f), 0.02f, 0.f);
     p.solver.method = "dfsph";
@@ -475,18 +479,21 @@ TEST(Emitter, AJetIntoItsOwnSplashStaysAsFastAsTheJet) {
     e.velocity = {0, -20, 0};
     p.scene.emitters.push_back(e);
     auto solver = makeSolver(p, initial(p));
-    double fastest = 0;
-    uint64_t blocked = 0, emitted = 0;
+    const double ballistic = std::sqrt(20.0 * 20.0 + 2 * 9.81 * 0.7);
+    uint64_t emitted = 0;
     for (int k = 1; k <= 6; ++k) {
         const FrameStats st = solver->advanceTo(k / 24.0, k);
-        fastest = std::max(fastest, st.maxSpeed);
-        blocked += st.scene.blockedInFluid;
         emitted += st.scene.emitted;
+        const ParticleFrame& f = solver->particles();
+        std::size_t fast = 0;
+        for (std::size_t i = 0; i < f.size(); ++i)
+            fast += double(f.vx[i]) * f.vx[i] + double(f.vy[i]) * f.vy[i] + double(f.vz[i]) * f.vz[i] >
+                    1.44 * ballistic * ballistic;
+        std::printf("frame %d: fastest %.2f m/s = %.2f x ballistic; %zu of %zu particles over 1.2x; %llu not emitted\n",
+                    k, st.maxSpeed, st.maxSpeed / ballistic, fast, f.size(),
+                    (unsigned long long)st.scene.blockedInFluid);
+        EXPECT_LE(double(fast), 0.001 * double(f.size())) << "frame " << k;
     }
-    const double ballistic = std::sqrt(20.0 * 20.0 + 2 * 9.81 * 0.7);
-    std::printf("fastest %.2f m/s = %.2f x ballistic; %llu emitted, %llu not\n", fastest, fastest / ballistic,
-                (unsigned long long)emitted, (unsigned long long)blocked);
-    EXPECT_LE(fastest, 1.5 * ballistic);
     EXPECT_GT(emitted, 6000u);  // the jet ran: 29,000/s over 0.25 s released 7,250
 }
 
