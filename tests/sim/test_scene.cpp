@@ -443,8 +443,9 @@ TEST(Emitter, NothingIsEmittedWhereFluidAlreadyIs) {
                 // next to none added (one landing in a gap of the settling
                 // lattice would have room), and the pool moves as it does
                 // alone, to a tenth of the emitter's speed: added on top,
-                // they made it 2.5-4 m/s within these frames (`sphfx sim`
-                // of this pool, both solvers, at up to 10 % compression)
+                // they made it 2-4 m/s within these frames (`sphfx sim` of
+                // this pool, both solvers, at up to 10 % compression; here
+                // 3.96 / 2.11 m/s, WCSPH / DFSPH)
                 EXPECT_LE(double(emitted), 0.01 * double(released));
                 EXPECT_LE(fastest, alone + 0.1);
             } else {
