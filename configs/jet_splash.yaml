@@ -2,7 +2,7 @@
 # solver: its splash comes back round the disc from frame 5 on, and the
 # emitter stops adding particles where the fluid already fills their place
 # (README, Scenes: Emitters). The run ends with a warning naming the emitter,
-# the count and the frames (~2.5 min on 2 cores; 8,000 particles at the
+# the count and the frames (37 s on 2 cores; 8,000 particles at the
 # start, ~21,000 at the end). For the 40 m/s jet of the README's table:
 #   sphfx sim configs/jet_splash.yaml --frames 1-8 \
 #     --set "fluids[0].emitters[0].velocity=[0,-40,0]" \

@@ -13,7 +13,8 @@
 ///                       pressure solves); velocities are final after it
 /// The core then moves the particles (x += dt v, or v += dt a first when
 /// the solver leaves accelerations in acc()), applies the walls, and runs
-/// the scene hooks: collide with the colliders, emit, remove the dead.
+/// the scene hooks: collide with the colliders, emit (keeping only the
+/// newborns with room: dropNewbornsInFluid), remove the dead.
 ///
 /// Domain walls. Every particle within h of a closed face gets a mirror
 /// image behind it (behind two or three faces at edges and corners) with
