@@ -375,6 +375,22 @@ void keepRows(ParticleFrame& p, const std::vector<uint32_t>& kept) {
     applyPermutation(p, kept, true, scratch, bytes);
 }
 
+void keepTailRows(ParticleFrame& p, std::size_t first, const std::vector<uint32_t>& tail) {
+    const std::size_t n = p.size();
+    for (std::size_t k = 0; k < tail.size(); ++k)
+        if (tail[k] < first + k || tail[k] >= n || (k && tail[k] <= tail[k - 1]))
+            throw std::invalid_argument("keepTailRows: rows not ascending from first");
+    auto squeeze = [&](auto& a) {  // (row first + k <= tail[k]: a forward copy reads before it writes)
+        if (a.empty()) return;
+        if (a.size() != n) throw std::invalid_argument("keepTailRows: an array not of the frame's length");
+        for (std::size_t k = 0; k < tail.size(); ++k) a[first + k] = a[tail[k]];
+    };
+    squeeze(p.px), squeeze(p.py), squeeze(p.pz), squeeze(p.vx), squeeze(p.vy), squeeze(p.vz);
+    squeeze(p.density), squeeze(p.pressure), squeeze(p.id), squeeze(p.fluid), squeeze(p.death);
+    for (auto& a : p.state) squeeze(a);
+    p.resize(first + tail.size());
+}
+
 template void applyPermutation<float>(std::vector<float>&, const std::vector<uint32_t>&, std::vector<float>&);
 template void applyPermutation<uint32_t>(std::vector<uint32_t>&, const std::vector<uint32_t>&, std::vector<uint32_t>&);
 template void applyPermutation<uint8_t>(std::vector<uint8_t>&, const std::vector<uint32_t>&, std::vector<uint8_t>&);

@@ -293,6 +293,12 @@ std::vector<uint32_t> rowsWhere(std::size_t n, Pred&& pred) {
 /// applyPermutation does.
 void keepRows(ParticleFrame& p, const std::vector<uint32_t>& kept);
 
+/// keepRows for a frame whose rows before `first` all stay: p becomes its
+/// rows [0, first) followed by the rows `tail` (ascending, each >= first),
+/// every array in use, moved in place (serial: the tail is a substep's
+/// newborns, not the frame).
+void keepTailRows(ParticleFrame& p, std::size_t first, const std::vector<uint32_t>& tail);
+
 /// Keep the particles where keep(i), in their order (rowsWhere, then
 /// keepRows: parallel, the same particles whatever the thread count).
 template <class Keep>

@@ -826,8 +826,7 @@ void SphCore::dropNewbornsInFluid(std::size_t first, uint32_t firstId) {
     const std::size_t n = p_.size(), born = n - first;
     if (born == 0) return;
     const float h = h_, h2 = h_ * h_, vol = latticeVolume_;
-    constexpr double kScale = 1099511627776.0;  // 2^40 per unit of V W
-    auto fixed = [](float term) { return int64_t(std::llround(double(term) * kScale)); };
+    auto fixed = [](float term) { return int64_t(std::llround(double(term) * kFixedScale)); };
     // The newborns' box, grown by h; the particles there (not the newborns).
     Box3 box;
     for (int a = 0; a < 3; ++a) box.min[a] = FLT_MAX, box.max[a] = -FLT_MAX;
@@ -897,12 +896,13 @@ void SphCore::dropNewbornsInFluid(std::size_t first, uint32_t firstId) {
         else counts_.addBlocked(newbornFrom_[b], 1);
     }
     if (kept == born) return;
-    // The kept newborns move up in order and take consecutive ids again.
-    std::vector<uint32_t> rows(first + kept);
-    for (std::size_t i = 0; i < first; ++i) rows[i] = uint32_t(i);
-    for (std::size_t b = 0, o = first; b < born; ++b)
-        if (keep[b]) rows[o++] = uint32_t(first + b);
-    keepRows(p_, rows);
+    // The kept newborns move up in order (only the frame's tail moves) and
+    // take consecutive ids again.
+    std::vector<uint32_t> rows;
+    rows.reserve(kept);
+    for (std::size_t b = 0; b < born; ++b)
+        if (keep[b]) rows.push_back(uint32_t(first + b));
+    keepTailRows(p_, first, rows);
     for (std::size_t k = 0; k < kept; ++k) p_.id[first + k] = firstId + uint32_t(k);
     nextId_ = firstId + uint32_t(kept);
 }

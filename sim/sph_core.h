@@ -212,6 +212,9 @@ protected:
     /// and stopped as "converged".)
     template <class F>
     double exactSum(F&& f) const;
+    /// The fixed point of exactSum and of the emitters' room test
+    /// (dropNewbornsInFluid): 2^40 per unit, a term rounded to 2^-40.
+    static constexpr double kFixedScale = 1099511627776.0;
     /// Particle i is a copy of a neighbouring rank's (sorted order).
     bool isHalo(std::size_t i) const { return !halo_.empty() && halo_[i] != 0; }
 
@@ -367,7 +370,7 @@ void SphCore::forEachCell(tbb::enumerable_thread_specific<Cand>& tls, bool withI
 
 template <class F>
 double SphCore::exactSum(F&& f) const {
-    constexpr double kScale = 1099511627776.0;  // 2^40
+    constexpr double kScale = kFixedScale;
     constexpr double kTermMax = 4194304.0;       // 2^22: a term is at most 2^62
     const int64_t cap = std::numeric_limits<int64_t>::max() / (comm_ ? comm_->size() : 1);
     auto add = [cap](int64_t a, int64_t b) {

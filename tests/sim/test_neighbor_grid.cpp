@@ -390,6 +390,39 @@ TEST(CompactParticles, KeepsTheChosenRowsInOrderWithEveryArrayWhateverTheThreads
     EXPECT_EQ(none.state[1].size(), 0u);
 }
 
+TEST(CompactParticles, KeepingATailInPlaceIsKeepRowsOfTheSameRows) {
+    // The emitters' room test drops newborns from the frame's tail: the rows
+    // before `first` stay, the tail's kept rows move up in place. Every
+    // optional array in use; against keepRows of the same rows.
+    const std::size_t n = 4096 + 300, first = 4096 + 17;
+    const ParticleFrame f = frameWithEveryArray(n, 2, 9);
+    std::vector<uint32_t> spread{uint32_t(first)};  // the first newborn, then every 7th
+    for (uint32_t r = uint32_t(first) + 5; r < n; r += 7) spread.push_back(r);
+    for (const std::vector<uint32_t>& tail : {std::vector<uint32_t>{}, spread, std::vector<uint32_t>{uint32_t(n - 1)}}) {
+        SCOPED_TRACE(tail.size());
+        std::vector<uint32_t> rows(first);
+        std::iota(rows.begin(), rows.end(), 0u);
+        rows.insert(rows.end(), tail.begin(), tail.end());
+        ParticleFrame want = f, got = f;
+        keepRows(want, rows);
+        keepTailRows(got, first, tail);
+        ASSERT_EQ(got.size(), first + tail.size());
+        for (auto [g, w] : {std::pair{&got.px, &want.px}, {&got.py, &want.py}, {&got.pz, &want.pz},
+                            {&got.vx, &want.vx}, {&got.vy, &want.vy}, {&got.vz, &want.vz},
+                            {&got.density, &want.density}, {&got.pressure, &want.pressure},
+                            {&got.death, &want.death}})
+            EXPECT_EQ(*g, *w);
+        EXPECT_EQ(got.state, want.state);
+        EXPECT_EQ(got.id, want.id);
+        EXPECT_EQ(got.fluid, want.fluid);
+    }
+    ParticleFrame bad = f;  // a row of the kept head, or out of order: refused
+    EXPECT_THROW(keepTailRows(bad, first, {uint32_t(first - 1)}), std::invalid_argument);
+    EXPECT_THROW(keepTailRows(bad, first, {uint32_t(first + 3), uint32_t(first + 2)}), std::invalid_argument);
+    EXPECT_THROW(keepTailRows(bad, first, {uint32_t(n)}), std::invalid_argument);
+    EXPECT_EQ(bad.size(), n);
+}
+
 TEST(ApplyPermutation, AFrameInFewPassesIsTheOneByOneGatherWhateverTheScratchCount) {
     // Every optional array in use, a shuffled order over several blocks;
     // 1 to 4 scratch vectors (1: the id's two passes alone, then a float per
