@@ -326,11 +326,13 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
         const FrameInput in = inputFor(shot, f);  // IoError saying what to run first
         if (!opt.force && upToDate(shot, f, paramsHash, in)) {
             ++res.framesUpToDate;
+            progress.skip();
             continue;
         }
         const FileLock lock(manifestPath(shot, f).string() + ".lock");
         if (!lock.held()) {
             fmt::print(stderr, "[preview] frame {} is being drawn by another process; skipped\n", f);
+            progress.skip();
             continue;
         }
         const Source src = in.source;

@@ -19,6 +19,11 @@ public:
     /// first frame, the initial state, written without a substep) is left
     /// out of the rate the ETA extrapolates, with the time it took.
     void update(int done, const std::string& detail, bool paced = true);
+    /// An item that needs no work (its output up to date): it leaves the
+    /// total, so that the count and the ETA are those of the work still to
+    /// do (a resumed stage otherwise ends at "27/49 ... ETA 0:11").
+    void skip() { total_ = total_ > 0 ? total_ - 1 : 0; }
+    int total() const { return total_; }
     /// Progress inside an item: `done` items finished and `fraction` (0-1)
     /// of the next one, for items that take minutes (a frame of millions of
     /// particles). Throttled: a terminal redraws at most twice a second, a

@@ -384,8 +384,15 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     // Emitted particles dropped because fluid filled their place, per emitter.
     std::vector<uint64_t> blocked(shot.sim.scene.emitters.size(), 0);
     std::vector<std::vector<int>> blockedFrames(blocked.size());
-    Progress progress("sim", int(want.size()),
-                      opt.quiet || !root ? Progress::Mode::Quiet : Progress::Mode::Auto);
+    // The progress counts the frames this run advances through: after the
+    // checkpoint it resumed from, up to the last requested one, requested or
+    // not (frames simulated only to reach the requested ones are work too).
+    // Counting the requested ones instead, a run resumed from frame 22 of 49
+    // ended at "27/49 ... ETA 0:11".
+    int toAdvance = 0;
+    for (int f : shot.frames) toAdvance += f <= last && !(res.resumedFromFrame >= 0 && f <= res.resumedFromFrame) ? 1 : 0;  // (the loop's test)
+    int advanced = 0;
+    Progress progress("sim", toAdvance, opt.quiet || !root ? Progress::Mode::Quiet : Progress::Mode::Auto);
     res.particles = solver->particles().size();
     int sinceCheckpoint = 0;
     for (int f : shot.frames) {
@@ -399,7 +406,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         // Within a long frame (millions of particles: minutes each), show it moving.
         const bool prerolled = prerolls && f == shot.firstFrame();
         solver->setSubstepObserver([&, frameStart, frameEnd, particlesNow, f, prerolled](double t, int sub) {
-            progress.within(res.framesWritten, frameEnd > frameStart ? (t - frameStart) / (frameEnd - frameStart) : 1.0, [&] {
+            progress.within(advanced, frameEnd > frameStart ? (t - frameStart) / (frameEnd - frameStart) : 1.0, [&] {
                 return fmt::format("frame {}{} | substep {} | t {:.5f} s | {} particles", f,
                                    prerolled ? " (pre-roll)" : "", sub, t, particlesNow);
             });
@@ -418,6 +425,14 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             comm->sumAll(rankRss);
         }
         if (!root) continue;  // rank 0 writes
+        ++advanced;
+        // A frame advanced through but not written (its line says why).
+        auto passed = [&](const char* why) {
+            progress.update(advanced,
+                            fmt::format("frame {} | {} substeps | {} particles | {}", f, st.substeps,
+                                        solver->particles().size(), why),
+                            st.substeps > 0 && !prerolled);
+        };
         const double simSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
         if (++sinceCheckpoint >= opt.checkpointEvery || prerolled) {  // a pre-roll is not run twice
             sinceCheckpoint = 0;
@@ -434,10 +449,17 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             std::sort(all.begin(), all.end());
             for (std::size_t i = 0; i + std::size_t(opt.checkpointsKept) < all.size(); ++i) fs::remove(all[i].second, ec);
         }
-        if (!wanted.count(f)) continue;
-        if (f < *firstStale) continue;  // counted above
+        if (!wanted.count(f)) {
+            passed("not requested: on the way to the requested frames");
+            continue;
+        }
+        if (f < *firstStale) {  // counted above
+            passed("cache up to date: simulated again from the checkpoint");
+            continue;
+        }
         if (!opt.force && f > *firstStale && simFrameUpToDate(shot, f, paramsHash)) {
             ++res.framesUpToDate;
+            passed("cache up to date: kept");
             continue;
         }
         const auto tw = std::chrono::steady_clock::now();
@@ -530,7 +552,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         }
         const std::string record = rec.dump();
         appendFrameRecord(log, shot.logPath(), f, record, opt.verbose);
-        progress.update(res.framesWritten,
+        progress.update(advanced,
                         fmt::format("frame {} | {} substeps | {} particles | compression avg {:.3f}% max {:.2f}%", f,
                                     st.substeps, p.size(), 100.0 * st.averageCompression, 100.0 * st.maxDensityError),
                         st.substeps > 0 && !prerolled);  // the initial state or the pre-roll: not the pace

@@ -171,12 +171,14 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
             st = surfaceFrameState(shot, f, paramsHash, &previous);
             if (st.surfaces && st.points) {
                 ++res.framesUpToDate;
+                progress.skip();
                 continue;
             }
         }
         const FileLock lock(manifestPath(shot, f).string() + ".lock");
         if (!lock.held()) {
             fmt::print(stderr, "[surface] frame {} is being surfaced by another process; skipped\n", f);
+            progress.skip();
             continue;
         }
         const auto tf = std::chrono::steady_clock::now();

@@ -262,6 +262,48 @@ TEST(Cli, ALongFrameShowsProgressWithinIt) {
     fs::remove_all(d);
 }
 
+TEST(Cli, ProgressCountsTheFramesLeftToDoAndEndsWithNoTimeLeft) {
+    // A run resumed from a checkpoint, a stage re-run over frames partly done,
+    // and requested frames that need earlier ones simulated first: each line
+    // counts the work this run does, and the last one leaves no time. (Resumed
+    // from frame 22 of 49 the sim stage ended at "27/49 frame 49 ... ETA 0:11".)
+    const fs::path d = makeShot("progress_left", "", "1-6");
+    const std::string shot = (d / "shot.yaml").string();
+    auto lastLine = [](const std::string& out, const std::string& stage) {
+        std::string last;
+        std::istringstream in(out);
+        for (std::string l; std::getline(in, l);)
+            if (l.rfind("[" + stage + "] ", 0) == 0 && l.find(" frame ") != std::string::npos) last = l;
+        return last;
+    };
+    ASSERT_EQ(run("run " + shot + " --frames 1-3").code, 0);
+    const CmdResult sim = run("sim " + shot);  // resumes from frame 3's checkpoint
+    ASSERT_EQ(sim.code, 0) << sim.out;
+    EXPECT_NE(sim.out.find("[sim] 1/3 frame 4 |"), std::string::npos) << sim.out;
+    EXPECT_NE(lastLine(sim.out, "sim").find("3/3 frame 6 |"), std::string::npos) << sim.out;
+    EXPECT_NE(lastLine(sim.out, "sim").find("ETA 0:00"), std::string::npos) << sim.out;
+    const CmdResult surface = run("surface " + shot);  // frames 1-3 surfaced already
+    ASSERT_EQ(surface.code, 0) << surface.out;
+    EXPECT_NE(lastLine(surface.out, "surface").find("3/3 frame 6 |"), std::string::npos) << surface.out;
+    EXPECT_NE(lastLine(surface.out, "surface").find("ETA 0:00"), std::string::npos) << surface.out;
+    const CmdResult preview = run("preview " + shot + " --frames 1-2");
+    ASSERT_EQ(preview.code, 0) << preview.out;
+    const CmdResult previewAll = run("preview " + shot);
+    ASSERT_EQ(previewAll.code, 0) << previewAll.out;
+    EXPECT_NE(lastLine(previewAll.out, "preview").find("4/4 frame 6 |"), std::string::npos) << previewAll.out;
+    EXPECT_NE(lastLine(previewAll.out, "preview").find("ETA 0:00"), std::string::npos) << previewAll.out;
+    // Frames 5-6 of a fresh output: frames 1-4 are simulated on the way and counted.
+    fs::remove_all(d / "out");
+    const CmdResult later = run("sim " + shot + " --frames 5-6");
+    ASSERT_EQ(later.code, 0) << later.out;
+    EXPECT_NE(later.out.find("[sim] 4/6 frame 4 |"), std::string::npos) << later.out;
+    EXPECT_NE(later.out.find("not requested"), std::string::npos) << later.out;
+    EXPECT_NE(lastLine(later.out, "sim").find("6/6 frame 6 |"), std::string::npos) << later.out;
+    EXPECT_NE(lastLine(later.out, "sim").find("ETA 0:00"), std::string::npos) << later.out;
+    EXPECT_FALSE(fs::exists(d / "out/cache/particles.0004.vdb"));
+    fs::remove_all(d);
+}
+
 TEST(Progress, TheEtaLeavesOutTheInitialFramesWrite) {
     // The 10M shot's sim stage: frame 1 (the initial state) written in 3 s,
     // then 11 % of frame 2 after 33 s in all, 3 frames: ~515 s are left.
