@@ -15,6 +15,7 @@
 #include "yaml_reader.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
 #include <array>
@@ -293,7 +294,7 @@ private:
         if (!n.IsSequence())
             r_.fail(n, p, fmt::format("wrong type (got {}, expected a list of faces such as {})", YamlReader::show(n), example));
         for (std::size_t k = 0; k < n.size(); ++k) mask |= uint8_t(1u << faceBit(n[k], fmt::format("{}[{}]", p, k)));
-        r_.record(p, fmt::format("mask {}", mask));
+        r_.record(p, faceList(mask));
         return mask;
     }
 
@@ -322,7 +323,7 @@ private:
                     r_.fail(pn[k], q, fmt::format("axis {} is periodic, so its faces cannot also be open", ax));
                 sc.periodicAxes |= uint8_t(1u << a);
             }
-            r_.record("domain.periodic", fmt::format("mask {}", sc.periodicAxes));
+            r_.record("domain.periodic", axisList(sc.periodicAxes));
         }
         sc.noSlipFaces = faces(d, "no_slip", "[y-]");
         for (int b = 0; b < 6; ++b)
@@ -1153,6 +1154,21 @@ std::string Shot::keysText(Affects a) const {
 Shot loadShotFromString(const std::string& yaml, const std::string& displayName, const fs::path& baseDir,
                         const std::vector<std::string>& overrides) {
     return load(parseYamlText(yaml, displayName), displayName, baseDir, overrides);
+}
+
+std::string faceList(uint8_t faces) {
+    static const char* names[6] = {"x-", "x+", "y-", "y+", "z-", "z+"};
+    std::vector<std::string> on;
+    for (int b = 0; b < 6; ++b)
+        if ((faces >> b) & 1) on.emplace_back(names[b]);
+    return fmt::format("[{}]", fmt::join(on, ", "));
+}
+
+std::string axisList(uint8_t axes) {
+    std::vector<std::string> on;
+    for (int a = 0; a < 3; ++a)
+        if ((axes >> a) & 1) on.emplace_back(1, "xyz"[a]);
+    return fmt::format("[{}]", fmt::join(on, ", "));
 }
 
 Shot loadShot(const fs::path& file, const std::vector<std::string>& overrides) {

@@ -172,7 +172,7 @@ int runCheck(const Common& c) {
         fmt::print("collider        '{}'{}, restitution {}, friction {}\n", c.name,
                    c.motion.animated() ? " (animated)" : "", c.restitution, c.friction);
     if (!shot.sim.scene.forces.empty()) fmt::print("forces          {}\n", shot.sim.scene.forces.size());
-    if (shot.sim.scene.openFaces) fmt::print("open faces      mask {:#04x}: fluid crossing them is removed\n", shot.sim.scene.openFaces);
+    if (shot.sim.scene.openFaces) fmt::print("open faces      {}: fluid crossing them is removed\n", faceList(shot.sim.scene.openFaces));
     {
         const SolverParams& sp = shot.sim.solver;
         fmt::print("solver          {}\n", solverMethod(sp.method).describe(sp));

@@ -216,6 +216,22 @@ TEST(ShotKeys, TheNamedSolverKeysInvalidateTheSimulation) {
     }
 }
 
+TEST(ShotKeys, FacesAndAxesAreRecordedByNameWhateverTheirOrder) {
+    // `check` listed domain.open as "mask 51"; the list as the shot writes it,
+    // in one order, so that the order given does not make the caches stale.
+    const Shot a = load({"domain.open=[z+, x-]"}), b = load({"domain.open=[x-, z+]"});
+    EXPECT_EQ(simParamsHash(a), simParamsHash(b));
+    EXPECT_NE(simParamsHash(a), simParamsHash(load()));
+    EXPECT_NE(a.keysText(Affects::Simulation).find("[x-, z+]"), std::string::npos) << a.keysText(Affects::Simulation);
+    EXPECT_NE(load().keysText(Affects::Simulation).find("[y-]"), std::string::npos);  // no_slip
+    const Shot p = load({"domain.periodic=[z, x]"});
+    EXPECT_NE(p.keysText(Affects::Simulation).find("[x, z]"), std::string::npos) << p.keysText(Affects::Simulation);
+    EXPECT_EQ(simParamsHash(p), simParamsHash(load({"domain.periodic=[x, z]"})));
+    EXPECT_EQ(faceList(0), "[]");
+    EXPECT_EQ(faceList(0x3f), "[x-, x+, y-, y+, z-, z+]");
+    EXPECT_EQ(axisList(0x2), "[y]");
+}
+
 TEST(ShotKeys, TheRangeIsNotTheTrajectory) {
     const Shot base = load();
     EXPECT_EQ(simParamsHash(load({"frames=1-40"})), simParamsHash(base));
