@@ -516,7 +516,17 @@ private:
                 const double ef = r_.number(en, q, "end_frame", 0, -HUGE_VAL, HUGE_VAL, false);
                 if (!(ef > sf)) r_.fail(en["end_frame"], q + ".end_frame", fmt::format("not after start_frame (got {}, start_frame {})", ef, sf));
                 e.endSeconds = (ef - firstFrame_) / sim().fps;
+                if (ef <= firstFrame_)
+                    shot_.warnings.push_back(fmt::format(
+                        "{}: {}.end_frame: {} is not after the first frame ({} of frames {}): the emitter adds no "
+                        "particle to any frame",
+                        r_.where(en["end_frame"], q + ".end_frame"), q, ef, firstFrame_, shot_.framesText));
             }
+            if (const int last = shot_.frames.back(); sf >= last)
+                shot_.warnings.push_back(fmt::format(
+                    "{}: {}.start_frame: {} is not before the last frame ({} of frames {}): the emitter adds no "
+                    "particle to any frame written (extend frames to see it)",
+                    r_.where(en["start_frame"], q + ".start_frame"), q, sf, last, shot_.framesText));
             e.seed = uint64_t(r_.integer(en, q, "seed", 1, 0, std::numeric_limits<int>::max()));
             if (e.shape == EmitterParams::Shape::Disc && e.rate > 0) warnDiscPacking(e, en, q);
             refuseEmitterOutsideDomain(e, en, q);

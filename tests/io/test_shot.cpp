@@ -296,6 +296,30 @@ std::string sceneError(const std::string& yaml) {
 }
 } // namespace
 
+TEST(ShotScene, AnEmitterOutsideTheFramesIsWarnedAboutNamingItsLine) {
+    // start_frame 80 in a shot of frames 1-48 said only "the shot has no
+    // particles" (with a box source, nothing at all).
+    auto emitterWarnings = [](const std::string& keys) {
+        std::string all;
+        const std::string yaml = sceneShot("", R"(    emitters:
+      - {shape: disc, center: [0.5, 0.9, 0.25], normal: [0, -1, 0], radius: 0.05, rate: 100,
+         velocity: [0, -1, 0], )" + keys + "}\n");
+        for (const auto& w : loadShotFromString(yaml, "shot.yaml", sceneDir()).warnings)
+            if (w.find("the emitter adds no particle") != std::string::npos) all += w + "\n";
+        return all;
+    };
+    EXPECT_EQ(emitterWarnings("start_frame: 5, end_frame: 29"), "");
+    EXPECT_EQ(emitterWarnings("start_frame: 47"), "");  // emits from frame 47 on: frame 48 has it
+    const std::string late = emitterWarnings("start_frame: 80");
+    EXPECT_NE(late.find("shot.yaml:18:"), std::string::npos) << late;  // the key's own line
+    EXPECT_NE(late.find("fluids[0].emitters[0].start_frame: 80 is not before the last frame (48 of frames 1-48)"),
+              std::string::npos) << late;
+    EXPECT_NE(emitterWarnings("start_frame: 48").find("start_frame: 48"), std::string::npos);
+    const std::string early = emitterWarnings("start_frame: -10, end_frame: 1");
+    EXPECT_NE(early.find("fluids[0].emitters[0].end_frame: 1 is not after the first frame (1 of frames 1-48)"),
+              std::string::npos) << early;
+}
+
 TEST(ShotScene, CollidersSourcesEmittersAndForcesParse) {
     const std::string yaml = sceneShot(R"(domain_unused: 0
 )", "");
