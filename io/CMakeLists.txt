@@ -12,6 +12,7 @@ add_library(sphfx_io STATIC
   shot.cpp
   shot_keys.cpp
   surface_io.cpp
+  vdb_file.cpp
   vdb_uuid.cpp
   yaml_reader.cpp)
 target_include_directories(sphfx_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -56,9 +56,13 @@ void writeFileAtomically(const fs::path& target, const std::function<void(const 
         write(tmp);
         syncPath(tmp, false);
         fs::rename(tmp, target);
-    } catch (const IoError&) {
+    } catch (const IoError& e) {
         fs::remove(tmp, ec);
-        throw;
+        // Name the file the user knows, not the temporary one beside it.
+        std::string msg = e.what();
+        for (std::size_t at; (at = msg.find(tmp.string())) != std::string::npos;)
+            msg.replace(at, tmp.string().size(), target.string());
+        throw IoError(msg);
     } catch (const std::exception& e) {
         fs::remove(tmp, ec);
         throw IoError(fmt::format("{}: write failed ({})", target.string(), e.what()));

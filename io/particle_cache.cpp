@@ -5,6 +5,7 @@
 
 #include "atomic_file.h"
 #include "errors.h"
+#include "vdb_file.h"
 #include "vdb_uuid.h"
 
 #include <openvdb/openvdb.h>
@@ -97,13 +98,7 @@ void writeParticleCache(const fs::path& path, const ParticleFrame& p, float voxe
     grid->insertMeta("particle_count", openvdb::Int64Metadata(int64_t(p.size())));
     for (const auto& [k, v] : meta.strings) grid->insertMeta(k, openvdb::StringMetadata(v));
     for (const auto& [k, v] : meta.numbers) grid->insertMeta(k, openvdb::DoubleMetadata(v));
-    writeFileAtomically(path, [&](const fs::path& tmp) {
-        openvdb::io::File file(tmp.string());
-        openvdb::GridPtrVec grids{grid};
-        file.write(grids);
-        file.close();
-        stampContentUuid(tmp);
-    });
+    writeFileAtomically(path, [&](const fs::path& tmp) { writeVdbFile(tmp, {grid}); });
 }
 
 namespace {

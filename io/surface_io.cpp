@@ -2,6 +2,7 @@
 
 #include "atomic_file.h"
 #include "errors.h"
+#include "vdb_file.h"
 #include "vdb_uuid.h"
 #include "surfacer.h"
 
@@ -251,7 +252,7 @@ TriangleMesh readMesh(const fs::path& path) {
 }
 
 void writeSurfaceVdb(const fs::path& path, const SurfaceResult& r, const SurfaceMetadata& meta) {
-    openvdb::GridPtrVec grids;
+    openvdb::GridCPtrVec grids;
     auto tag = [&](openvdb::GridBase& g) {
         g.insertMeta("frame", openvdb::Int32Metadata(meta.frame));
         g.insertMeta("time", openvdb::DoubleMetadata(meta.timeSeconds));
@@ -265,12 +266,7 @@ void writeSurfaceVdb(const fs::path& path, const SurfaceResult& r, const Surface
         tag(*r.velocity);
         grids.push_back(r.velocity);
     }
-    writeFileAtomically(path, [&](const fs::path& tmp) {
-        openvdb::io::File file(tmp.string());
-        file.write(grids);
-        file.close();
-        stampContentUuid(tmp);
-    });
+    writeFileAtomically(path, [&](const fs::path& tmp) { writeVdbFile(tmp, grids); });
 }
 
 namespace {

@@ -1,9 +1,12 @@
 // Surfacing outputs: the VDB reads back with the grids a renderer expects,
 // the OBJ is a triangle mesh with normals.
+#include "atomic_file.h"
 #include "errors.h"
 #include "particle_cache.h"
 #include "surface_io.h"
 #include "surfacer.h"
+#include "vdb_file.h"
+#include "vdb_uuid.h"
 
 #include <assimp/Importer.hpp>
 #include <assimp/scene.h>
@@ -257,6 +260,52 @@ TEST(ParticleCacheRead, OpenVdbFailuresAreIoErrorsNamingTheFile) {
     openvdb::io::File(path.string()).write({grid});
     expectIoError([&] { readParticleCache(path); }, path.string() + ": not a complete sphfx particle cache");
     fs::remove(path);
+}
+
+// OpenVDB's io::File::write never checks its stream: on a full disk the
+// sim stage renamed a cut-short particle cache into place (found filling a
+// 3 MiB tmpfs; `sphfx surface` then read "cannot read particle cache
+// (KeyError: Map)"). writeVdbFile writes the same bytes and fails loudly.
+TEST(SurfaceIo, AVdbWriteThatFailsIsAnErrorAndAGoodOneIsIoFilesBytes) {
+    openvdb::initialize();
+    std::vector<openvdb::Vec3f> pos;
+    for (int i = 0; i < 20000; ++i) pos.emplace_back(0.01f * float(i % 37), 0.013f * float(i % 101), 0.0007f * float(i));
+    const openvdb::points::PointAttributeVector<openvdb::Vec3f> wrapper(pos);
+    auto transform = openvdb::math::Transform::createLinearTransform(0.05);
+    auto index = openvdb::tools::createPointIndexGrid<openvdb::tools::PointIndexGrid>(wrapper, *transform);
+    auto grid = openvdb::points::createPointDataGrid<openvdb::points::NullCodec, openvdb::points::PointDataGrid>(
+        *index, wrapper, *transform);
+    grid->setName("points");
+    // /dev/full: every write fails with ENOSPC, as on a full disk.
+    expectIoError([&] { writeVdbFile("/dev/full", {grid}); }, "/dev/full: write failed (No space left on device)");
+    const fs::path d = fs::temp_directory_path() / ("sphfx_vdbfile_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    writeVdbFile(d / "ours.vdb", {grid});
+    openvdb::io::File(( d / "theirs.vdb").string()).write({grid});
+    stampContentUuid(d / "theirs.vdb");
+    auto bytes = [](const fs::path& f) {
+        std::ifstream in(f, std::ios::binary);
+        return std::string(std::istreambuf_iterator<char>(in), {});
+    };
+    EXPECT_GT(bytes(d / "ours.vdb").size(), 100000u);
+    EXPECT_EQ(bytes(d / "ours.vdb"), bytes(d / "theirs.vdb"));
+    EXPECT_TRUE(hasContentUuid(d / "ours.vdb"));
+    fs::remove_all(d);
+}
+
+// The error names the frame's file, not the temporary one beside it
+// (".particles.0002.vdb.tmp.10864: write failed"), and leaves neither.
+TEST(SurfaceIo, AFailedAtomicWriteNamesTheTargetAndLeavesNothing) {
+    const fs::path d = fs::temp_directory_path() / ("sphfx_atomicfail_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    expectIoError([&] {
+        writeFileAtomically(d / "particles.0002.vdb", [](const fs::path& tmp) {
+            std::ofstream(tmp) << "half";
+            throw IoError(tmp.string() + ": write failed (No space left on device)");
+        });
+    }, (d / "particles.0002.vdb").string() + ": write failed (No space left on device)");
+    EXPECT_TRUE(fs::is_empty(d));
+    fs::remove_all(d);
 }
 
 // outputs.points: every particle of a frame as a PLY point cloud, for
