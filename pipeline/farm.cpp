@@ -17,6 +17,22 @@ namespace sphfx {
 namespace fs = std::filesystem;
 
 namespace {
+/// A log file pattern for an #SBATCH line: sbatch splits a directive at
+/// spaces unless quoted (a shot in "my shot/" was refused: "Invalid
+/// directive found in batch script: shot/out/logs/..."), reads \\ and \"
+/// as escapes inside double quotes, and expands % (%% is a literal one).
+std::string sbatchPath(const std::string& dir, const std::string& file) {
+    if (dir.find('\n') != std::string::npos)
+        throw ShotError(fmt::format("{}: a folder name with a line break cannot be given to sbatch", dir));
+    std::string q = "\"";
+    for (char c : dir) {
+        if (c == '"' || c == '\\') q.push_back('\\');
+        if (c == '%') q.push_back('%');
+        q.push_back(c);
+    }
+    return q + "/" + file + "\"";
+}
+
 std::string setArgs(const FarmOptions& opt) {
     std::string a;
     for (const auto& s : opt.sets) a += " --set " + shellQuote(s);
@@ -48,10 +64,10 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
     const std::string all = formatFrameList(frames);
     if (opt.ranks == 1) {
         plan.simScript = fmt::format(
-            "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}/slurm-sim-%j.out\n"
+            "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}\n"
             "# simulate (resumes from its checkpoints; skips frames already done)\n"
             "exec {} sim {} --frames {} -q{}\n",
-            logs, shellQuote(binary), shellQuote(shotPath), shellQuote(all), setArgs(opt));
+            sbatchPath(logs, "slurm-sim-%j.out"), shellQuote(binary), shellQuote(shotPath), shellQuote(all), setArgs(opt));
     } else {
         // One job of N tasks, the ranks started by srun through PMIx (OpenMPI
         // needs it: without --mpi=pmix it aborts); Slurm 22.05's srun does
@@ -59,13 +75,13 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
         // exits with an error ends the others (--kill-on-bad-exit), as
         // mpirun does, instead of leaving them waiting for it.
         plan.simScript = fmt::format(
-            "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}/slurm-sim-%j.out\n"
+            "#!/bin/bash\n#SBATCH --job-name=sphfx-sim\n#SBATCH --output={}\n"
             "#SBATCH --ntasks={}\n#SBATCH --cpus-per-task={}\n"
             "# simulate over {} MPI ranks (resumes from its checkpoints, with any rank count;\n"
             "# skips frames already done)\n"
             "export SRUN_CPUS_PER_TASK=$SLURM_CPUS_PER_TASK\n"
             "exec srun --mpi=pmix --kill-on-bad-exit=1 -n {} {} sim {} --frames {} -q --threads {}{}\n",
-            logs, opt.ranks, opt.threadsPerRank, opt.ranks, opt.ranks, shellQuote(binary), shellQuote(shotPath),
+            sbatchPath(logs, "slurm-sim-%j.out"), opt.ranks, opt.threadsPerRank, opt.ranks, opt.ranks, shellQuote(binary), shellQuote(shotPath),
             shellQuote(all), opt.threadsPerRank, setArgs(opt));
     }
     std::string list;
@@ -74,13 +90,13 @@ FarmPlan planFarm(const Shot& shot, const FarmOptions& opt, const std::string& b
         list.append(shellQuote(c));
     }
     plan.surfaceScript = fmt::format(
-        "#!/bin/bash\n#SBATCH --job-name=sphfx-surface\n#SBATCH --output={}/slurm-surface-%A_%a.out\n"
+        "#!/bin/bash\n#SBATCH --job-name=sphfx-surface\n#SBATCH --output={}\n"
         "#SBATCH --array=0-{}\n"
         "# one chunk of frames per task, listed here (not derived from SLURM_ARRAY_TASK_MAX);\n"
         "# surface it, then draw its previews (the last task to finish makes the contact sheet)\n"
         "CHUNKS=({})\nF=\"${{CHUNKS[$SLURM_ARRAY_TASK_ID]}}\"\n"
         "{} surface {} --frames \"$F\" -q{} && exec {} preview {} --frames \"$F\" -q{}\n",
-        logs, plan.chunks.empty() ? 0 : plan.chunks.size() - 1, list, shellQuote(binary), shellQuote(shotPath), setArgs(opt),
+        sbatchPath(logs, "slurm-surface-%A_%a.out"), plan.chunks.empty() ? 0 : plan.chunks.size() - 1, list, shellQuote(binary), shellQuote(shotPath), setArgs(opt),
         shellQuote(binary), shellQuote(shotPath), setArgs(opt));
     return plan;
 }

@@ -83,8 +83,11 @@ SLURMD_PID=$!
 for _ in $(seq 100); do [ "$(sinfo -h -N -o %T 2>/dev/null)" = "idle" ] && break; sleep 0.2; done
 [ "$(sinfo -h -N -o %T)" = "idle" ] || { echo "FAIL: slurm node not idle"; cat "$T/slurmctld.log" | tail -20; exit 1; }
 
-mkdir -p "$T/shot"
-cat > "$T/shot/shot.yaml" <<'SHOT'
+# The shot's folder has a space, an apostrophe and a percent sign: sbatch
+# splits #SBATCH lines at spaces and expands % in file patterns (a shot in
+# "my shot/" was refused: "Invalid directive found in batch script").
+mkdir -p "$T/my shot's 100%"
+cat > "$T/my shot's 100%/shot.yaml" <<'SHOT'
 frames: 1-6
 fps: 60
 output: out
@@ -99,8 +102,8 @@ fluids:
       - box: {min: [0, 0, 0], max: [0.04, 0.06, 0.02]}
 surface: {voxel_size: 0.0025}
 SHOT
-SHOTF="$T/shot/shot.yaml"
-OUT="$T/shot/out"
+SHOTF="$T/my shot's 100%/shot.yaml"
+OUT="$T/my shot's 100%/out"
 
 wait_idle() {  # until no job is pending or running
   for _ in $(seq 600); do [ -z "$(squeue -h -t PD,R,CG 2>/dev/null)" ] && return 0; sleep 0.2; done
