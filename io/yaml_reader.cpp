@@ -3,6 +3,7 @@
 #include "errors.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <cerrno>
 #include <cmath>
@@ -361,9 +362,18 @@ std::string applyOverride(YAML::Node root, const std::string& text, const std::s
                 for (std::size_t k = 0; k < cur.size(); ++k)
                     if (cur[k].IsMap() && cur[k]["name"] && cur[k]["name"].IsScalar() && cur[k]["name"].Scalar() == p)
                         idx = k;
-            if (idx >= cur.size())
-                throw ShotError(fmt::format("{} (--set {}): {}: no list item '{}' (the list has {} item(s))", file,
-                                            text, canon, p, cur.size()));
+            if (idx >= cur.size()) {
+                // Name the items a name or an index would reach.
+                std::vector<std::string> names;
+                for (std::size_t k = 0; k < cur.size(); ++k)
+                    if (cur[k].IsMap() && cur[k]["name"] && cur[k]["name"].IsScalar())
+                        names.push_back(fmt::format("'{}'", cur[k]["name"].Scalar()));
+                const std::string known =
+                    names.empty() ? "" : fmt::format(", named {}", fmt::join(names, ", "));
+                throw ShotError(fmt::format("{} (--set {}): {}: no list item '{}' (the list has {} item(s){}: "
+                                            "give a name or an index from 0)",
+                                            file, text, canon, p, cur.size(), known));
+            }
             canon += fmt::format("[{}]", idx);
             if (last) {
                 cur[idx] = parsed;

@@ -201,7 +201,8 @@ TEST(Shot, SetOverridesWithTheSameValidation) {
     const std::string e = errorOf(kGood, {"particle_spacing=-1"});
     EXPECT_NE(e.find("shot.yaml (--set particle_spacing=-1): particle_spacing: out of range"), std::string::npos) << e;
     EXPECT_NE(errorOf(kGood, {"solver.cfll=0.3"}).find("solver.cfll: unknown key"), std::string::npos);
-    EXPECT_NE(errorOf(kGood, {"fluids.oil.viscosity=1"}).find("no list item 'oil'"), std::string::npos);
+    EXPECT_NE(errorOf(kGood, {"fluids.oil.viscosity=1"}).find("no list item 'oil' (the list has 1 item(s), named 'water'"),
+              std::string::npos) << errorOf(kGood, {"fluids.oil.viscosity=1"});
     EXPECT_NE(errorOf(kGood, {"nonsense"}).find("expected key.path=value"), std::string::npos);
 }
 
@@ -215,7 +216,7 @@ TEST(Shot, SetTakesTheKeyPathsMessagesPrint) {
     EXPECT_FLOAT_EQ(s.sim.fluids[0].viscosity, 0.5f);
     EXPECT_FLOAT_EQ(s.sim.fluids[0].stiffness, 900.f);
     EXPECT_FLOAT_EQ(s.sim.fluids[0].boxSources[0].max[1], 0.3f);
-    EXPECT_NE(errorOf(kGood, {"fluids[1].viscosity=1"}).find("fluids: no list item '1' (the list has 1 item(s))"),
+    EXPECT_NE(errorOf(kGood, {"fluids[1].viscosity=1"}).find("fluids: no list item '1' (the list has 1 item(s), named 'water': give a name or an index from 0)"),
               std::string::npos);
     EXPECT_NE(errorOf(kGood, {"fluids[0.viscosity=1"}).find("'[' without ']' in key path"), std::string::npos);
     EXPECT_NE(errorOf(kGood, {"fluids[0]viscosity=1"}).find("text after ']'"), std::string::npos);
