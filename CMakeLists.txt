@@ -19,7 +19,9 @@ cmake_minimum_required(VERSION 3.25)
 #        a wide kernel (kernel_ratio >= ~2.3) made 1/2 diverge (h = 2 s: the same).
 # 0.3.8: emitters add no particle where fluid already fills its place
 #        (was: added on top, at up to twice the density).
-project(sphfx VERSION 0.3.8 LANGUAGES CXX)
+# 0.3.9: DFSPH caches carry each particle's own pressure (was: the frame-end
+#        sort left it in the order before the sort); VDB writes checked.
+project(sphfx VERSION 0.3.9 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

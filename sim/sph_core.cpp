@@ -411,9 +411,9 @@ float SphCore::maxSpeed() const {
     }));
 }
 
-void SphCore::sortByCell() {
-    // Density and pressure are not permuted: they are valid only for an
-    // order that has not changed since they were computed.
+void SphCore::sortByCell(bool withPressure) {
+    // Density and pressure are not permuted (but at a frame's end): they are
+    // valid only for an order that has not changed since they were computed.
     if (sorted_) return;
     const auto t0 = Clock::now();
     if (comm_) {
@@ -428,7 +428,7 @@ void SphCore::sortByCell() {
     grid_.build(p_.px.data(), p_.py.data(), p_.pz.data(), n, p_.id.data(), ax_.data());
     const auto& perm = grid_.perm();
     std::vector<float>* scratch[3] = {&ax_, &ay_, &az_};
-    applyPermutation(p_, perm, false, scratch, fluidScratch_);
+    applyPermutation(p_, perm, withPressure, scratch, fluidScratch_);
     if (comm_) {
         applyPermutation(halo_, perm, haloScratch_);
         haloLists();
@@ -972,8 +972,9 @@ FrameStats SphCore::advanceTo(double endSeconds, int frame) {
         if (substepObserver_) substepObserver_(p_.timeSeconds, sub);
     }
     // Make density and pressure match the frame's positions (reused by the
-    // next substep, so this costs nothing extra over a run).
-    sortByCell();
+    // next substep, so this costs nothing extra over a run): the pressure
+    // carried through the sort, then WCSPH's recomputed with the density.
+    sortByCell(true);
     computeDensity();
     p_.frame = frame;
     s.substeps = sub;

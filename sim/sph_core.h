@@ -154,8 +154,12 @@ protected:
 
     /// Sort by cell (if positions moved), rebuild images and move boundary
     /// samples. Invalidates anything stored per sorted index except the
-    /// particle arrays and state (which are permuted).
-    void sortByCell();
+    /// particle arrays and state (which are permuted). `withPressure`: the
+    /// pressure array too (and the density, recomputed after), for the
+    /// frame's end: DFSPH's pressure comes from its last solve, which no
+    /// later pass recomputes, and without it the frame gave some particles
+    /// another's pressure (and on several ranks, whose sort migrates, most).
+    void sortByCell(bool withPressure = false);
     bool sorted() const { return sorted_; }
 
     /// For every occupied cell: gather(cand, source, begin, end, box) over

@@ -72,7 +72,7 @@ set_tests_properties(Farm.SlurmSubmitFailAndResubmit PROPERTIES SKIP_RETURN_CODE
 # process: caches compared byte for byte (tests/mpi/mpi_ranks_test.sh).
 set(MPI_CXX_SKIP_MPICXX ON)
 find_package(MPI REQUIRED COMPONENTS CXX)
-foreach(mode dam_break scene preroll torus jet fluids resume kill sigterm failure)
+foreach(mode dam_break scene dfsph preroll torus jet fluids resume kill sigterm failure)
   add_test(NAME Mpi.RanksGiveOneProcessCaches.${mode}
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/mpi_ranks_test.sh $<TARGET_FILE:sphfx> ${MPIEXEC_EXECUTABLE}
                    ${PROJECT_SOURCE_DIR}/configs ${mode})

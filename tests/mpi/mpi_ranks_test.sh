@@ -99,6 +99,14 @@ scene)
     echo "5 ranks, particles per rank in frame 2: $first"
     log_field r5 emitted | awk '{s += $1} END {if (s == 0) exit 1}' || fail "5 ranks: nothing emitted"
     ;;
+dfsph)
+    # the scene under DFSPH (collider samples, emitter, open face, vortex):
+    # every cache array the same, pressure included (the frame-end sort left
+    # DFSPH's pressure in the order before it: another particle's on 2 ranks)
+    shot="$(scene_shot)"
+    run one 0 "$shot" --frames 1-6 --set solver.method=dfsph
+    for n in 2 3; do run r$n $n "$shot" --frames 1-6 --set solver.method=dfsph; same one r$n; done
+    ;;
 preroll)
     # solver.preroll: the ranks run the pre-roll's advances too (one gather
     # each); frame 1 is its end, the same bytes as one process's

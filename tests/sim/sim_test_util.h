@@ -34,6 +34,11 @@ inline void expectBitwiseEqual(const ParticleFrame& a, const ParticleFrame& b) {
     EXPECT_EQ(a.density, b.density);
     EXPECT_EQ(a.id, b.id);
     EXPECT_EQ(a.state, b.state);
+    // and the arrays a cache carries besides (DFSPH's pressure on several
+    // ranks was another particle's where the positions matched bit for bit)
+    EXPECT_EQ(a.pressure, b.pressure);
+    EXPECT_EQ(a.fluid, b.fluid);
+    EXPECT_EQ(a.death, b.death);
 }
 
 } // namespace sphfx::test

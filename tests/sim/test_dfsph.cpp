@@ -15,6 +15,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <random>
 
 using namespace sphfx;
@@ -86,6 +87,37 @@ TEST(Dfsph, BitwiseIdenticalAcrossThreadCounts) {
                 st.substeps, st.densitySolve.meanIterations(), st.densitySolve.maxIterations,
                 st.divergenceSolve.meanIterations(), st.divergenceSolve.maxIterations, 100 * st.averageCompression,
                 100 * st.maxDensityError);
+}
+
+TEST(Dfsph, EveryCachedPressureIsItsOwnParticles) {
+    // A frame ends with a sort (the positions moved) that permutes no
+    // pressure; DFSPH's came from its last solve, so the frame gave some
+    // particles another's (the shipped-style cup fill: 353 of 2,625 more
+    // than 1 % off in one process, stream particles at 78 kPa on two ranks).
+    // Against each particle's pressure after the frame's last substep, found
+    // by id (the frame's own density may move it by rounding, not more).
+    SimParams p = dfsphWater(box(0, 0, 0, 0.16f, 0.1f, 0.02f), 0.004f, 0.001f);
+    p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.04f, 0.08f, 0.02f));
+    auto s = make(p, initial(p));
+    std::map<uint32_t, float> last;  // id -> pressure after the latest substep
+    s->setSubstepObserver([&](double, int) {
+        const ParticleFrame& q = s->particles();
+        last.clear();
+        for (std::size_t i = 0; i < q.size(); ++i) last[q.id[i]] = q.pressure[i];
+    });
+    std::size_t checked = 0, pressed = 0;
+    for (int f = 1; f <= 5; ++f) {
+        s->advanceTo(0.02 * f, f);
+        const ParticleFrame& q = s->particles();
+        ASSERT_EQ(q.size(), last.size());
+        for (std::size_t i = 0; i < q.size(); ++i) {
+            const float want = last.at(q.id[i]);
+            ASSERT_NEAR(q.pressure[i], want, 0.02f * std::fabs(want) + 0.01f) << "frame " << f << " id " << q.id[i];
+            ++checked;
+            pressed += want > 0;
+        }
+    }
+    EXPECT_GT(pressed, checked / 4);  // not a comparison of zeros
 }
 
 TEST(Dfsph, ResumedFromItsParticlesAndWarmStartsContinuesBitwise) {
