@@ -1,9 +1,11 @@
 #include "frame_jobs.h"
 
 #include "errors.h"
+#include "frame_range.h"
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <set>
 
 namespace sphfx {
@@ -12,9 +14,19 @@ std::vector<int> requestedFrames(const Shot& shot, const std::optional<std::vect
     if (!frames) return shot.frames;
     const std::set<int> inShot(shot.frames.begin(), shot.frames.end());
     for (int f : *frames)
-        if (!inShot.count(f))
-            throw ShotError(fmt::format("--frames: frame {} is not in the shot's range {} ({})", f, shot.framesText,
-                                        shot.file.string()));
+        if (!inShot.count(f)) {
+            // Name the shot's frames the request spans (a shot of 1-72x2
+            // asked for 1-5: 1,3,5), or say there are none.
+            const auto [lo, hi] = std::minmax_element(frames->begin(), frames->end());
+            std::vector<int> within;
+            for (int g : shot.frames)
+                if (g >= *lo && g <= *hi) within.push_back(g);
+            const std::string hint = within.empty()
+                                         ? fmt::format("; none of its frames is in {}-{}", *lo, *hi)
+                                         : fmt::format("; its frames in {}-{} are {}", *lo, *hi, formatFrameList(within));
+            throw ShotError(fmt::format("--frames: frame {} is not in the shot's range {} ({}){}", f, shot.framesText,
+                                        shot.file.string(), hint));
+        }
     return *frames;
 }
 

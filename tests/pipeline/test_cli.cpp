@@ -322,6 +322,14 @@ TEST(Cli, FramesSubsetAndSetOverride) {
     EXPECT_FALSE(fs::exists(d / "out/cache/particles.0001.vdb"));
     EXPECT_TRUE(fs::exists(d / "out/cache/particles.0003.vdb"));
     EXPECT_EQ(run("sim " + (d / "shot.yaml").string() + " --frames 7").code, 2);  // not in the shot
+    const CmdResult none = run("sim " + (d / "shot.yaml").string() + " --frames 7");
+    EXPECT_NE(none.out.find("frame 7 is not in the shot's range 1-3 (" + (d / "shot.yaml").string() +
+                            "); none of its frames is in 7-7"), std::string::npos) << none.out;
+    // A shot of every second frame asked for a plain range: its frames there are named.
+    const CmdResult stepped = run("sim " + (d / "shot.yaml").string() + " --set frames=1-9x2 --frames 1-5");
+    EXPECT_EQ(stepped.code, 2);
+    EXPECT_NE(stepped.out.find("frame 2 is not in the shot's range 1-9x2"), std::string::npos) << stepped.out;
+    EXPECT_NE(stepped.out.find("; its frames in 1-5 are 1,3,5"), std::string::npos) << stepped.out;
     EXPECT_EQ(run("sim " + (d / "shot.yaml").string() + " --frames 3-1").code, 2);
     fs::remove_all(d);
 }
