@@ -138,13 +138,13 @@ Box3 previewStage(const Shot& shot);
 /// previewStage is not the whole domain.
 bool stagedInDomain(const Shot& shot, const Box3& stage);
 
-/// Load and validate. `overrides` are "key.path=value" strings; a path
-/// component may be a list index or, for `fluids`, a fluid name.
 /// Domain faces (bit 0..5: x-, x+, y-, y+, z-, z+) as the shot writes
 /// them: "[x-, x+, z-, z+]"; axes (bit 0..2) "[x, z]".
 std::string faceList(uint8_t faces);
 std::string axisList(uint8_t axes);
 
+/// Load and validate. `overrides` are "key.path=value" strings; a path
+/// component may be a list index or, for `fluids`, a fluid name.
 Shot loadShot(const std::filesystem::path& file, const std::vector<std::string>& overrides = {});
 
 /// Same, from YAML text (tests); `displayName` is used in messages and

@@ -23,7 +23,6 @@ public:
     /// total, so that the count and the ETA are those of the work still to
     /// do (a resumed stage otherwise ends at "27/49 ... ETA 0:11").
     void skip() { total_ = total_ > 0 ? total_ - 1 : 0; }
-    int total() const { return total_; }
     /// Progress inside an item: `done` items finished and `fraction` (0-1)
     /// of the next one, for items that take minutes (a frame of millions of
     /// particles). Throttled: a terminal redraws at most twice a second, a

@@ -390,7 +390,8 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     // Counting the requested ones instead, a run resumed from frame 22 of 49
     // ended at "27/49 ... ETA 0:11".
     int toAdvance = 0;
-    for (int f : shot.frames) toAdvance += f <= last && !(res.resumedFromFrame >= 0 && f <= res.resumedFromFrame) ? 1 : 0;  // (the loop's test)
+    for (int f : shot.frames)  // (the loop's tests below)
+        if (f <= last && !(res.resumedFromFrame >= 0 && f <= res.resumedFromFrame)) ++toAdvance;
     int advanced = 0;
     Progress progress("sim", toAdvance, opt.quiet || !root ? Progress::Mode::Quiet : Progress::Mode::Auto);
     res.particles = solver->particles().size();
