@@ -1,5 +1,6 @@
 // Uniform-grid neighbour search against brute force.
 #include "neighbor_grid.h"
+#include "sim_test_util.h"
 
 #include <gtest/gtest.h>
 
@@ -369,15 +370,7 @@ TEST(CompactParticles, KeepsTheChosenRowsInOrderWithEveryArrayWhateverTheThreads
         ParticleFrame g = f;
         tbb::task_arena arena(threads);
         arena.execute([&] { compactParticles(g, [&](std::size_t i) { return keep[i] != 0; }); });
-        for (auto [got, expected] : {std::pair{&g.px, &want.px}, {&g.py, &want.py}, {&g.pz, &want.pz},
-                                     {&g.vx, &want.vx}, {&g.vy, &want.vy}, {&g.vz, &want.vz},
-                                     {&g.density, &want.density}, {&g.pressure, &want.pressure},
-                                     {&g.death, &want.death}})
-            EXPECT_EQ(*got, *expected);
-        EXPECT_EQ(g.state, want.state);
-        EXPECT_EQ(g.id, want.id);
-        EXPECT_EQ(g.fluid, want.fluid);
-        EXPECT_EQ(g.size(), want.size());
+        test::expectBitwiseEqual(g, want);  // every array, optional ones and state too
     }
     ParticleFrame all = f;  // nothing goes: untouched
     compactParticles(all, [](std::size_t) { return true; });
@@ -407,14 +400,7 @@ TEST(CompactParticles, KeepingATailInPlaceIsKeepRowsOfTheSameRows) {
         keepRows(want, rows);
         keepTailRows(got, first, tail);
         ASSERT_EQ(got.size(), first + tail.size());
-        for (auto [g, w] : {std::pair{&got.px, &want.px}, {&got.py, &want.py}, {&got.pz, &want.pz},
-                            {&got.vx, &want.vx}, {&got.vy, &want.vy}, {&got.vz, &want.vz},
-                            {&got.density, &want.density}, {&got.pressure, &want.pressure},
-                            {&got.death, &want.death}})
-            EXPECT_EQ(*g, *w);
-        EXPECT_EQ(got.state, want.state);
-        EXPECT_EQ(got.id, want.id);
-        EXPECT_EQ(got.fluid, want.fluid);
+        test::expectBitwiseEqual(got, want);
     }
     ParticleFrame bad = f;  // a row of the kept head, or out of order: refused
     EXPECT_THROW(keepTailRows(bad, first, {uint32_t(first - 1)}), std::invalid_argument);
