@@ -90,12 +90,12 @@ TEST(Dfsph, BitwiseIdenticalAcrossThreadCounts) {
 }
 
 TEST(Dfsph, EveryCachedPressureIsItsOwnParticles) {
-    // A frame ends with a sort (the positions moved) that permutes no
-    // pressure; DFSPH's came from its last solve, so the frame gave some
-    // particles another's (the shipped-style cup fill: 353 of 2,625 more
-    // than 1 % off in one process, stream particles at 78 kPa on two ranks).
-    // Against each particle's pressure after the frame's last substep, found
-    // by id (the frame's own density may move it by rounding, not more).
+    // A frame ends with a sort of the moved particles; it permuted no
+    // pressure, and DFSPH's comes from its last solve, so the frame gave
+    // particles another's (a cup filled from a hose: 353 of 2,625 more than
+    // 1 % off in one process, stream particles at 78 kPa on two ranks; the
+    // dam break below fails in frame 1). Against each particle's pressure
+    // after the frame's last substep, found by id: the same value.
     SimParams p = dfsphWater(box(0, 0, 0, 0.16f, 0.1f, 0.02f), 0.004f, 0.001f);
     p.fluids[0].boxSources.push_back(box(0, 0, 0, 0.04f, 0.08f, 0.02f));
     auto s = make(p, initial(p));
@@ -112,7 +112,7 @@ TEST(Dfsph, EveryCachedPressureIsItsOwnParticles) {
         ASSERT_EQ(q.size(), last.size());
         for (std::size_t i = 0; i < q.size(); ++i) {
             const float want = last.at(q.id[i]);
-            ASSERT_NEAR(q.pressure[i], want, 0.02f * std::fabs(want) + 0.01f) << "frame " << f << " id " << q.id[i];
+            ASSERT_EQ(q.pressure[i], want) << "frame " << f << " id " << q.id[i];
             ++checked;
             pressed += want > 0;
         }
