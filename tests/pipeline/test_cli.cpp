@@ -830,33 +830,46 @@ TEST(Cli, PreviewWithoutFfmpegSaysHowToGetTheMovie) {
 }
 
 TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
-    // A 600 KiB tmpfs as the output folder (needs root to mount).
-    const fs::path d = makeShot("full", "", "1-40");
-    const fs::path mnt = d / "out";
-    fs::create_directories(mnt);
-    if (::geteuid() != 0 || ::mount("tmpfs", mnt.c_str(), "tmpfs", 0, "size=600k") != 0)
-        GTEST_SKIP() << "cannot mount a small tmpfs here";
-    const CmdResult r = run("sim " + (d / "shot.yaml").string() + " -q");
-    EXPECT_EQ(r.code, 3) << r.out;
-    EXPECT_TRUE(r.out.find("No space") != std::string::npos || r.out.find("disk full") != std::string::npos ||
-                r.out.find("write failed") != std::string::npos)
-        << r.out;
-    // every cache on disk is complete, and status agrees with what is there
-    int complete = 0;
-    for (const auto& e : fs::directory_iterator(d / "out/cache")) complete += e.path().extension() == ".vdb";
-    EXPECT_GT(complete, 0);
-    EXPECT_LT(complete, 40);
-    const CmdResult st = run("status " + (d / "shot.yaml").string());
-    // status re-hashes every cache against its manifest: the frames on disk
-    // are exactly 1..complete, all valid
-    const std::string n = std::to_string(complete);
-    EXPECT_NE(st.out.find("sim      done " + std::string(5 - n.size(), ' ') + n + " [1-" + n + "]"), std::string::npos)
-        << st.out;
-    std::printf("disk full after %d frames: %s", complete, r.out.c_str());
-    for (const auto& e : fs::directory_iterator(d / "out/cache"))
-        EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
-    ::umount(mnt.c_str());
-    fs::remove_all(d);
+    // A small tmpfs as the output folder (needs root to mount), at 13 sizes
+    // 4 KiB apart: a frame writes ~40 KiB (checkpoint, cache, manifest, log),
+    // so the disk fills in each of its writes in some run, the cache's too.
+    // OpenVDB's io::File never checked its stream: a cache cut short there
+    // was renamed into place (found on a 3 MiB tmpfs), which one size alone
+    // (600 KiB) did not happen to hit.
+    bool cacheWriteFailed = false;
+    for (int kib = 600; kib <= 648; kib += 4) {
+        SCOPED_TRACE(::testing::Message() << kib << " KiB");
+        const fs::path d = makeShot("full", "", "1-40");
+        const fs::path mnt = d / "out";
+        fs::create_directories(mnt);
+        const std::string size = "size=" + std::to_string(kib) + "k";
+        if (::geteuid() != 0 || ::mount("tmpfs", mnt.c_str(), "tmpfs", 0, size.c_str()) != 0)
+            GTEST_SKIP() << "cannot mount a small tmpfs here";
+        const CmdResult r = run("sim " + (d / "shot.yaml").string() + " -q");
+        EXPECT_EQ(r.code, 3) << r.out;
+        EXPECT_TRUE(r.out.find("No space") != std::string::npos || r.out.find("disk full") != std::string::npos ||
+                    r.out.find("write failed") != std::string::npos)
+            << r.out;
+        cacheWriteFailed = cacheWriteFailed || r.out.find("/cache/particles.") != std::string::npos;
+        // every cache on disk is complete, and status agrees with what is there
+        int complete = 0;
+        for (const auto& e : fs::directory_iterator(d / "out/cache")) complete += e.path().extension() == ".vdb";
+        EXPECT_GT(complete, 0);
+        EXPECT_LT(complete, 40);
+        const CmdResult st = run("status " + (d / "shot.yaml").string());
+        // status re-hashes every cache against its manifest: the frames on disk
+        // are exactly 1..complete, all valid
+        const std::string n = std::to_string(complete);
+        EXPECT_NE(st.out.find("sim      done " + std::string(5 - n.size(), ' ') + n + " [1-" + n + "]"),
+                  std::string::npos)
+            << st.out;
+        std::printf("%d KiB: disk full after %d frames: %s", kib, complete, r.out.c_str());
+        for (const auto& e : fs::directory_iterator(d / "out/cache"))
+            EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
+        ::umount(mnt.c_str());
+        fs::remove_all(d);
+    }
+    EXPECT_TRUE(cacheWriteFailed) << "no size made a cache's own write fail";
 }
 
 TEST(Cli, SigtermStopsAtAFrameBoundaryWithExitFour) {
