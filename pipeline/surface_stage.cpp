@@ -207,7 +207,13 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
             // Meshes and volumes are up to date (outputs.points added to a
             // surfaced shot, or its file removed): only the point cloud.
             previous["points"] = writePoints();
-            writeTextAtomically(manifestPath(shot, f), previous.dump(2));
+            try {
+                writeTextAtomically(manifestPath(shot, f), previous.dump(2));
+            } catch (const IoError&) {
+                std::error_code rm;  // a point cloud no manifest names: not left behind
+                fs::remove(points, rm);
+                throw;
+            }
             ++res.framesWritten;
             appendFrameRecord(log, shot.surfaceLogPath(), f,
                               json{{"type", "frame"},
@@ -231,6 +237,17 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         std::size_t triangles = 0, densityVoxels = 0;
         double writeSeconds = 0;
         SurfaceTimings timings;
+        // What this frame has written so far: removed if a later write fails
+        // (on disk a frame is done or absent, never files no manifest names).
+        std::vector<fs::path> written;
+        auto failed = [&](const IoError& e) {
+            std::error_code rm;
+            for (const fs::path& w : written) fs::remove(w, rm);
+            try {  // the marker too may not fit: the error to report is e
+                writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
+            } catch (const IoError&) {
+            }
+        };
         for (std::size_t k = 0; k < parts.size(); ++k) {
             const ParticleFrame q = parts.size() > 1 ? fluidOnly(p, uint8_t(k)) : ParticleFrame{};
             const ParticleFrame& in = parts.size() > 1 ? q : p;
@@ -240,9 +257,11 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
             const fs::path mesh = shot.meshPath(f, parts[k]), volume = shot.volumePath(f, parts[k]);
             try {
                 writeMesh(mesh, r.mesh, meta);
+                written.push_back(mesh);
                 writeSurfaceVdb(volume, r, meta);
+                written.push_back(volume);
             } catch (const IoError& e) {
-                writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
+                failed(e);
                 throw;
             }
             writeSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
@@ -269,11 +288,17 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                          {"input", cache.string()},
                          {"input_hash", hex64(hashFile(cache))},
                          {"parts", partsWritten}};
-        if (!points.empty()) {
-            manifest["points"] = writePoints();
-            writeSeconds += pointSeconds;
+        try {
+            if (!points.empty()) {
+                manifest["points"] = writePoints();
+                written.push_back(points);
+                writeSeconds += pointSeconds;
+            }
+            writeTextAtomically(manifestPath(shot, f), manifest.dump(2));
+        } catch (const IoError& e) {
+            failed(e);
+            throw;
         }
-        writeTextAtomically(manifestPath(shot, f), manifest.dump(2));
         std::error_code ec;
         fs::remove(failedPath(shot, f), ec);
         ++res.framesWritten;

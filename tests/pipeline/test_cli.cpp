@@ -872,6 +872,45 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
     EXPECT_TRUE(cacheWriteFailed) << "no size made a cache's own write fail";
 }
 
+TEST(Cli, SurfacingOntoAFullDiskLeavesNoFrameHalfDone) {
+    // The surface folder on a small tmpfs (root: mount), each frame a ~260 KB
+    // mesh then a ~170 KB volume: 600 KiB runs out in frame 2's mesh, 800 in
+    // its volume, 1000 in frame 3's mesh. A frame whose volume does not fit
+    // kept its mesh, which no manifest named (status: stale); now both go.
+    const fs::path d = makeShot("surffull", "", "1-6");
+    ASSERT_EQ(run("sim " + (d / "shot.yaml").string() + " -q").code, 0);
+    bool volumeFailed = false;
+    for (int kib : {600, 800, 1000}) {
+        SCOPED_TRACE(::testing::Message() << kib << " KiB");
+        const fs::path mnt = d / "out/surface";
+        fs::remove_all(mnt);
+        fs::remove_all(d / "out/.sphfx/surface");
+        fs::create_directories(mnt);
+        const std::string size = "size=" + std::to_string(kib) + "k";
+        if (::geteuid() != 0 || ::mount("tmpfs", mnt.c_str(), "tmpfs", 0, size.c_str()) != 0)
+            GTEST_SKIP() << "cannot mount a small tmpfs here";
+        const CmdResult r = run("surface " + (d / "shot.yaml").string() + " -q");
+        EXPECT_EQ(r.code, 3) << r.out;
+        EXPECT_NE(r.out.find("/surface/surface.0"), std::string::npos) << r.out;
+        volumeFailed = volumeFailed || r.out.find(".vdb: write failed") != std::string::npos;
+        int meshes = 0, volumes = 0;
+        for (const auto& e : fs::directory_iterator(mnt)) {
+            meshes += e.path().extension() == ".obj";
+            volumes += e.path().extension() == ".vdb";
+            EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
+        }
+        EXPECT_EQ(meshes, volumes) << r.out;
+        EXPECT_GT(meshes, 0);
+        const std::string n = std::to_string(meshes);
+        const CmdResult st = run("status " + (d / "shot.yaml").string());
+        const std::string range = meshes == 1 ? "[1]" : "[1-" + n + "]";
+        EXPECT_NE(st.out.find("surface  done     " + n + " " + range), std::string::npos) << st.out;
+        ::umount(mnt.c_str());
+    }
+    EXPECT_TRUE(volumeFailed) << "no size made a volume's write fail";
+    fs::remove_all(d);
+}
+
 TEST(Cli, SigtermStopsAtAFrameBoundaryWithExitFour) {
     const fs::path d = makeShot("term", "", "1-200");
     const pid_t pid = ::fork();
