@@ -78,6 +78,18 @@ fluids:
       - box: {min: [0, 0, 0], max: [0.04, 0.06, 0.02]}
 )" + extra);
 }
+/// A tmpfs of `kib` KiB mounted on `dir` (created); false where mounting
+/// needs root or is refused (the disk-full tests skip).
+bool mountTmpfs(const fs::path& dir, int kib) {
+    fs::create_directories(dir);
+    const std::string size = "size=" + std::to_string(kib) + "k";
+    return ::geteuid() == 0 && ::mount("tmpfs", dir.c_str(), "tmpfs", 0, size.c_str()) == 0;
+}
+/// status's "done" column for frames 1..n: "done    20 [1-20]", "done     1 [1]".
+std::string doneFirst(const std::string& stage, int n) {
+    const std::string c = std::to_string(n);
+    return fmt::format("{:<9}done {:>5} {}", stage, n, n == 1 ? "[1]" : "[1-" + c + "]");
+}
 std::size_t lines(const fs::path& f) {
     std::ifstream in(f);
     std::size_t n = 0;
@@ -841,10 +853,7 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
         SCOPED_TRACE(::testing::Message() << kib << " KiB");
         const fs::path d = makeShot("full", "", "1-40");
         const fs::path mnt = d / "out";
-        fs::create_directories(mnt);
-        const std::string size = "size=" + std::to_string(kib) + "k";
-        if (::geteuid() != 0 || ::mount("tmpfs", mnt.c_str(), "tmpfs", 0, size.c_str()) != 0)
-            GTEST_SKIP() << "cannot mount a small tmpfs here";
+        if (!mountTmpfs(mnt, kib)) GTEST_SKIP() << "cannot mount a small tmpfs here";
         const CmdResult r = run("sim " + (d / "shot.yaml").string() + " -q");
         EXPECT_EQ(r.code, 3) << r.out;
         EXPECT_TRUE(r.out.find("No space") != std::string::npos || r.out.find("disk full") != std::string::npos ||
@@ -859,10 +868,7 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
         const CmdResult st = run("status " + (d / "shot.yaml").string());
         // status re-hashes every cache against its manifest: the frames on disk
         // are exactly 1..complete, all valid
-        const std::string n = std::to_string(complete);
-        EXPECT_NE(st.out.find("sim      done " + std::string(5 - n.size(), ' ') + n + " [1-" + n + "]"),
-                  std::string::npos)
-            << st.out;
+        EXPECT_NE(st.out.find(doneFirst("sim", complete)), std::string::npos) << st.out;
         std::printf("%d KiB: disk full after %d frames: %s", kib, complete, r.out.c_str());
         for (const auto& e : fs::directory_iterator(d / "out/cache"))
             EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
@@ -885,10 +891,7 @@ TEST(Cli, SurfacingOntoAFullDiskLeavesNoFrameHalfDone) {
         const fs::path mnt = d / "out/surface";
         fs::remove_all(mnt);
         fs::remove_all(d / "out/.sphfx/surface");
-        fs::create_directories(mnt);
-        const std::string size = "size=" + std::to_string(kib) + "k";
-        if (::geteuid() != 0 || ::mount("tmpfs", mnt.c_str(), "tmpfs", 0, size.c_str()) != 0)
-            GTEST_SKIP() << "cannot mount a small tmpfs here";
+        if (!mountTmpfs(mnt, kib)) GTEST_SKIP() << "cannot mount a small tmpfs here";
         const CmdResult r = run("surface " + (d / "shot.yaml").string() + " -q");
         EXPECT_EQ(r.code, 3) << r.out;
         EXPECT_NE(r.out.find("/surface/surface.0"), std::string::npos) << r.out;
@@ -901,10 +904,8 @@ TEST(Cli, SurfacingOntoAFullDiskLeavesNoFrameHalfDone) {
         }
         EXPECT_EQ(meshes, volumes) << r.out;
         EXPECT_GT(meshes, 0);
-        const std::string n = std::to_string(meshes);
         const CmdResult st = run("status " + (d / "shot.yaml").string());
-        const std::string range = meshes == 1 ? "[1]" : "[1-" + n + "]";
-        EXPECT_NE(st.out.find("surface  done     " + n + " " + range), std::string::npos) << st.out;
+        EXPECT_NE(st.out.find(doneFirst("surface", meshes)), std::string::npos) << st.out;
         ::umount(mnt.c_str());
     }
     EXPECT_TRUE(volumeFailed) << "no size made a volume's write fail";
