@@ -1,5 +1,6 @@
 #include "frame_jobs.h"
 
+#include "atomic_file.h"
 #include "errors.h"
 #include "frame_range.h"
 
@@ -28,6 +29,17 @@ std::vector<int> requestedFrames(const Shot& shot, const std::optional<std::vect
                                         shot.file.string(), hint));
         }
     return *frames;
+}
+
+FrameOutputs::~FrameOutputs() {
+    if (committed_) return;
+    std::error_code ec;  // a file that cannot be removed is no worse than before
+    for (const auto& f : files_) std::filesystem::remove(f, ec);
+}
+
+void FrameOutputs::commit(const std::filesystem::path& manifest, const std::string& text) {
+    writeTextAtomically(manifest, text);
+    committed_ = true;
 }
 
 void appendFrameRecord(std::ofstream& log, const std::filesystem::path& logPath, int frame, const std::string& record,

@@ -340,16 +340,20 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
         const uint64_t inputHash = in.hash;
         Drawn d = drawFrame(shot, f, src, colliders, cam);
         const auto tw = Clock::now();
+        // an image no manifest names is removed: a sequence read into a
+        // viewer holds only frames `status` counts as done
+        FrameOutputs outputs;
         writePng(shot.previewPath(f), d.image);
-        writeTextAtomically(manifestPath(shot, f), json{{"stage", "preview"},
-                                                        {"frame", f},
-                                                        {"version", kSphfxVersion},
-                                                        {"params_hash", hex64(paramsHash)},
-                                                        {"source", sourceName(src)},
-                                                        {"input", input.string()},
-                                                        {"input_hash", hex64(inputHash)},
-                                                        {"image_hash", hex64(hashFile(shot.previewPath(f)))}}
-                                                       .dump(2));
+        outputs.written(shot.previewPath(f));
+        outputs.commit(manifestPath(shot, f), json{{"stage", "preview"},
+                                                   {"frame", f},
+                                                   {"version", kSphfxVersion},
+                                                   {"params_hash", hex64(paramsHash)},
+                                                   {"source", sourceName(src)},
+                                                   {"input", input.string()},
+                                                   {"input_hash", hex64(inputHash)},
+                                                   {"image_hash", hex64(hashFile(shot.previewPath(f)))}}
+                                                  .dump(2));
         const double writeSeconds = since(tw);
         ++res.framesWritten;
         res.renderSeconds += d.renderSeconds;

@@ -473,22 +473,18 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         meta.numbers["particle_spacing"] = shot.sim.particleSpacing;
         meta.numbers["kernel_radius"] = shot.sim.kernelRadius();
         const fs::path path = shot.particlePath(f);
+        // A cache without its manifest is one no run trusts (status: stale)
+        // but a renderer reads: the cache goes if its manifest cannot be written.
+        FrameOutputs outputs;
         writeParticleCache(path, p, shot.sim.kernelRadius(), meta);
-        try {
-            writeTextAtomically(manifestPath(shot, f), json{{"stage", "sim"},
-                                                            {"frame", f},
-                                                            {"version", kSphfxVersion},
-                                                            {"params_hash", hex64(paramsHash)},
-                                                            {"cache", path.string()},
-                                                            {"cache_hash", hex64(hashFile(path))}}
-                                                           .dump(2));
-        } catch (const IoError&) {
-            // A cache without its manifest is one no run trusts (status:
-            // stale) but a renderer reads: on disk, a frame is done or absent.
-            std::error_code rm;
-            fs::remove(path, rm);
-            throw;
-        }
+        outputs.written(path);
+        outputs.commit(manifestPath(shot, f), json{{"stage", "sim"},
+                                                   {"frame", f},
+                                                   {"version", kSphfxVersion},
+                                                   {"params_hash", hex64(paramsHash)},
+                                                   {"cache", path.string()},
+                                                   {"cache_hash", hex64(hashFile(path))}}
+                                                  .dump(2));
         std::error_code ec;
         fs::remove(failedPath(shot, f), ec);
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();

@@ -190,28 +190,32 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         const ParticleFrame p = readParticleCache(cache, &cm);
         const double readSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
         const fs::path points = shot.pointsPath(f);
+        // What this frame writes: all of it recorded by its manifest, or
+        // removed (a write fails: a full disk) as the frame unwinds.
+        FrameOutputs outputs;
+        auto markFailed = [&](const IoError& e) {
+            try {  // the marker too may not fit: the error to report is e
+                writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
+            } catch (const IoError&) {
+            }
+        };
         // The point cloud, its manifest entry, and the seconds its writing took.
         double pointSeconds = 0;
         auto writePoints = [&]() -> json {
             const auto tw = std::chrono::steady_clock::now();
-            try {
-                writePointsPly(points, p, SurfaceMetadata{f, cm.timeSeconds, cache.string()});
-            } catch (const IoError& e) {
-                writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
-                throw;
-            }
+            writePointsPly(points, p, SurfaceMetadata{f, cm.timeSeconds, cache.string()});
+            outputs.written(points);
             pointSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
             return {{"file", points.string()}, {"hash", hex64(hashFile(points))}};
         };
         if (st.surfaces) {
             // Meshes and volumes are up to date (outputs.points added to a
             // surfaced shot, or its file removed): only the point cloud.
-            previous["points"] = writePoints();
             try {
-                writeTextAtomically(manifestPath(shot, f), previous.dump(2));
-            } catch (const IoError&) {
-                std::error_code rm;  // a point cloud no manifest names: not left behind
-                fs::remove(points, rm);
+                previous["points"] = writePoints();
+                outputs.commit(manifestPath(shot, f), previous.dump(2));
+            } catch (const IoError& e) {
+                markFailed(e);
                 throw;
             }
             ++res.framesWritten;
@@ -237,17 +241,6 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         std::size_t triangles = 0, densityVoxels = 0;
         double writeSeconds = 0;
         SurfaceTimings timings;
-        // What this frame has written so far: removed if a later write fails
-        // (on disk a frame is done or absent, never files no manifest names).
-        std::vector<fs::path> written;
-        auto failed = [&](const IoError& e) {
-            std::error_code rm;
-            for (const fs::path& w : written) fs::remove(w, rm);
-            try {  // the marker too may not fit: the error to report is e
-                writeTextAtomically(failedPath(shot, f), json{{"frame", f}, {"error", e.what()}}.dump(2));
-            } catch (const IoError&) {
-            }
-        };
         for (std::size_t k = 0; k < parts.size(); ++k) {
             const ParticleFrame q = parts.size() > 1 ? fluidOnly(p, uint8_t(k)) : ParticleFrame{};
             const ParticleFrame& in = parts.size() > 1 ? q : p;
@@ -257,11 +250,11 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
             const fs::path mesh = shot.meshPath(f, parts[k]), volume = shot.volumePath(f, parts[k]);
             try {
                 writeMesh(mesh, r.mesh, meta);
-                written.push_back(mesh);
+                outputs.written(mesh);
                 writeSurfaceVdb(volume, r, meta);
-                written.push_back(volume);
+                outputs.written(volume);
             } catch (const IoError& e) {
-                failed(e);
+                markFailed(e);
                 throw;
             }
             writeSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();
@@ -291,12 +284,11 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         try {
             if (!points.empty()) {
                 manifest["points"] = writePoints();
-                written.push_back(points);
                 writeSeconds += pointSeconds;
             }
-            writeTextAtomically(manifestPath(shot, f), manifest.dump(2));
+            outputs.commit(manifestPath(shot, f), manifest.dump(2));
         } catch (const IoError& e) {
-            failed(e);
+            markFailed(e);
             throw;
         }
         std::error_code ec;

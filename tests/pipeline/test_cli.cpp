@@ -912,6 +912,42 @@ TEST(Cli, SurfacingOntoAFullDiskLeavesNoFrameHalfDone) {
     fs::remove_all(d);
 }
 
+TEST(Cli, PreviewingOntoAFullDiskLeavesNoImageWithoutItsManifest) {
+    // Each preview frame is a PNG (in out/preview) and then its manifest (in
+    // out/.sphfx/preview). With the manifests' folder on a tmpfs of 8 KiB
+    // (it holds one manifest) frame 2's PNG was kept when its manifest did not
+    // fit: an image `status` does not count, which a viewer reading the
+    // sequence shows. With the images' folder on a tmpfs of 40 KiB a PNG's
+    // own write fails.
+    const fs::path d = makeShot("prevfull", "preview: {resolution: [320, 180]}\n", "1-6");
+    const std::string shot = (d / "shot.yaml").string();
+    ASSERT_EQ(run("sim " + shot + " -q").code, 0);
+    for (const char* full : {".sphfx/preview", "preview"}) {
+        SCOPED_TRACE(full);
+        fs::remove_all(d / "out/preview");
+        fs::remove_all(d / "out/.sphfx/preview");
+        const fs::path mnt = d / "out" / full;
+        // a 320 x 180 preview is ~10-30 KiB: 40 KiB hold one or two
+        if (!mountTmpfs(mnt, std::string(full) == "preview" ? 40 : 8)) GTEST_SKIP() << "cannot mount a small tmpfs here";
+        const CmdResult r = run("preview " + shot + " -q --no-movie");
+        EXPECT_EQ(r.code, 3) << r.out;
+        EXPECT_NE(r.out.find(std::string("out/") + full + "/"), std::string::npos) << r.out;
+        int images = 0, manifests = 0;
+        for (const auto& e : fs::directory_iterator(d / "out/preview")) {
+            images += e.path().extension() == ".png";
+            EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
+        }
+        for (const auto& e : fs::directory_iterator(d / "out/.sphfx/preview")) manifests += e.path().extension() == ".json";
+        EXPECT_EQ(images, manifests) << r.out;
+        EXPECT_GT(images, 0) << r.out;
+        EXPECT_LT(images, 6) << r.out;
+        const CmdResult st = run("status " + shot);
+        EXPECT_NE(st.out.find(doneFirst("preview", images)), std::string::npos) << st.out;
+        ::umount(mnt.c_str());
+    }
+    fs::remove_all(d);
+}
+
 TEST(Cli, SigtermStopsAtAFrameBoundaryWithExitFour) {
     const fs::path d = makeShot("term", "", "1-200");
     const pid_t pid = ::fork();
