@@ -7,6 +7,14 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <stdexcept>
+#include <utility>
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <set>
 
 namespace sphfx {
@@ -31,23 +39,90 @@ std::vector<int> requestedFrames(const Shot& shot, const std::optional<std::vect
     return *frames;
 }
 
+namespace {
+std::string errnoText() { return std::strerror(errno); }
+} // namespace
+
+FrameLog::FrameLog(const std::filesystem::path& path, const std::string& what) : path_(path) {
+    std::error_code ec;
+    std::filesystem::create_directories(path.parent_path(), ec);
+    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd_ < 0) throw IoError(fmt::format("{}: cannot write the {} ({})", path.string(), what, errnoText()));
+    // A last line without its newline is a record cut short: cut it off.
+    const off_t size = ::lseek(fd_, 0, SEEK_END);
+    if (size <= 0) return;
+    off_t end = size;
+    char buf[4096];
+    while (end > 0) {
+        const off_t from = std::max<off_t>(0, end - off_t(sizeof buf));
+        const ssize_t got = ::pread(fd_, buf, std::size_t(end - from), from);
+        if (got != end - from) throw IoError(fmt::format("{}: cannot read the log ({})", path.string(), errnoText()));
+        const char* nl = static_cast<const char*>(::memrchr(buf, '\n', std::size_t(got)));
+        if (nl) {
+            end = from + (nl - buf) + 1;
+            break;
+        }
+        end = from;
+    }
+    if (end != size && ::ftruncate(fd_, end) != 0)
+        throw IoError(fmt::format("{}: cannot cut off its last, unfinished line ({})", path.string(), errnoText()));
+}
+
+FrameLog::FrameLog(FrameLog&& other) noexcept : path_(std::move(other.path_)), fd_(std::exchange(other.fd_, -1)) {}
+
+FrameLog& FrameLog::operator=(FrameLog&& other) noexcept {
+    if (this != &other) {
+        if (fd_ >= 0) ::close(fd_);
+        path_ = std::move(other.path_);
+        fd_ = std::exchange(other.fd_, -1);
+    }
+    return *this;
+}
+
+FrameLog::~FrameLog() {
+    if (fd_ >= 0) ::close(fd_);
+}
+
+void FrameLog::append(const std::string& record, int frame, bool verbose) {
+    if (fd_ < 0) throw std::logic_error("FrameLog::append: no log open");
+    if (verbose) fmt::print(stderr, "{}\n", record);
+    const std::string line = record + '\n';
+    const off_t before = ::lseek(fd_, 0, SEEK_END);
+    std::size_t done = 0;
+    while (done < line.size()) {
+        const ssize_t w = ::write(fd_, line.data() + done, line.size() - done);
+        if (w < 0 && errno == EINTR) continue;
+        if (w <= 0) {
+            const std::string why = w < 0 ? errnoText() : "nothing written";
+            // Cut the part written back off, unless another process (farm
+            // tasks share a stage's log) appended after it: then it stays.
+            struct stat st {};
+            if (before >= 0 && ::fstat(fd_, &st) == 0 && st.st_size == before + off_t(done) &&
+                ::ftruncate(fd_, before) != 0) {
+                // not cut: the next open cuts it off if it is still the last line
+            }
+            throw IoError(frame >= 0 ? fmt::format("frame {}: cannot append to the log {} ({})", frame, path_.string(), why)
+                                     : fmt::format("{}: cannot append to the log ({})", path_.string(), why));
+        }
+        done += std::size_t(w);
+    }
+}
+
 FrameOutputs::~FrameOutputs() {
-    if (committed_) return;
+    if (kept_) return;
     std::error_code ec;  // a file that cannot be removed is no worse than before
     for (const auto& f : files_) std::filesystem::remove(f, ec);
+    if (!manifest_.empty()) std::filesystem::remove(manifest_, ec);
 }
 
-void FrameOutputs::commit(const std::filesystem::path& manifest, const std::string& text) {
+void FrameOutputs::writeManifest(const std::filesystem::path& manifest, const std::string& text) {
     writeTextAtomically(manifest, text);
-    committed_ = true;
+    manifest_ = manifest;
 }
 
-void appendFrameRecord(std::ofstream& log, const std::filesystem::path& logPath, int frame, const std::string& record,
-                       bool verbose) {
-    log << record << '\n';
-    if (verbose) fmt::print(stderr, "{}\n", record);
-    log.flush();
-    if (!log) throw IoError(fmt::format("frame {}: cannot append to the log {} (disk full?)", frame, logPath.string()));
+void FrameOutputs::record(FrameLog& log, int frame, const std::string& record, bool verbose) {
+    log.append(record, frame, verbose);
+    kept_ = true;
 }
 
 } // namespace sphfx

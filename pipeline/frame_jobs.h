@@ -1,13 +1,12 @@
 /// @file frame_jobs.h
 /// @brief What the per-frame stages (sim, surface, preview) share: the
-/// frames asked for, a frame's output files kept or removed as one, and one
-/// log record per frame.
+/// frames asked for, a frame's outputs, manifest and log record kept or
+/// removed as one, and the logs whose every line is a whole record.
 #pragma once
 
 #include "shot.h"
 
 #include <filesystem>
-#include <fstream>
 #include <optional>
 #include <string>
 #include <vector>
@@ -19,12 +18,41 @@ std::vector<int> requestedFrames(const Shot& shot, const std::optional<std::vect
 
 /// Append one JSON line for `frame` to `log` and flush it (IoError naming the
 /// log when it cannot be written: disk full); with `verbose` also to stderr.
+/// A stage's JSON-lines log (one record per line), appended to by one
+/// process. A record is written whole or not at all: a write that fails
+/// (a full disk) is cut back off and is an IoError naming the log, and a
+/// last line left cut short by an earlier run (killed while writing it) is
+/// removed when the log is opened, so every line parses.
+class FrameLog {
+public:
+    FrameLog() = default;
+    /// Open (create, with its folder) `path` for appending; IoError naming
+    /// it as `what` ("surfacing log") if it cannot be.
+    FrameLog(const std::filesystem::path& path, const std::string& what);
+    FrameLog(FrameLog&& other) noexcept;
+    FrameLog& operator=(FrameLog&& other) noexcept;
+    FrameLog(const FrameLog&) = delete;
+    FrameLog& operator=(const FrameLog&) = delete;
+    ~FrameLog();
+
+    /// Append `record` and a newline (`frame` >= 0 names the frame in the
+    /// error); with `verbose` also to stderr.
+    void append(const std::string& record, int frame = -1, bool verbose = false);
+    const std::filesystem::path& path() const { return path_; }
+
+private:
+    std::filesystem::path path_;
+    int fd_ = -1;
+};
+
 /// The files one frame of a stage writes, kept or removed as one: on disk a
-/// frame is done (a manifest names every file it wrote) or absent, never a
-/// file no manifest names that a renderer would read. Each output is
-/// recorded once it is written (atomically); commit() writes the manifest
-/// last. Until commit() succeeds the destructor removes every recorded
-/// output, whatever stopped the frame (a full disk, an error, an exception).
+/// frame is done (its outputs, a manifest naming them and its log record)
+/// or absent, never a file no manifest names that a renderer would read,
+/// nor a done frame the log does not record. Each output is recorded once
+/// it is written (atomically); writeManifest() writes the manifest, and
+/// record() appends the frame's log line last. Until record() succeeds the
+/// destructor removes every output and the manifest, whatever stopped the
+/// frame (a full disk, an error, an exception).
 class FrameOutputs {
 public:
     FrameOutputs() = default;
@@ -34,16 +62,15 @@ public:
 
     /// `file` was written for this frame.
     void written(const std::filesystem::path& file) { files_.push_back(file); }
-    /// Write the frame's manifest (IoError when it cannot be written: the
-    /// outputs are then removed as the frame unwinds).
-    void commit(const std::filesystem::path& manifest, const std::string& text);
+    /// Write the frame's manifest (IoError when it cannot be written).
+    void writeManifest(const std::filesystem::path& manifest, const std::string& text);
+    /// Append the frame's record to `log`: from then on the frame is kept.
+    void record(FrameLog& log, int frame, const std::string& record, bool verbose);
 
 private:
     std::vector<std::filesystem::path> files_;
-    bool committed_ = false;
+    std::filesystem::path manifest_;
+    bool kept_ = false;
 };
-
-void appendFrameRecord(std::ofstream& log, const std::filesystem::path& logPath, int frame, const std::string& record,
-                       bool verbose);
 
 } // namespace sphfx

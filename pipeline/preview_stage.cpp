@@ -308,17 +308,14 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
     const Camera cam = previewCamera(shot);
     const std::vector<ColliderMesh> colliders = loadColliders(shot);
 
-    fs::create_directories(shot.previewLogPath().parent_path());
-    std::ofstream log(shot.previewLogPath(), std::ios::app);
-    if (!log) throw IoError(fmt::format("{}: cannot write the preview log", shot.previewLogPath().string()));
-    log << json{{"type", "preview"},
+    FrameLog log(shot.previewLogPath(), "preview log");
+    log.append(json{{"type", "preview"},
                 {"frames", frames.size()},
                 {"resolution", {shot.preview.width, shot.preview.height}},
                 {"camera", {{"eye", cam.eye}, {"target", cam.target}, {"up", cam.up}, {"fov", cam.fovDegrees}}},
                 {"speed_max", shot.preview.speedMax},
                 {"huge_pages", hugePageMode()}}
-               .dump()
-        << '\n';
+               .dump());
     Progress progress("preview", int(frames.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
     PreviewStageResult res;
     for (int f : frames) {
@@ -345,7 +342,7 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
         FrameOutputs outputs;
         writePng(shot.previewPath(f), d.image);
         outputs.written(shot.previewPath(f));
-        outputs.commit(manifestPath(shot, f), json{{"stage", "preview"},
+        outputs.writeManifest(manifestPath(shot, f), json{{"stage", "preview"},
                                                    {"frame", f},
                                                    {"version", kSphfxVersion},
                                                    {"params_hash", hex64(paramsHash)},
@@ -365,7 +362,7 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
                                         {"peak_rss_mib", peakRssBytes() / kMiB},
                                         {"image", shot.previewPath(f).string()}}
                                        .dump();
-        appendFrameRecord(log, shot.previewLogPath(), f, record, opt.verbose);
+        outputs.record(log, f, record, opt.verbose);
         progress.update(res.framesWritten, fmt::format("frame {} | {} | {:.2f} s", f, sourceName(src), d.renderSeconds));
     }
     progress.finish();

@@ -343,12 +343,10 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         throw ShotError(fmt::format("{}: {}", shot.file.string(), e.what()));  // too many ranks for the domain
     }
 
-    std::ofstream log;
+    FrameLog log;
     if (root) {
-        fs::create_directories(shot.logPath().parent_path());
-        log.open(shot.logPath(), std::ios::app);
-        if (!log) throw IoError(fmt::format("{}: cannot write the frame log", shot.logPath().string()));
-        log << json{{"type", "run"},
+        log = FrameLog(shot.logPath(), "frame log");
+        log.append(json{{"type", "run"},
                     {"ranks", comm ? comm->size() : 1},
                     {"shot", fs::absolute(shot.file).string()},
                     {"version", kSphfxVersion},
@@ -362,9 +360,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
                     {"meshes", meshesJson(shot)},
                     {"warnings", shot.warnings},
                     {"huge_pages", hugePageMode()}}
-                   .dump()
-            << '\n';
-        log.flush();
+                       .dump());
     }
 
     // Only a run from the initial state pre-rolls; a resumed one starts after it.
@@ -478,7 +474,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         FrameOutputs outputs;
         writeParticleCache(path, p, shot.sim.kernelRadius(), meta);
         outputs.written(path);
-        outputs.commit(manifestPath(shot, f), json{{"stage", "sim"},
+        outputs.writeManifest(manifestPath(shot, f), json{{"stage", "sim"},
                                                    {"frame", f},
                                                    {"version", kSphfxVersion},
                                                    {"params_hash", hex64(paramsHash)},
@@ -556,7 +552,7 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
             rec["rank_peak_rss_mib"] = mib;
         }
         const std::string record = rec.dump();
-        appendFrameRecord(log, shot.logPath(), f, record, opt.verbose);
+        outputs.record(log, f, record, opt.verbose);
         progress.update(advanced,
                         fmt::format("frame {} | {} substeps | {} particles | compression avg {:.3f}% max {:.2f}%", f,
                                     st.substeps, p.size(), 100.0 * st.averageCompression, 100.0 * st.maxDensityError),

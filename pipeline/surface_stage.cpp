@@ -140,10 +140,8 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
         removeStaleTemporaries(dir);
     if (!shot.outputs.points.empty()) removeStaleTemporaries(shot.pointsPath(shot.firstFrame()).parent_path());
 
-    fs::create_directories(shot.surfaceLogPath().parent_path());
-    std::ofstream log(shot.surfaceLogPath(), std::ios::app);
-    if (!log) throw IoError(fmt::format("{}: cannot write the surfacing log", shot.surfaceLogPath().string()));
-    log << json{{"type", "surface"},
+    FrameLog log(shot.surfaceLogPath(), "surfacing log");
+    log.append(json{{"type", "surface"},
                 {"frames", frames.size()},
                 {"voxel_size", sp.voxelSize},
                 {"kernel_radius", sp.kernelRadius},
@@ -159,8 +157,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                 {"anisotropy_max_stretch", sp.anisotropyMaxStretch},
                 {"anisotropy_min_neighbours", sp.anisotropyMinNeighbours},
                 {"huge_pages", hugePageMode()}}
-               .dump()
-        << '\n';
+               .dump());
     Progress progress("surface", int(frames.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
     SurfaceStageResult res;
     for (int f : frames) {
@@ -213,22 +210,28 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
             // surfaced shot, or its file removed): only the point cloud.
             try {
                 previous["points"] = writePoints();
-                outputs.commit(manifestPath(shot, f), previous.dump(2));
+                outputs.writeManifest(manifestPath(shot, f), previous.dump(2));
+                // the manifest that named them is replaced: if the frame's
+                // record cannot be written, they go with it
+                for (const json& part : previous.at("parts")) {
+                    outputs.written(part.at("mesh").get<std::string>());
+                    outputs.written(part.at("volume").get<std::string>());
+                }
+                outputs.record(log, f,
+                               json{{"type", "frame"},
+                                    {"frame", f},
+                                    {"particles", p.size()},
+                                    {"points_only", true},
+                                    {"points", points.string()},
+                                    {"seconds", {{"read", readSeconds}, {"write", pointSeconds}}},
+                                    {"peak_rss_mib", peakRssBytes() / kMiB}}
+                                   .dump(),
+                               opt.verbose);
             } catch (const IoError& e) {
                 markFailed(e);
                 throw;
             }
             ++res.framesWritten;
-            appendFrameRecord(log, shot.surfaceLogPath(), f,
-                              json{{"type", "frame"},
-                                   {"frame", f},
-                                   {"particles", p.size()},
-                                   {"points_only", true},
-                                   {"points", points.string()},
-                                   {"seconds", {{"read", readSeconds}, {"write", pointSeconds}}},
-                                   {"peak_rss_mib", peakRssBytes() / kMiB}}
-                                  .dump(),
-                              opt.verbose);
             progress.update(res.framesWritten, fmt::format("frame {} | {} particles | points only", f, p.size()));
             continue;
         }
@@ -286,7 +289,7 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                 manifest["points"] = writePoints();
                 writeSeconds += pointSeconds;
             }
-            outputs.commit(manifestPath(shot, f), manifest.dump(2));
+            outputs.writeManifest(manifestPath(shot, f), manifest.dump(2));
         } catch (const IoError& e) {
             markFailed(e);
             throw;
@@ -321,7 +324,12 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
                                  {"removed", r.filtering.componentsRemoved},
                                  {"volume_removed_m3", r.filtering.volumeRemoved}};
         const std::string record = rec.dump();
-        appendFrameRecord(log, shot.surfaceLogPath(), f, record, opt.verbose);
+        try {
+            outputs.record(log, f, record, opt.verbose);
+        } catch (const IoError& e) {
+            markFailed(e);
+            throw;
+        }
         progress.update(res.framesWritten, fmt::format("frame {} | {} particles | {} triangles", f, p.size(),
                                                        triangles));
     }

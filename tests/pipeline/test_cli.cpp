@@ -21,6 +21,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -848,7 +849,7 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
     // OpenVDB's io::File never checked its stream: a cache cut short there
     // was renamed into place (found on a 3 MiB tmpfs), which one size alone
     // (600 KiB) did not happen to hit.
-    bool cacheWriteFailed = false;
+    bool cacheWriteFailed = false, logWriteFailed = false;
     for (int kib = 600; kib <= 648; kib += 4) {
         SCOPED_TRACE(::testing::Message() << kib << " KiB");
         const fs::path d = makeShot("full", "", "1-40");
@@ -869,6 +870,17 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
         // status re-hashes every cache against its manifest: the frames on disk
         // are exactly 1..complete, all valid
         EXPECT_NE(st.out.find(doneFirst("sim", complete)), std::string::npos) << st.out;
+        // every line of the log parses (a record the disk cut short was left
+        // half written, and the next run's first record appended to it), and
+        // every frame on disk has its record (one whose record did not fit
+        // was kept without it)
+        std::set<int> recorded;
+        std::vector<nlohmann::json> log;
+        EXPECT_NO_THROW(log = simLog(d)) << "a line of the log is not JSON";
+        for (const auto& rec : log)
+            if (rec.value("type", "") == "frame") recorded.insert(rec.at("frame").get<int>());
+        for (int f = 1; f <= complete; ++f) EXPECT_TRUE(recorded.count(f)) << "frame " << f << " has no log record";
+        logWriteFailed = logWriteFailed || r.out.find("cannot append to the log") != std::string::npos;
         std::printf("%d KiB: disk full after %d frames: %s", kib, complete, r.out.c_str());
         for (const auto& e : fs::directory_iterator(d / "out/cache"))
             EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
@@ -876,6 +888,7 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
         fs::remove_all(d);
     }
     EXPECT_TRUE(cacheWriteFailed) << "no size made a cache's own write fail";
+    EXPECT_TRUE(logWriteFailed) << "no size made a log record's write fail";
 }
 
 TEST(Cli, SurfacingOntoAFullDiskLeavesNoFrameHalfDone) {

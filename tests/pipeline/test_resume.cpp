@@ -4,6 +4,7 @@
 #include "checkpoint.h"
 #include "content_hash.h"
 #include "errors.h"
+#include "frame_jobs.h"
 #include "shot.h"
 #include "sim_stage.h"
 #include "surface_stage.h"
@@ -24,6 +25,7 @@
 #include <algorithm>
 #include <map>
 #include <random>
+#include <sstream>
 #include <thread>
 
 using namespace sphfx;
@@ -327,3 +329,49 @@ TEST(Resume, CheckpointKeepsTheSolversPerParticleState) {
     EXPECT_THROW(readCheckpoint(d / "b.ckpt"), IoError);
     fs::remove_all(d);
 }
+
+TEST(FrameLogFile, ALastLineCutShortIsRemovedWhenTheLogIsOpened) {
+    // A run killed (or out of disk) in the middle of a record left half a
+    // line; the next run's first record was appended to it: one line that
+    // no JSON reader parses. Opening the log cuts the half line off.
+    const fs::path d = fs::temp_directory_path() / ("sphfx_framelog_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    const fs::path log = d / "logs" / "sim.jsonl";
+    {
+        FrameLog l(log, "log");  // creates the folder and the file
+        l.append(R"({"type":"run"})");
+        l.append(R"({"type":"frame","frame":1})", 1);
+    }
+    {
+        std::ofstream cut(log, std::ios::app);
+        cut << R"({"type":"frame","fra)";
+    }
+    {
+        FrameLog l(log, "log");
+        l.append(R"({"type":"frame","frame":2})", 2);
+    }
+    std::ifstream in(log);
+    std::stringstream all;
+    all << in.rdbuf();
+    EXPECT_EQ(all.str(), "{\"type\":\"run\"}\n{\"type\":\"frame\",\"frame\":1}\n{\"type\":\"frame\",\"frame\":2}\n");
+    {  // a log that is one unfinished line is emptied
+        std::ofstream only(log, std::ios::trunc);
+        only << R"({"type":)";
+    }
+    { FrameLog l(log, "log"); }
+    EXPECT_EQ(fs::file_size(log), 0u);
+    fs::remove_all(d);
+}
+
+TEST(FrameLogFile, AnAppendThatFailsIsAnErrorNamingTheFrameAndTheLog) {
+    FrameLog full("/dev/full", "log");
+    try {
+        full.append(R"({"type":"frame","frame":7})", 7);
+        FAIL() << "no error";
+    } catch (const IoError& e) {
+        EXPECT_NE(std::string(e.what()).find("frame 7: cannot append to the log /dev/full (No space left on device)"),
+                  std::string::npos)
+            << e.what();
+    }
+}
+
