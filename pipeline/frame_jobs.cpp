@@ -6,16 +6,16 @@
 
 #include <fmt/format.h>
 
-#include <algorithm>
-#include <cerrno>
-#include <cstring>
-#include <stdexcept>
-#include <utility>
-
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <set>
+#include <stdexcept>
+#include <utility>
 
 namespace sphfx {
 
@@ -96,11 +96,10 @@ void FrameLog::append(const std::string& record, int frame, bool verbose) {
             const std::string why = w < 0 ? errnoText() : "nothing written";
             // Cut the part written back off, unless another process (farm
             // tasks share a stage's log) appended after it: then it stays.
+            // (If it cannot be cut, the next open cuts it off while it is the last line.)
             struct stat st {};
-            if (before >= 0 && ::fstat(fd_, &st) == 0 && st.st_size == before + off_t(done) &&
-                ::ftruncate(fd_, before) != 0) {
-                // not cut: the next open cuts it off if it is still the last line
-            }
+            if (before >= 0 && ::fstat(fd_, &st) == 0 && st.st_size == before + off_t(done))
+                [[maybe_unused]] const int cut = ::ftruncate(fd_, before);
             throw IoError(frame >= 0 ? fmt::format("frame {}: cannot append to the log {} ({})", frame, path_.string(), why)
                                      : fmt::format("{}: cannot append to the log ({})", path_.string(), why));
         }

@@ -16,13 +16,11 @@ namespace sphfx {
 /// `--frames` (each must be in the shot's range: ShotError otherwise) or the shot's frames.
 std::vector<int> requestedFrames(const Shot& shot, const std::optional<std::vector<int>>& frames);
 
-/// Append one JSON line for `frame` to `log` and flush it (IoError naming the
-/// log when it cannot be written: disk full); with `verbose` also to stderr.
-/// A stage's JSON-lines log (one record per line), appended to by one
-/// process. A record is written whole or not at all: a write that fails
-/// (a full disk) is cut back off and is an IoError naming the log, and a
-/// last line left cut short by an earlier run (killed while writing it) is
-/// removed when the log is opened, so every line parses.
+/// A stage's JSON-lines log (one record per line; a stage's farm tasks
+/// append to one log). A record is written whole or not at all: a write
+/// that fails (a full disk) is cut back off and is an IoError naming the
+/// log, and a last line left cut short by an earlier run (killed while
+/// writing it) is removed when the log is opened, so every line parses.
 class FrameLog {
 public:
     FrameLog() = default;

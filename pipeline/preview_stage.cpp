@@ -310,12 +310,12 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
 
     FrameLog log(shot.previewLogPath(), "preview log");
     log.append(json{{"type", "preview"},
-                {"frames", frames.size()},
-                {"resolution", {shot.preview.width, shot.preview.height}},
-                {"camera", {{"eye", cam.eye}, {"target", cam.target}, {"up", cam.up}, {"fov", cam.fovDegrees}}},
-                {"speed_max", shot.preview.speedMax},
-                {"huge_pages", hugePageMode()}}
-               .dump());
+                    {"frames", frames.size()},
+                    {"resolution", {shot.preview.width, shot.preview.height}},
+                    {"camera", {{"eye", cam.eye}, {"target", cam.target}, {"up", cam.up}, {"fov", cam.fovDegrees}}},
+                    {"speed_max", shot.preview.speedMax},
+                    {"huge_pages", hugePageMode()}}
+                   .dump());
     Progress progress("preview", int(frames.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
     PreviewStageResult res;
     for (int f : frames) {
@@ -343,14 +343,14 @@ PreviewStageResult runPreviewStage(const Shot& shot, const PreviewStageOptions& 
         writePng(shot.previewPath(f), d.image);
         outputs.written(shot.previewPath(f));
         outputs.writeManifest(manifestPath(shot, f), json{{"stage", "preview"},
-                                                   {"frame", f},
-                                                   {"version", kSphfxVersion},
-                                                   {"params_hash", hex64(paramsHash)},
-                                                   {"source", sourceName(src)},
-                                                   {"input", input.string()},
-                                                   {"input_hash", hex64(inputHash)},
-                                                   {"image_hash", hex64(hashFile(shot.previewPath(f)))}}
-                                                  .dump(2));
+                                                          {"frame", f},
+                                                          {"version", kSphfxVersion},
+                                                          {"params_hash", hex64(paramsHash)},
+                                                          {"source", sourceName(src)},
+                                                          {"input", input.string()},
+                                                          {"input_hash", hex64(inputHash)},
+                                                          {"image_hash", hex64(hashFile(shot.previewPath(f)))}}
+                                                         .dump(2));
         const double writeSeconds = since(tw);
         ++res.framesWritten;
         res.renderSeconds += d.renderSeconds;

@@ -347,20 +347,20 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
     if (root) {
         log = FrameLog(shot.logPath(), "frame log");
         log.append(json{{"type", "run"},
-                    {"ranks", comm ? comm->size() : 1},
-                    {"shot", fs::absolute(shot.file).string()},
-                    {"version", kSphfxVersion},
-                    {"particles", solver->particles().size()},
-                    {"source_overlaps", overlapWarnings},
-                    {"frames_written", formatFrameList(want)},
-                    {"first_stale", *firstStale},
-                    {"resumed_from_frame", res.resumedFromFrame},
-                    {"params_hash", hex64(paramsHash)},
-                    {"params", paramsJson(shot)},
-                    {"meshes", meshesJson(shot)},
-                    {"warnings", shot.warnings},
-                    {"huge_pages", hugePageMode()}}
-                       .dump());
+                        {"ranks", comm ? comm->size() : 1},
+                        {"shot", fs::absolute(shot.file).string()},
+                        {"version", kSphfxVersion},
+                        {"particles", solver->particles().size()},
+                        {"source_overlaps", overlapWarnings},
+                        {"frames_written", formatFrameList(want)},
+                        {"first_stale", *firstStale},
+                        {"resumed_from_frame", res.resumedFromFrame},
+                        {"params_hash", hex64(paramsHash)},
+                        {"params", paramsJson(shot)},
+                        {"meshes", meshesJson(shot)},
+                        {"warnings", shot.warnings},
+                        {"huge_pages", hugePageMode()}}
+                           .dump());
     }
 
     // Only a run from the initial state pre-rolls; a resumed one starts after it.
@@ -470,17 +470,18 @@ SimStageResult runSimStage(const Shot& shot, const SimStageOptions& opt) {
         meta.numbers["kernel_radius"] = shot.sim.kernelRadius();
         const fs::path path = shot.particlePath(f);
         // A cache without its manifest is one no run trusts (status: stale)
-        // but a renderer reads: the cache goes if its manifest cannot be written.
+        // but a renderer reads: the cache and its manifest go if the manifest
+        // or the frame's log record cannot be written.
         FrameOutputs outputs;
         writeParticleCache(path, p, shot.sim.kernelRadius(), meta);
         outputs.written(path);
         outputs.writeManifest(manifestPath(shot, f), json{{"stage", "sim"},
-                                                   {"frame", f},
-                                                   {"version", kSphfxVersion},
-                                                   {"params_hash", hex64(paramsHash)},
-                                                   {"cache", path.string()},
-                                                   {"cache_hash", hex64(hashFile(path))}}
-                                                  .dump(2));
+                                                          {"frame", f},
+                                                          {"version", kSphfxVersion},
+                                                          {"params_hash", hex64(paramsHash)},
+                                                          {"cache", path.string()},
+                                                          {"cache_hash", hex64(hashFile(path))}}
+                                                         .dump(2));
         std::error_code ec;
         fs::remove(failedPath(shot, f), ec);
         const double writeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count();

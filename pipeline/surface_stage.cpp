@@ -142,22 +142,22 @@ SurfaceStageResult runSurfaceStage(const Shot& shot, const SurfaceStageOptions& 
 
     FrameLog log(shot.surfaceLogPath(), "surfacing log");
     log.append(json{{"type", "surface"},
-                {"frames", frames.size()},
-                {"voxel_size", sp.voxelSize},
-                {"kernel_radius", sp.kernelRadius},
-                {"iso", resolvedIso(sp)},
-                {"lone_particle_radius", loneParticleRadius(sp)},
-                {"smoothing", sp.smoothingIterations},
-                {"preserve_volume", sp.preserveVolume},
-                {"offset", sp.offset},
-                {"min_component_volume", sp.minComponentVolume},
-                {"velocity", sp.velocity},
-                {"method", shot.surface.anisotropic ? "anisotropic" : "metaball"},
-                {"anisotropy_smoothing", sp.anisotropySmoothing},
-                {"anisotropy_max_stretch", sp.anisotropyMaxStretch},
-                {"anisotropy_min_neighbours", sp.anisotropyMinNeighbours},
-                {"huge_pages", hugePageMode()}}
-               .dump());
+                    {"frames", frames.size()},
+                    {"voxel_size", sp.voxelSize},
+                    {"kernel_radius", sp.kernelRadius},
+                    {"iso", resolvedIso(sp)},
+                    {"lone_particle_radius", loneParticleRadius(sp)},
+                    {"smoothing", sp.smoothingIterations},
+                    {"preserve_volume", sp.preserveVolume},
+                    {"offset", sp.offset},
+                    {"min_component_volume", sp.minComponentVolume},
+                    {"velocity", sp.velocity},
+                    {"method", shot.surface.anisotropic ? "anisotropic" : "metaball"},
+                    {"anisotropy_smoothing", sp.anisotropySmoothing},
+                    {"anisotropy_max_stretch", sp.anisotropyMaxStretch},
+                    {"anisotropy_min_neighbours", sp.anisotropyMinNeighbours},
+                    {"huge_pages", hugePageMode()}}
+                   .dump());
     Progress progress("surface", int(frames.size()), opt.quiet ? Progress::Mode::Quiet : Progress::Mode::Auto);
     SurfaceStageResult res;
     for (int f : frames) {
