@@ -168,7 +168,8 @@ private:
     }
 
     /// Import the mesh named by map[key] (a path relative to the shot),
-    /// placed by map.transform; its content hash joins the key's value.
+    /// placed by map.transform; the hash of its imported geometry joins the
+    /// key's value.
     ImportedMesh loadMesh(const YAML::Node& map, const std::string& path, const char* key,
                           const std::string& transformAt) {
         const std::string file = r_.string(map, path, key, "", true);
@@ -185,6 +186,9 @@ private:
         info.key = keyPath;
         info.file = abs.string();
         info.fileHash = hex64(hashFile(abs));
+        info.geometryHash = hex64(hashString(
+            hex64(hashBytes(m.mesh.vertices.data(), m.mesh.vertices.size() * sizeof(m.mesh.vertices[0]))) + "|" +
+            hex64(hashBytes(m.mesh.triangles.data(), m.mesh.triangles.size() * sizeof(m.mesh.triangles[0])))));
         info.triangles = m.report.triangles;
         info.degenerateDropped = m.report.degenerateDropped;
         info.boundaryEdges = m.report.boundaryEdges;
@@ -194,7 +198,7 @@ private:
         info.volume = m.report.volume;
         info.where = r_.where(map[key], keyPath);
         info.placement = placement;
-        r_.record(keyPath, fmt::format("{} (xxh64 {})", file, info.fileHash));
+        r_.record(keyPath, fmt::format("{} (geometry xxh64 {})", file, info.geometryHash));
         const std::string where = r_.where(map[key], keyPath);
         if (m.report.degenerateDropped)
             shot_.warnings.push_back(fmt::format("{}: {}: {}: dropped {} zero-area triangle(s)", where, keyPath, file,

@@ -62,6 +62,10 @@ struct ShotMeshInfo {
     std::string key;      ///< e.g. "colliders[0].mesh"
     std::string file;     ///< absolute path
     std::string fileHash; ///< xxHash64 of its bytes
+    /// xxHash64 of the geometry as imported and placed (vertices, then
+    /// triangles): the key's value, so a re-export that changes only
+    /// comments, timestamps, normals or materials leaves the caches valid.
+    std::string geometryHash;
     std::size_t triangles = 0, degenerateDropped = 0, boundaryEdges = 0, nonManifoldEdges = 0;
     bool closed = false, reversed = false;
     double volume = 0;

@@ -122,7 +122,7 @@ std::vector<KeySpec> buildShotKeys() {
     add("fluids[].sources[].sphere.radius", V, "number", "> 0", "required", Sim, "0.12", "[m]");
     block("fluids[].sources[].mesh", B, "a closed mesh filled on the domain lattice up to a level");
     add("fluids[].sources[].mesh.file", V, "mesh file", "any format assimp reads", "required", Sim, "paddle.obj",
-        "the mesh (its content hash is part of the key's value)");
+        "the mesh (the hash of its imported geometry is part of the key's value)");
     transform("fluids[].sources[].mesh", "[0.7, 0.1, 0.15]", "[0, 10, 0]", "0.15");
     add("fluids[].sources[].mesh.level", V, "number", "[0, 1]", "1", Sim, "0.5",
         "fill up to this fraction of the mesh's height");
@@ -157,7 +157,7 @@ std::vector<KeySpec> buildShotKeys() {
     block("colliders", L, "triangle meshes the fluid cannot enter");
     add("colliders[].name", V, "name", "", "collider<i>", None, "board", "for messages");
     add("colliders[].mesh", V, "mesh file", "any format assimp reads", "required", Sim, "paddle.obj",
-        "the collider (its content hash is part of the key's value)");
+        "the collider (the hash of its imported geometry is part of the key's value)");
     transform("colliders[]", "[0.45, 0.4, 0.2]", "[0, 0, 30]", "0.12");
     block("colliders[].motion", B, "keyframed rigid motion");
     add("colliders[].motion.pivot", V, "[x, y, z]", "", "[0, 0, 0]", Sim, "[0.45, 0.45, 0.25]", "rotation centre [m]");

@@ -64,6 +64,7 @@ json meshesJson(const Shot& shot) {
         a.push_back({{"key", m.key},
                      {"file", m.file},
                      {"hash", m.fileHash},
+                     {"geometry_hash", m.geometryHash},
                      {"triangles", m.triangles},
                      {"degenerate_dropped", m.degenerateDropped},
                      {"boundary_edges", m.boundaryEdges},

@@ -9,6 +9,7 @@
 #include "surface_stage.h"
 #include "yaml_reader.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <unistd.h>
@@ -230,6 +231,45 @@ TEST(ShotKeys, FacesAndAxesAreRecordedByNameWhateverTheirOrder) {
     EXPECT_EQ(faceList(0), "[]");
     EXPECT_EQ(faceList(0x3f), "[x-, x+, y-, y+, z-, z+]");
     EXPECT_EQ(axisList(0x2), "[y]");
+}
+
+TEST(ShotKeys, AMeshKeyFollowsItsGeometryNotItsBytes) {
+    // The key's value was the file's content hash: a re-export that changed
+    // a comment or a timestamp made every cache stale (a re-simulation).
+    // Now it is the hash of the geometry as imported: the same triangles in
+    // other bytes (comments, normals, another face syntax) keep the caches,
+    // a moved vertex does not.
+    const fs::path d = shotDir() / "geometry";
+    fs::create_directories(d);
+    const std::string v = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n";
+    const std::string f = "f 1 4 3\nf 1 3 2\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\nf 1 5 8\n"
+                          "f 1 8 4\nf 2 3 7\nf 2 7 6\n";
+    std::string shot = kEverything;
+    shot = std::regex_replace(shot, std::regex("mesh: cube\\.obj"), "mesh: blade.obj");
+    std::ofstream(d / "shot.yaml") << shot;
+    std::ofstream(d / "cube.obj") << v << f;  // the fill's
+    auto hashWith = [&](const std::string& obj) {
+        std::ofstream(d / "blade.obj", std::ios::trunc) << obj;
+        const Shot s = loadShot(d / "shot.yaml");
+        EXPECT_NE(valueOf(s, "colliders[0].mesh").find("blade.obj (geometry xxh64 "), std::string::npos)
+            << valueOf(s, "colliders[0].mesh");
+        return simParamsHash(s);
+    };
+    const uint64_t base = hashWith(v + f);
+    EXPECT_EQ(hashWith("# exported 2026-12-25 10:31:07 by a DCC\n" + v + f), base);
+    std::string withNormals = v + "vn 0 0 1\n";
+    for (const char* face : {"1 4 3", "1 3 2", "5 6 7", "5 7 8", "1 2 6", "1 6 5", "4 8 7", "4 7 3", "1 5 8", "1 8 4",
+                             "2 3 7", "2 7 6"}) {
+        std::istringstream in(face);
+        int a, b, c;
+        in >> a >> b >> c;
+        withNormals += fmt::format("f {}//1 {}//1 {}//1\n", a, b, c);
+    }
+    EXPECT_EQ(hashWith(withNormals), base) << "normals given with the faces";
+    std::string moved = v;
+    moved.replace(moved.find("v 1 1 1"), 7, "v 1 1 1.1");
+    EXPECT_NE(hashWith(moved + f), base) << "a moved vertex left the caches valid";
+    fs::remove_all(d);
 }
 
 TEST(ShotKeys, TheRangeIsNotTheTrajectory) {
