@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -41,6 +42,23 @@ std::vector<int> requestedFrames(const Shot& shot, const std::optional<std::vect
 
 namespace {
 std::string errnoText() { return std::strerror(errno); }
+
+/// The log locked against the other processes appending to it (a stage's
+/// farm tasks) while one cuts off a line or appends: an unfinished line
+/// cut off by one must not take another's record written meanwhile.
+class Locked {
+public:
+    explicit Locked(int fd) : fd_(fd) {
+        while (::flock(fd_, LOCK_EX) != 0 && errno == EINTR) {
+        }
+    }
+    ~Locked() { ::flock(fd_, LOCK_UN); }
+    Locked(const Locked&) = delete;
+    Locked& operator=(const Locked&) = delete;
+
+private:
+    int fd_;
+};
 } // namespace
 
 FrameLog::FrameLog(const std::filesystem::path& path, const std::string& what) : path_(path) {
@@ -49,6 +67,7 @@ FrameLog::FrameLog(const std::filesystem::path& path, const std::string& what) :
     fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
     if (fd_ < 0) throw IoError(fmt::format("{}: cannot write the {} ({})", path.string(), what, errnoText()));
     // A last line without its newline is a record cut short: cut it off.
+    const Locked lock(fd_);
     const off_t size = ::lseek(fd_, 0, SEEK_END);
     if (size <= 0) return;
     off_t end = size;
@@ -87,6 +106,7 @@ void FrameLog::append(const std::string& record, int frame, bool verbose) {
     if (fd_ < 0) throw std::logic_error("FrameLog::append: no log open");
     if (verbose) fmt::print(stderr, "{}\n", record);
     const std::string line = record + '\n';
+    const Locked lock(fd_);
     const off_t before = ::lseek(fd_, 0, SEEK_END);
     std::size_t done = 0;
     while (done < line.size()) {
@@ -94,9 +114,9 @@ void FrameLog::append(const std::string& record, int frame, bool verbose) {
         if (w < 0 && errno == EINTR) continue;
         if (w <= 0) {
             const std::string why = w < 0 ? errnoText() : "nothing written";
-            // Cut the part written back off, unless another process (farm
-            // tasks share a stage's log) appended after it: then it stays.
-            // (If it cannot be cut, the next open cuts it off while it is the last line.)
+            // Cut the part written back off (if it cannot be, the next open
+            // cuts it off: it is the last line). The lock keeps the other
+            // appenders out, so the file ends with it; checked all the same.
             struct stat st {};
             if (before >= 0 && ::fstat(fd_, &st) == 0 && st.st_size == before + off_t(done))
                 [[maybe_unused]] const int cut = ::ftruncate(fd_, before);

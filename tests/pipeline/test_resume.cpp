@@ -11,7 +11,9 @@
 
 #include "stage_test_util.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <tbb/task_arena.h>
 
 #include <signal.h>
@@ -360,6 +362,57 @@ TEST(FrameLogFile, ALastLineCutShortIsRemovedWhenTheLogIsOpened) {
     }
     { FrameLog l(log, "log"); }
     EXPECT_EQ(fs::file_size(log), 0u);
+    fs::remove_all(d);
+}
+
+TEST(FrameLogFile, FarmTasksOpeningAndAppendingAtOnceLoseNoRecord) {
+    // A stage's farm tasks append to one log. When they start, each cuts off
+    // an unfinished last line; without a lock, a task that read the tail
+    // before another appended cut that one's records off with it.
+    const fs::path d = fs::temp_directory_path() / ("sphfx_framelog_farm_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    const fs::path log = d / "surface.jsonl";
+    constexpr int kTasks = 8, kRecords = 40;
+    for (int round = 0; round < 5; ++round) {
+        // a task killed in the middle of a long record (the cut-off reads its
+        // 256 KiB back to the line before, the window the others append in)
+        std::ofstream(log, std::ios::trunc) << "{\"type\":\"surface\"}\n{\"type\":\"frame\",\"x\":\""
+                                            << std::string(256 * 1024, 'x');
+        int go[2];
+        ASSERT_EQ(::pipe(go), 0);
+        std::vector<pid_t> kids;
+        for (int t = 0; t < kTasks; ++t) {
+            const pid_t pid = ::fork();
+            ASSERT_GE(pid, 0);
+            if (pid == 0) {
+                ::close(go[1]);
+                char c;
+                while (::read(go[0], &c, 1) < 0 && errno == EINTR) {  // all start when the parent closes its end
+                }
+                try {
+                    FrameLog l(log, "surfacing log");
+                    for (int k = 0; k < kRecords; ++k) l.append(fmt::format("{{\"task\":{},\"k\":{}}}", t, k), k);
+                } catch (...) {
+                    ::_exit(1);
+                }
+                ::_exit(0);
+            }
+            kids.push_back(pid);
+        }
+        ::close(go[0]);
+        ::close(go[1]);
+        for (const pid_t pid : kids) {
+            int st = 0;
+            ::waitpid(pid, &st, 0);
+            EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0);
+        }
+        std::ifstream in(log);
+        int lines = 0, bad = 0;
+        for (std::string l; std::getline(in, l); ++lines)
+            bad += !nlohmann::json::accept(l);
+        EXPECT_EQ(bad, 0) << "round " << round;
+        EXPECT_EQ(lines, 1 + kTasks * kRecords) << "round " << round;
+    }
     fs::remove_all(d);
 }
 
