@@ -67,24 +67,34 @@ FrameLog::FrameLog(const std::filesystem::path& path, const std::string& what) :
     fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
     if (fd_ < 0) throw IoError(fmt::format("{}: cannot write the {} ({})", path.string(), what, errnoText()));
     // A last line without its newline is a record cut short: cut it off.
-    const Locked lock(fd_);
-    const off_t size = ::lseek(fd_, 0, SEEK_END);
-    if (size <= 0) return;
-    off_t end = size;
-    char buf[4096];
-    while (end > 0) {
-        const off_t from = std::max<off_t>(0, end - off_t(sizeof buf));
-        const ssize_t got = ::pread(fd_, buf, std::size_t(end - from), from);
-        if (got != end - from) throw IoError(fmt::format("{}: cannot read the log ({})", path.string(), errnoText()));
-        const char* nl = static_cast<const char*>(::memrchr(buf, '\n', std::size_t(got)));
-        if (nl) {
-            end = from + (nl - buf) + 1;
-            break;
+    std::string error;
+    {
+        const Locked lock(fd_);
+        const off_t size = ::lseek(fd_, 0, SEEK_END);
+        off_t end = std::max<off_t>(size, 0);
+        char buf[4096];
+        while (end > 0) {
+            const off_t from = std::max<off_t>(0, end - off_t(sizeof buf));
+            const ssize_t got = ::pread(fd_, buf, std::size_t(end - from), from);
+            if (got != end - from) {
+                error = fmt::format("{}: cannot read the {} ({})", path.string(), what, errnoText());
+                break;
+            }
+            if (const char* nl = static_cast<const char*>(::memrchr(buf, '\n', std::size_t(got)))) {
+                end = from + (nl - buf) + 1;
+                break;
+            }
+            end = from;
         }
-        end = from;
+        if (error.empty() && size > 0 && end != size && ::ftruncate(fd_, end) != 0)
+            error = fmt::format("{}: cannot cut off the {}'s last, unfinished line ({})", path.string(), what,
+                                errnoText());
     }
-    if (end != size && ::ftruncate(fd_, end) != 0)
-        throw IoError(fmt::format("{}: cannot cut off its last, unfinished line ({})", path.string(), errnoText()));
+    if (!error.empty()) {
+        ::close(fd_);
+        fd_ = -1;
+        throw IoError(error);
+    }
 }
 
 FrameLog::FrameLog(FrameLog&& other) noexcept : path_(std::move(other.path_)), fd_(std::exchange(other.fd_, -1)) {}
