@@ -236,6 +236,12 @@ TEST(Resume, SigkillAtRandomPointsLosesNothing) {
         ASSERT_EQ(cacheHashes(shot), reference) << "kill point " << k;
         for (const auto& e : fs::directory_iterator(d / "out/cache"))
             EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
+        // and the log: every line a whole record (a kill while a record is
+        // written leaves half a line, which the next run cuts off)
+        std::ifstream log(d / "out/logs/sim.jsonl");
+        int lines = 0;
+        for (std::string l; std::getline(log, l); ++lines) EXPECT_TRUE(nlohmann::json::accept(l)) << "kill point " << k;
+        EXPECT_GT(lines, 0);
     }
     EXPECT_GE(killedMidRun, 5);  // most kills landed while it was running
     fs::remove_all(d);
