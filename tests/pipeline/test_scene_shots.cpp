@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <sstream>
 
 using namespace sphfx;
 using sphfx::test::cacheHashes;
@@ -179,11 +180,26 @@ TEST(SceneShots, DfsphEmitterAndMovingColliderResumeBitwise) {
 }
 
 TEST(SceneShots, EditingAMeshFileInvalidatesTheFrames) {
+    // The key follows the geometry the solver uses (since 0.3.9's thirty-third
+    // session; before, the file's bytes): an edit that moves a vertex makes
+    // the frames stale, one that adds only bytes no triangle uses (a
+    // comment, an unused vertex) does not.
     const fs::path d = emitterShot("meshedit");
     const Shot shot = loadShot(d / "shot.yaml");
     runSimStage(shot, quiet());
     EXPECT_TRUE(simFrameUpToDate(shot, 3, simParamsHash(shot)));
-    std::ofstream(d / "paddle.obj", std::ios::app) << "v 2 2 2\n";  // same faces, new file bytes
+    std::ofstream(d / "paddle.obj", std::ios::app) << "# re-exported\nv 2 2 2\n";  // same triangles, new file bytes
+    const Shot padded = loadShot(d / "shot.yaml");
+    EXPECT_TRUE(simFrameUpToDate(padded, 3, simParamsHash(padded)));
+    std::string obj;
+    {
+        std::ifstream in(d / "paddle.obj");
+        std::stringstream all;
+        all << in.rdbuf();
+        obj = all.str();
+    }
+    obj.replace(obj.find("v 1 1 1\n"), 8, "v 1 1 1.2\n");  // one corner of the paddle moved
+    std::ofstream(d / "paddle.obj", std::ios::trunc) << obj;
     const Shot edited = loadShot(d / "shot.yaml");
     EXPECT_FALSE(simFrameUpToDate(edited, 3, simParamsHash(edited)));
     fs::remove_all(d);
