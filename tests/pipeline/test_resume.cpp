@@ -433,4 +433,3 @@ TEST(FrameLogFile, AnAppendThatFailsIsAnErrorNamingTheFrameAndTheLog) {
             << e.what();
     }
 }
-

@@ -180,7 +180,7 @@ TEST(SceneShots, DfsphEmitterAndMovingColliderResumeBitwise) {
 }
 
 TEST(SceneShots, EditingAMeshFileInvalidatesTheFrames) {
-    // The key follows the geometry the solver uses (since 0.3.9's thirty-third
+    // The key follows the geometry the solver uses (since the thirty-third
     // session; before, the file's bytes): an edit that moves a vertex makes
     // the frames stale, one that adds only bytes no triangle uses (a
     // comment, an unused vertex) does not.
