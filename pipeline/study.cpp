@@ -194,6 +194,11 @@ std::string runStudyPoint(const StudySpec& spec, std::size_t k) {
         r["average_compression"] = res.averageCompression;
         r["largest_compression"] = res.largestCompression;
         r["final_max_speed"] = res.finalMaxSpeed;
+        // the signed error of each lower-half layer, bottom first: whether an
+        // RMS is one bad layer or a bias of them all
+        std::string layers;
+        for (const auto& [y, e] : res.layerPressureErrors) layers += fmt::format("{}{:+.4f}", layers.empty() ? "" : " ", e);
+        r["layer_pressure_errors"] = layers;
         counts(res);
     } else {
         CouetteSetup c;
@@ -331,6 +336,7 @@ int runStudy(const StudySpec& spec, const StudyOptions& opt) {
     for (const auto& e : extra) cell(e);
     csv += ",pareto,error_measure\n";
     auto num = [](const json& j, const std::string& key) {
+        if (j.contains(key) && j[key].is_string()) return j[key].get<std::string>();  // a list of figures
         if (!j.contains(key) || !j[key].is_number()) return std::string();
         return fmt::format("{:.6g}", j[key].get<double>());
     };

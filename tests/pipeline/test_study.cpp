@@ -4,9 +4,11 @@
 #include "study.h"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -118,6 +120,35 @@ TEST(Study, DamBreakPointComparesAgainstAllThreeDigitisations) {
     std::printf("dam break at 5 mm (800 particles): mean RMS %.4f\n", err);
     EXPECT_GT(err, 0.0);
     EXPECT_LT(err, 0.15);  // coarse (10 particles across the column), still within 15 %
+    fs::remove_all(d);
+}
+
+TEST(Study, HydrostaticPointListsTheLayerErrorsItsRmsIsMadeOf) {
+    // The column's `error` is an RMS over the lower-half layers; the CSV also
+    // lists each layer's signed error (bottom first), so a reader can tell a
+    // bias of every layer (WCSPH k = 1600 at 8 mm: all six 4-8 % high) from
+    // one bad layer. Their RMS is the `error`.
+    const fs::path d = fs::temp_directory_path() / ("sphfx_study_layers_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    std::ofstream(d / "study.yaml") << "scene: hydrostatic\nbase: " << SPHFX_CONFIGS_DIR << R"(/dam_break.yaml
+set: [solver.max_substeps=1000000, particle_spacing=0.008]
+vary:
+  fluids.water.stiffness: [400]
+output: out
+)";
+    const StudySpec spec = loadStudy(d / "study.yaml");
+    const nlohmann::json r = nlohmann::json::parse(runStudyPoint(spec, 0));
+    ASSERT_TRUE(r.contains("layer_pressure_errors")) << r.dump();
+    std::istringstream in(r.at("layer_pressure_errors").get<std::string>());
+    std::vector<double> layers;
+    for (double e; in >> e;) layers.push_back(e);
+    ASSERT_GE(layers.size(), 4u) << r.dump();
+    double sum2 = 0;
+    for (double e : layers) sum2 += e * e;
+    EXPECT_NEAR(std::sqrt(sum2 / double(layers.size())), r.at("error").get<double>(), 1e-4) << r.dump();
+    double worst = 0;
+    for (double e : layers) worst = std::max(worst, std::fabs(e));
+    EXPECT_NEAR(worst, r.at("pressure_max").get<double>(), 1e-4) << r.dump();
     fs::remove_all(d);
 }
 
