@@ -849,7 +849,7 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
     // OpenVDB's io::File never checked its stream: a cache cut short there
     // was renamed into place (found on a 3 MiB tmpfs), which one size alone
     // (600 KiB) did not happen to hit.
-    bool cacheWriteFailed = false, logWriteFailed = false;
+    bool cacheWriteFailed = false;
     for (int kib = 600; kib <= 648; kib += 4) {
         SCOPED_TRACE(::testing::Message() << kib << " KiB");
         const fs::path d = makeShot("full", "", "1-40");
@@ -880,7 +880,6 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
         for (const auto& rec : log)
             if (rec.value("type", "") == "frame") recorded.insert(rec.at("frame").get<int>());
         for (int f = 1; f <= complete; ++f) EXPECT_TRUE(recorded.count(f)) << "frame " << f << " has no log record";
-        logWriteFailed = logWriteFailed || r.out.find("cannot append to the log") != std::string::npos;
         std::printf("%d KiB: disk full after %d frames: %s", kib, complete, r.out.c_str());
         for (const auto& e : fs::directory_iterator(d / "out/cache"))
             EXPECT_EQ(e.path().filename().string().rfind(".", 0), std::string::npos) << "temporary left: " << e.path();
@@ -888,7 +887,39 @@ TEST(Cli, DiskFullIsAClearErrorAndEarlierFramesStayIntact) {
         fs::remove_all(d);
     }
     EXPECT_TRUE(cacheWriteFailed) << "no size made a cache's own write fail";
-    EXPECT_TRUE(logWriteFailed) << "no size made a log record's write fail";
+}
+
+TEST(Cli, ALogRecordThatDoesNotFitTakesItsFrameWithIt) {
+    // Only the logs' folder on a small tmpfs (16 KiB: the run's first record
+    // and a dozen frames'), so that the disk runs out in a frame's record,
+    // after its cache and manifest were written. The previous binary left
+    // half the record in the log (the next run appended to that line) and
+    // the frame done on disk without its record; now the half record is cut
+    // back off and the frame's cache and manifest go with it. (The sweep
+    // above makes the log's own write fail at some sizes only, depending on
+    // the records' bytes: it did in the Release build, not under ASan.)
+    const fs::path d = makeShot("logfull", "", "1-60");
+    const fs::path mnt = d / "out/logs";
+    if (!mountTmpfs(mnt, 16)) GTEST_SKIP() << "cannot mount a small tmpfs here";
+    const CmdResult r = run("sim " + (d / "shot.yaml").string() + " -q");
+    EXPECT_EQ(r.code, 3) << r.out;
+    EXPECT_NE(r.out.find("cannot append to the log"), std::string::npos) << r.out;
+    std::vector<nlohmann::json> log;
+    ASSERT_NO_THROW(log = simLog(d)) << "a line of the log is not JSON";
+    std::set<int> recorded;
+    for (const auto& rec : log)
+        if (rec.value("type", "") == "frame") recorded.insert(rec.at("frame").get<int>());
+    ASSERT_FALSE(recorded.empty());
+    const int n = int(recorded.size());
+    EXPECT_EQ(*recorded.rbegin(), n) << "the records are frames 1..n";
+    EXPECT_LT(n, 60);
+    int caches = 0;
+    for (const auto& e : fs::directory_iterator(d / "out/cache")) caches += e.path().extension() == ".vdb";
+    EXPECT_EQ(caches, n) << "a cache without its log record was kept";
+    const CmdResult st = run("status " + (d / "shot.yaml").string());
+    EXPECT_NE(st.out.find(doneFirst("sim", n)), std::string::npos) << st.out;
+    ::umount(mnt.c_str());
+    fs::remove_all(d);
 }
 
 TEST(Cli, SurfacingOntoAFullDiskLeavesNoFrameHalfDone) {
