@@ -36,7 +36,6 @@ public:
     /// Append `record` and a newline (`frame` >= 0 names the frame in the
     /// error); with `verbose` also to stderr.
     void append(const std::string& record, int frame = -1, bool verbose = false);
-    const std::filesystem::path& path() const { return path_; }
 
 private:
     std::filesystem::path path_;
